@@ -1,0 +1,1 @@
+"""Benchmarks behind ``uamp bench <name>``; each module defines ``register(subparsers)``."""

@@ -1,0 +1,1 @@
+"""Sub-commands of ``uamp``; each module defines ``register(subparsers)``."""

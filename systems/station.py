@@ -1,0 +1,269 @@
+"""Station builder: UR5e + flat-pad gripper + table + part in one MultibodyPlant (SAP, hydroelastic).
+
+Control is the plant's built-in actuator PD (implicit in SAP): each robot model instance has a
+``desired_state`` input (q, v); gravity is disabled on the robot instances, so the PD needs no gravity
+compensation. The fingers are force limited by their 40 N effort limit: command them past contact.
+Frames: W world (table top is z = 0 for the default scenario), G the gripper tip frame ``tip``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from pydrake.geometry import (
+    AddContactMaterial,
+    AddRigidHydroelasticProperties,
+    CollisionFilterDeclaration,
+    Mesh,
+    Meshcat,
+    MeshcatVisualizer,
+    MeshcatVisualizerParams,
+    ProximityProperties,
+    Role,
+    RoleAssign,
+    SceneGraph,
+)
+from pydrake.math import RigidTransform, RollPitchYaw
+from pydrake.multibody.plant import (
+    AddMultibodyPlant,
+    CoulombFriction,
+    MultibodyPlant,
+    MultibodyPlantConfig,
+)
+from pydrake.multibody.tree import (
+    ModelInstanceIndex,
+    PdControllerGains,
+    RigidBody,
+    RotationalInertia,
+    SpatialInertia,
+)
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from uamp_drake.systems.models import (
+    ARM_JOINTS,
+    FINGER_JOINTS,
+    GRIPPER_URDF,
+    TABLE_URDF,
+    UR5E_URDF,
+    make_parser,
+)
+from uamp_drake.systems.scenario import ContactSpec, PartSpec, Scenario, ScenarioError
+
+PART_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "uamp_drake" / "part_meshes"
+
+
+@dataclass
+class Station:
+    """Handles into a station added to a `DiagramBuilder` (the plant is finalized)."""
+
+    plant: MultibodyPlant
+    scene_graph: SceneGraph
+    arm: ModelInstanceIndex
+    gripper: ModelInstanceIndex
+    table: ModelInstanceIndex
+    part: ModelInstanceIndex | None
+    part_body: RigidBody | None
+    part_mesh: trimesh.Trimesh | None  # in the part frame O, metres
+    scenario: Scenario
+    meshcat: Meshcat | None = None
+
+    @property
+    def tip_frame(self):
+        """The gripper tip frame G."""
+        return self.plant.GetFrameByName("tip", self.gripper)
+
+
+def xyzrpy_to_transform(xyzrpy: list[float] | np.ndarray) -> RigidTransform:
+    """``[x, y, z, roll, pitch, yaw]`` (m, rad) → ``Trans(x,y,z) Rz(yaw) Ry(pitch) Rx(roll)``."""
+    v = np.asarray(xyzrpy, dtype=float)
+    if v.shape != (6,) or not np.all(np.isfinite(v)):
+        raise ScenarioError(f"a pose needs 6 finite numbers [x y z roll pitch yaw], got {xyzrpy!r}")
+    return RigidTransform(RollPitchYaw(v[3:]), v[:3])
+
+
+def _mesh_of(part: Any) -> tuple[trimesh.Trimesh, float | None, str]:
+    """Mesh (metres, part frame), mass or None and name of a `Part`-like object or a trimesh."""
+    if isinstance(part, trimesh.Trimesh):
+        return part, None, "part"
+    mesh = getattr(part, "mesh", None)
+    if not isinstance(mesh, trimesh.Trimesh):
+        raise TypeError(f"part must be a trimesh.Trimesh or have a .mesh trimesh, got {type(part).__name__}")
+    mass = getattr(part, "mass", None)
+    return mesh, (float(mass) if mass is not None else None), str(getattr(part, "name", "part"))
+
+
+def _load_part(spec: PartSpec) -> Any:
+    if spec.name:
+        from uamp_drake.parts import get_part  # lazily: the part library is optional for the builder
+
+        return get_part(spec.name)
+    mesh = trimesh.load(spec.mesh_file, force="mesh")
+    if spec.units == "mm":
+        mesh.apply_scale(1e-3)
+    return mesh
+
+
+def write_obj(mesh: trimesh.Trimesh, name: str) -> Path:
+    """Write ``mesh`` as OBJ with normals into the cache (content-addressed, atomic); return the path."""
+    digest = hashlib.sha1(
+        np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
+        + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()
+    ).hexdigest()[:16]
+    PART_CACHE.mkdir(parents=True, exist_ok=True)
+    path = PART_CACHE / f"{name}-{digest}.obj"
+    if not path.exists():
+        fd, tmp = tempfile.mkstemp(suffix=".obj", dir=PART_CACHE)
+        with os.fdopen(fd, "w") as f:
+            f.write(trimesh.exchange.obj.export_obj(mesh, include_normals=True, include_texture=False))
+        os.replace(tmp, path)
+    return path
+
+
+def _contact_properties(spec: ContactSpec) -> ProximityProperties:
+    props = ProximityProperties()
+    if spec.hydroelastic_modulus is None:
+        AddRigidHydroelasticProperties(spec.resolution_hint, props)
+    else:
+        from pydrake.geometry import AddCompliantHydroelasticProperties
+
+        AddCompliantHydroelasticProperties(spec.resolution_hint, spec.hydroelastic_modulus, props)
+    AddContactMaterial(spec.dissipation, None, CoulombFriction(spec.mu, spec.mu), props)
+    return props
+
+
+def _set_proximity(plant: MultibodyPlant, scene_graph: SceneGraph, bodies, spec: ContactSpec,
+                   only: str | None = None) -> None:
+    """Replace the proximity properties of the collision geometries of ``bodies`` (names containing ``only``)."""
+    inspector = scene_graph.model_inspector()
+    for body in bodies:
+        for gid in plant.GetCollisionGeometriesForBody(body):
+            if only is not None and only not in inspector.GetName(gid):
+                continue
+            scene_graph.AssignRole(plant.get_source_id(), gid, _contact_properties(spec), RoleAssign.kReplace)
+
+
+def _add_part(plant: MultibodyPlant, spec: PartSpec, part: Any) -> tuple:
+    mesh, mass, name = _mesh_of(part)
+    if not mesh.is_watertight or mesh.volume <= 0:
+        raise ScenarioError(f"part mesh {name!r} must be watertight with positive volume")
+    if mass is None:
+        mass = spec.density * float(mesh.volume)
+    com = np.asarray(mesh.center_mass, dtype=float)
+    inertia = np.asarray(mesh.moment_inertia, dtype=float) * (mass / float(mesh.mass))  # about the CoM
+    instance = plant.AddModelInstance(name)
+    body = plant.AddRigidBody(
+        name, instance, SpatialInertia.MakeFromCentralInertia(mass, com, RotationalInertia(*np.diag(inertia),
+                                                                                               inertia[0, 1],
+                                                                                               inertia[0, 2],
+                                                                                               inertia[1, 2]))
+    )
+    obj = str(write_obj(mesh, name))
+    plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(obj), f"{name}_visual",
+                                 np.array([0.3, 0.6, 0.9, 1.0]))
+    plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(obj), f"{name}_collision",
+                                    _contact_properties(spec.contact))
+    return instance, body, mesh
+
+
+def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None,
+                meshcat: Meshcat | None = None) -> Station:
+    """Add plant + scene graph (+ Meshcat) for ``scenario`` to ``builder``.
+
+    Parameters
+    ----------
+    part
+        A `uamp_drake.part.Part` (or any object with a ``.mesh`` trimesh in metres and optional ``.mass``) or a
+        ``trimesh.Trimesh``; overrides the mesh source of ``scenario.part`` (whose pose and contact are used).
+    meshcat
+        If given, a `MeshcatVisualizer` (illustration) is added.
+    """
+    scenario.validate()
+    config = MultibodyPlantConfig(
+        time_step=scenario.time_step,
+        contact_model=scenario.contact_model,
+        discrete_contact_approximation=scenario.discrete_contact_approximation,
+    )
+    plant, scene_graph = AddMultibodyPlant(config, builder)
+    parser = make_parser(plant)
+    arm = parser.AddModels(str(UR5E_URDF))[0]
+    gripper = parser.AddModels(str(GRIPPER_URDF))[0]
+    table = parser.AddModels(str(TABLE_URDF))[0]
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("base_link", arm),
+                     xyzrpy_to_transform(scenario.robot_base_xyzrpy))
+    plant.WeldFrames(plant.GetFrameByName("tool0", arm), plant.GetFrameByName("gripper_base", gripper))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("table_top", table),
+                     xyzrpy_to_transform(scenario.table_xyzrpy))
+    plant.set_gravity_enabled(arm, False)
+    plant.set_gravity_enabled(gripper, False)
+
+    part_instance = part_body = part_mesh = None
+    spec = scenario.part
+    if part is not None and spec is None:
+        spec = PartSpec(name="given")
+    if spec is not None:
+        part_instance, part_body, part_mesh = _add_part(plant, spec, part if part is not None else _load_part(spec))
+
+    finger_bodies = [plant.GetBodyByName(n, gripper) for n in ("left_finger", "right_finger")]
+    _set_proximity(plant, scene_graph, finger_bodies, scenario.pads, only="pad")
+    _set_proximity(plant, scene_graph, [plant.GetBodyByName("table_top", table)], scenario.table)
+    plant.Finalize()
+
+    # PD gains only after Finalize (GetJointActuatorIndices is [] before, silently).
+    kp = np.asarray(scenario.arm_kp, dtype=float)
+    kd = np.asarray(scenario.arm_kd, dtype=float) if scenario.arm_kd else 3.0 * np.sqrt(kp)
+    for name, p, d in zip(ARM_JOINTS, kp, kd, strict=True):
+        plant.GetJointActuatorByName(f"{name}_motor", arm).set_controller_gains(PdControllerGains(p=p, d=d))
+    for name in FINGER_JOINTS:
+        plant.GetJointActuatorByName(name.replace("_joint", "_motor"), gripper).set_controller_gains(
+            PdControllerGains(p=scenario.finger_kp, d=scenario.finger_kd))
+
+    # Robot-internal collisions (closed fingers touch each other; links overlap at joints) are filtered.
+    robot_bodies = [plant.get_body(i) for inst in (arm, gripper) for i in plant.GetBodyIndices(inst)]
+    robot_set = plant.CollectRegisteredGeometries(robot_bodies)
+    scene_graph.collision_filter_manager().Apply(CollisionFilterDeclaration().ExcludeWithin(robot_set))
+
+    for joint_name, q in zip(ARM_JOINTS, scenario.q0, strict=True):
+        plant.GetJointByName(joint_name, arm).set_default_angle(q)
+    for joint_name in FINGER_JOINTS:
+        plant.GetJointByName(joint_name, gripper).set_default_translation(scenario.finger_q0)
+    if part_body is not None:
+        X_WO = xyzrpy_to_transform(spec.xyzrpy)
+        if spec.drop_to_table:
+            z_low = float(np.min((X_WO.rotation().matrix() @ part_mesh.vertices.T)[2]))
+            p_WO = X_WO.translation().copy()
+            p_WO[2] = scenario.table_xyzrpy[2] - z_low
+            X_WO = RigidTransform(X_WO.rotation(), p_WO)
+        plant.SetDefaultFloatingBaseBodyPose(part_body, X_WO)
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration, prefix="station"))
+    return Station(plant, scene_graph, arm, gripper, table, part_instance, part_body, part_mesh, scenario, meshcat)
+
+
+def make_station(scenario: Scenario, *, part: Any = None, meshcat: Meshcat | None = None) -> tuple[Diagram, Station]:
+    """A stand-alone station `Diagram` with exported ports.
+
+    Ports: inputs ``arm.desired_state`` (12: q, v), ``gripper.desired_state`` (4: q_left, q_right, v...);
+    outputs ``arm.state``, ``gripper.state``, ``body_poses``, ``contact_results``, ``query_object``.
+    """
+    builder = DiagramBuilder()
+    station = add_station(builder, scenario, part=part, meshcat=meshcat)
+    plant = station.plant
+    builder.ExportInput(plant.get_desired_state_input_port(station.arm), "arm.desired_state")
+    builder.ExportInput(plant.get_desired_state_input_port(station.gripper), "gripper.desired_state")
+    builder.ExportOutput(plant.get_state_output_port(station.arm), "arm.state")
+    builder.ExportOutput(plant.get_state_output_port(station.gripper), "gripper.state")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+    builder.ExportOutput(station.scene_graph.get_query_output_port(), "query_object")
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram, station
+

@@ -1,0 +1,527 @@
+"""Uncertainty-aware action planning (paper §III-E, ALGORITHMS.md §6).
+
+A planner state is the pose belief of the part, the gripper pose and whether the part is held. While held the
+belief is ``X_GO`` (frame "G", relative to the gripper); once released it is ``X_WO`` (frame "W"). Actions are
+gripper poses of one of five kinds; their effect on the belief comes from injected *action models* (by default
+the ones in :mod:`uamp_drake.actions`), so the search can be tested with simple fakes.
+
+Two searches are offered:
+
+* :meth:`Planner.best_per_depth` — exhaustive enumeration to a depth, returning the best score among *grasped*
+  states for each number of actions (what Table I reports);
+* :meth:`Planner.search` — uniform-cost search with a depth limit and pluggable cost and goal that stops at the
+  first goal state.
+
+Random numbers: the planner owns a seed. Every action evaluation and every candidate subset draws from a
+generator seeded by (seed, digest of the state[, digest of the action]), so a result depends only on *what* is
+evaluated, not on the order of the search. Identical evaluations are memoised, and the three action sets of
+Table I see common random numbers: "all" is never worse than "extrinsic" or "static".
+"""
+
+from __future__ import annotations
+
+import hashlib
+import heapq
+import itertools
+from collections.abc import Callable, Iterable, Mapping
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from uamp_drake import candidates as cand
+from uamp_drake import se3
+from uamp_drake.actions.result import ActionResult
+from uamp_drake.belief import PoseBelief, resolve_coefficients
+
+ACTION_KINDS: tuple[str, ...] = ("touch", "look", "place", "grasp", "push")
+ACTION_SETS: dict[str, frozenset[str]] = {
+    "all": frozenset(ACTION_KINDS),
+    "extrinsic": frozenset({"place", "grasp", "push"}),
+    "static": frozenset({"touch", "look"}),
+}
+#: whether the part is held after an action of each kind
+HOLDS_AFTER: dict[str, bool] = {"touch": True, "look": True, "place": False, "grasp": True, "push": False}
+#: whether an action of each kind needs the part to be held
+NEEDS_HELD: dict[str, bool] = {"touch": True, "look": True, "place": True, "grasp": False, "push": False}
+
+#: ``model(belief_GO, X_WG, rng) -> ActionResult``: an action model with its part and parameters bound.
+ActionModel = Callable[[PoseBelief, np.ndarray, np.random.Generator], ActionResult]
+#: exceptions of an action model that make a candidate invalid instead of aborting the search
+ACTION_ERRORS: tuple[type[BaseException], ...] = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+class PlannerError(ValueError):
+    """Bad planner input (unknown action kind or set, wrong frame, missing model)."""
+
+
+def _digest(*arrays: np.ndarray | bytes) -> bytes:
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        h.update(a if isinstance(a, bytes) else np.ascontiguousarray(a, dtype=float).tobytes())
+    return h.digest()
+
+
+def _words(digest: bytes) -> list[int]:
+    return [int.from_bytes(digest[i : i + 4], "little") for i in range(0, len(digest), 4)]
+
+
+@dataclass(frozen=True, eq=False)
+class Action:
+    """One action: its kind and the gripper pose ``X_WG`` (4x4, world, metres) that defines it.
+
+    For place ``X_WG`` is the gripper at release, for push the gripper at the end of the push, for grasp the
+    gripper when the fingers close, for touch the gripper at contact, for look the gripper in front of the camera.
+    ``label`` names the candidate (face, grasp, vertex, edge or roll) for people; it does not change the action.
+    """
+
+    kind: str
+    X_WG: np.ndarray
+    label: str = ""
+
+    def __post_init__(self) -> None:
+        if self.kind not in ACTION_KINDS:
+            raise PlannerError(f"unknown action kind {self.kind!r}; expected one of {ACTION_KINDS}")
+        X = np.array(self.X_WG, dtype=float)
+        if X.shape != (4, 4) or not np.all(np.isfinite(X)):
+            raise PlannerError(f"Action X_WG must be a finite 4x4 pose, got shape {X.shape}")
+        X.setflags(write=False)
+        object.__setattr__(self, "X_WG", X)
+
+    @property
+    def key(self) -> bytes:
+        """Digest identifying the action (kind and pose)."""
+        return _digest(self.kind.encode(), self.X_WG)
+
+
+@dataclass(frozen=True, eq=False)
+class PlannerState:
+    """Belief of the part, gripper pose ``X_WG`` and whether the part is held.
+
+    ``belief`` is ``X_GO`` (frame "G") while ``grasped`` and ``X_WO`` (frame "W") otherwise.
+    """
+
+    belief: PoseBelief
+    X_WG: np.ndarray
+    grasped: bool
+
+    def __post_init__(self) -> None:
+        expected = "G" if self.grasped else "W"
+        if self.belief.frame != expected:
+            raise PlannerError(
+                f"a {'grasped' if self.grasped else 'released'} state needs a belief in frame {expected!r}, "
+                f"got {self.belief.frame!r}"
+            )
+        X = np.array(self.X_WG, dtype=float)
+        if X.shape != (4, 4):
+            raise PlannerError(f"PlannerState X_WG must be 4x4, got shape {X.shape}")
+        X.setflags(write=False)
+        object.__setattr__(self, "X_WG", X)
+
+    @property
+    def key(self) -> bytes:
+        """Digest of the state's content (mean, covariance, gripper pose, grasped flag)."""
+        return _digest(bytes([self.grasped]), self.belief.mean, self.belief.cov, self.X_WG)
+
+    @property
+    def belief_W(self) -> PoseBelief:
+        """The belief ``X_WO`` in the world."""
+        return self.belief.transformed(self.X_WG, "W") if self.grasped else self.belief
+
+
+@dataclass(frozen=True)
+class Transition:
+    """Outcome of applying an action: the next state (``None`` if the action is invalid) and why."""
+
+    state: PlannerState | None
+    score: float
+    failure_fraction: float = 0.0
+    reasons: tuple[str, ...] = ()
+
+    @property
+    def valid(self) -> bool:
+        return self.state is not None
+
+
+@dataclass(frozen=True)
+class PlanStep:
+    """One step of a plan: the action and the predicted state and score after it."""
+
+    action: Action
+    state: PlannerState
+    score: float
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A sequence of actions from a root state with its predicted final score and cost."""
+
+    root: PlannerState
+    root_score: float
+    steps: tuple[PlanStep, ...] = ()
+    cost: float = 0.0
+
+    @property
+    def actions(self) -> tuple[Action, ...]:
+        return tuple(s.action for s in self.steps)
+
+    @property
+    def kinds(self) -> list[str]:
+        return [s.action.kind for s in self.steps]
+
+    @property
+    def score(self) -> float:
+        return self.steps[-1].score if self.steps else self.root_score
+
+    @property
+    def final_state(self) -> PlannerState:
+        return self.steps[-1].state if self.steps else self.root
+
+
+@dataclass
+class PlannerStats:
+    """Counters of one planner: action evaluations, memo hits, invalid actions."""
+
+    evaluations: int = 0
+    memo_hits: int = 0
+    invalid: int = 0
+    rejected_by_validity: int = 0
+    reasons: dict[str, int] = field(default_factory=dict)
+
+
+def resolve_action_set(action_set: str | Iterable[str]) -> frozenset[str]:
+    """Action kinds of a named set ("all", "extrinsic", "static") or of an explicit collection of kinds."""
+    if isinstance(action_set, str):
+        if action_set not in ACTION_SETS:
+            raise PlannerError(f"unknown action set {action_set!r}; expected one of {sorted(ACTION_SETS)}")
+        return ACTION_SETS[action_set]
+    kinds = frozenset(action_set)
+    unknown = kinds - set(ACTION_KINDS)
+    if unknown:
+        raise PlannerError(f"unknown action kinds {sorted(unknown)}")
+    return kinds
+
+
+def unit_cost(state: PlannerState, action: Action) -> float:
+    """Default cost: one per action (uniform-cost search is then breadth-first)."""
+    return 1.0
+
+
+def pose_goal(
+    X_WO_goal: np.ndarray, tol_t: float, tol_r: float, *, grasped: bool | None = None
+) -> Callable[[PlannerState, float], bool]:
+    """Goal check accepting states whose world mean is within ``tol_t`` [m] and ``tol_r`` [rad] of ``X_WO_goal``.
+
+    ``grasped`` optionally requires the part to be held (True) or released (False).
+    """
+    goal_inv = se3.inverse(np.asarray(X_WO_goal, dtype=float))
+
+    def check(state: PlannerState, score: float) -> bool:
+        if grasped is not None and state.grasped != grasped:
+            return False
+        D = state.belief_W.mean @ goal_inv
+        angle = np.arccos(np.clip((np.trace(D[:3, :3]) - 1.0) / 2.0, -1.0, 1.0))
+        return bool(np.linalg.norm(D[:3, 3]) < tol_t and angle < tol_r)
+
+    return check
+
+
+class Planner:
+    """Candidate generation, memoised action application and search for one part.
+
+    Parameters
+    ----------
+    part : uamp_drake.part.Part
+        Provides ``hull_vertices``, ``hull_faces``, ``cog``, ``grasps`` and ``symmetric_x``.
+    models : mapping kind -> ActionModel
+        Belief updates, gripper-frame in and out (see :data:`ActionModel`). Kinds without a model are never
+        candidates. :func:`default_action_models` builds the real ones.
+    coeffs : score coefficients ("full", "symmetric_x" or (6,6)); default from ``part.symmetric_x``.
+    support_z : height of the support plane [m].
+    pusher_half_width : distance from the gripper frame to the pushing face along z_G [m] (half the finger width).
+    looked_point : (3,) world point at which Look presents the part's CoG to the camera [m].
+    validity : optional ``validity(state, action) -> bool`` (e.g. a Drake collision check); False ⇒ never chosen.
+    seed : seed of the planner's random numbers.
+    n_touch, n_push, n_look : candidate counts (random subsets for touch vertices and push edges).
+    """
+
+    def __init__(
+        self,
+        part,
+        models: Mapping[str, ActionModel],
+        *,
+        coeffs: str | np.ndarray | None = None,
+        support_z: float = 0.0,
+        pusher_half_width: float = 0.0085,
+        looked_point: np.ndarray | None = None,
+        validity: Callable[[PlannerState, Action], bool] | None = None,
+        seed: int = 0,
+        n_touch: int = 10,
+        n_push: int = 10,
+        n_look: int = 4,
+    ) -> None:
+        unknown = set(models) - set(ACTION_KINDS)
+        if unknown:
+            raise PlannerError(f"models for unknown action kinds {sorted(unknown)}")
+        if "look" in models and looked_point is None:
+            raise PlannerError("a look model needs a looked_point (where the camera sees the part)")
+        self.part = part
+        self.models = dict(models)
+        if coeffs is None:
+            coeffs = "symmetric_x" if getattr(part, "symmetric_x", False) else "full"
+        self.coeffs = resolve_coefficients(coeffs)
+        self.support_z = float(support_z)
+        self.pusher_half_width = float(pusher_half_width)
+        self.looked_point = None if looked_point is None else np.asarray(looked_point, dtype=float)
+        self.validity = validity
+        self.seed = int(seed)
+        self.n_touch, self.n_push, self.n_look = int(n_touch), int(n_push), int(n_look)
+        self.faces = cand.stable_faces(part)
+        self.stats = PlannerStats()
+        self._memo: dict[tuple[bytes, bytes], Transition] = {}
+        self._candidate_memo: dict[bytes, list[Action]] = {}
+
+    # ----------------------------------------------------------------------------------------------------
+    # random numbers
+    # ----------------------------------------------------------------------------------------------------
+    def rng_for(self, *digests: bytes, stream: int = 0) -> np.random.Generator:
+        """Generator seeded by the planner seed, a stream id and content digests (common random numbers)."""
+        words = [self.seed, stream]
+        for d in digests:
+            words.extend(_words(d))
+        return np.random.default_rng(words)
+
+    # ----------------------------------------------------------------------------------------------------
+    # scoring, candidates, application
+    # ----------------------------------------------------------------------------------------------------
+    def score(self, state: PlannerState) -> float:
+        """Uncertainty score (paper eq. 6) of a state's belief."""
+        return state.belief.score(self.coeffs)
+
+    def candidates(self, state: PlannerState, kinds: Iterable[str] = ACTION_KINDS) -> list[Action]:
+        """Candidate actions at ``state`` restricted to ``kinds`` (ALGORITHMS.md §6.3 order).
+
+        Held: place (stable faces), touch (hull vertices), look (rolls). Released: grasp, push. The random
+        subsets come from a generator seeded by the state, so they are the same for every action set.
+        """
+        kinds = set(kinds)
+        everything = self._all_candidates(state)
+        return [a for a in everything if a.kind in kinds]
+
+    def _all_candidates(self, state: PlannerState) -> list[Action]:
+        key = state.key
+        cached = self._candidate_memo.get(key)
+        if cached is not None:
+            return cached
+        rng = self.rng_for(key, stream=1)
+        mean = state.belief.mean
+        out: list[Action] = []
+        if state.grasped:
+            if "place" in self.models:
+                for face, X in cand.place_poses(self.faces, mean, state.X_WG, support_z=self.support_z):
+                    out.append(Action("place", X, f"face {face}"))
+            if "touch" in self.models:
+                for v, X in cand.touch_poses(
+                    self.part, mean, state.X_WG, rng, support_z=self.support_z, n_candidates=self.n_touch
+                ):
+                    out.append(Action("touch", X, f"vertex {v}"))
+            if "look" in self.models:
+                for k, X in cand.look_poses(self.part, mean, state.X_WG, self.looked_point, n_rolls=self.n_look):
+                    out.append(Action("look", X, f"roll {k}"))
+        else:
+            if "grasp" in self.models:
+                for name, X in cand.grasp_poses(self.part, mean):
+                    out.append(Action("grasp", X, name))
+            if "push" in self.models:
+                for edge, X in cand.push_poses(
+                    self.part, mean, state.belief.cov, rng, support_z=self.support_z,
+                    pusher_half_width=self.pusher_half_width, n_candidates=self.n_push,
+                ):
+                    out.append(Action("push", X, f"edge {edge}"))
+        self._candidate_memo[key] = out
+        return out
+
+    def apply(self, state: PlannerState, action: Action) -> Transition:
+        """Apply ``action`` at ``state`` (memoised): the next state, or an invalid transition with reasons.
+
+        Frames: place/touch/look keep the held belief ``X_GO`` (the gripper moves with the part); grasp and push
+        first re-express the world belief in the action's gripper frame. Place and push return a world belief.
+        """
+        if NEEDS_HELD[action.kind] != state.grasped:
+            raise PlannerError(
+                f"{action.kind} needs the part {'held' if NEEDS_HELD[action.kind] else 'released'}"
+            )
+        memo_key = (state.key, action.key)
+        hit = self._memo.get(memo_key)
+        if hit is not None:
+            self.stats.memo_hits += 1
+            return hit
+        transition = self._evaluate(state, action, memo_key)
+        self._memo[memo_key] = transition
+        if not transition.valid:
+            self.stats.invalid += 1
+            for r in transition.reasons:
+                self.stats.reasons[r] = self.stats.reasons.get(r, 0) + 1
+        return transition
+
+    def _evaluate(self, state: PlannerState, action: Action, memo_key: tuple[bytes, bytes]) -> Transition:
+        if self.validity is not None and not self.validity(state, action):
+            self.stats.rejected_by_validity += 1
+            return Transition(None, np.inf, 1.0, ("rejected by the validity check",))
+        model = self.models.get(action.kind)
+        if model is None:
+            raise PlannerError(f"no model for action kind {action.kind!r}")
+        belief_in = state.belief if state.grasped else state.belief.transformed(se3.inverse(action.X_WG), "G")
+        rng = self.rng_for(*memo_key, stream=2)
+        self.stats.evaluations += 1
+        try:
+            result = model(belief_in, action.X_WG, rng)
+        except ACTION_ERRORS as err:
+            return Transition(None, np.inf, 1.0, (str(err),))
+        if not result.valid:
+            return Transition(None, np.inf, result.failure_fraction, result.reasons)
+        belief = result.belief
+        held = HOLDS_AFTER[action.kind]
+        if belief.frame != "G":
+            raise PlannerError(f"{action.kind} model returned a belief in frame {belief.frame!r}, expected 'G'")
+        if not held:
+            belief = belief.transformed(action.X_WG, "W")
+        nxt = PlannerState(belief, action.X_WG, held)
+        return Transition(nxt, self.score(nxt), 0.0, ())
+
+    # ----------------------------------------------------------------------------------------------------
+    # searches
+    # ----------------------------------------------------------------------------------------------------
+    def root_plan(self, root: PlannerState) -> Plan:
+        return Plan(root, self.score(root))
+
+    def best_per_depth(
+        self, root: PlannerState, depth: int = 3, action_set: str | Iterable[str] = "all"
+    ) -> list[Plan | None]:
+        """Exhaustive enumeration: the lowest-score plan ending grasped for each number of actions 0..depth.
+
+        Only valid actions are expanded. Ties keep the first plan in candidate order (the reference's
+        breadth-first creation order). Entry k is ``None`` when no sequence of k actions ends with the part held.
+        Branches that cannot end held within the depth (a place or push as the last action, or no grasp in the
+        set) are not evaluated.
+        """
+        if depth < 0:
+            raise PlannerError(f"depth must be >= 0, got {depth}")
+        kinds = resolve_action_set(action_set)
+        best: list[Plan | None] = [None] * (depth + 1)
+        root_score = self.score(root)
+
+        def visit(state: PlannerState, steps: tuple[PlanStep, ...], score: float) -> None:
+            d = len(steps)
+            if state.grasped and (best[d] is None or score < best[d].score):
+                best[d] = Plan(root, root_score, steps, float(d))
+            if d == depth:
+                return
+            left_after = depth - d - 1
+            for action in self.candidates(state, kinds):
+                if not HOLDS_AFTER[action.kind] and (left_after < 1 or "grasp" not in kinds):
+                    continue
+                tr = self.apply(state, action)
+                if tr.valid:
+                    visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)), tr.score)
+
+        visit(root, (), root_score)
+        return best
+
+    def search(
+        self,
+        root: PlannerState,
+        *,
+        action_set: str | Iterable[str] = "all",
+        max_depth: int = 3,
+        threshold: float = np.inf,
+        goal: Callable[[PlannerState, float], bool] | None = None,
+        cost: Callable[[PlannerState, Action], float] = unit_cost,
+    ) -> Plan | None:
+        """Uniform-cost search for the cheapest plan reaching a goal within ``max_depth`` actions.
+
+        A state is a goal when its score is below ``threshold`` and ``goal(state, score)`` holds (default: the
+        part is held). The goal test runs when a state is popped; ties go to the earlier-generated state. Returns
+        ``None`` when no goal is reachable within the depth limit.
+        """
+        kinds = resolve_action_set(action_set)
+        if goal is None:
+            def goal(state: PlannerState, score: float) -> bool:
+                return state.grasped
+        counter = itertools.count()
+        root_score = self.score(root)
+        queue: list[tuple[float, int, PlannerState, tuple[PlanStep, ...], float]] = [
+            (0.0, next(counter), root, (), root_score)
+        ]
+        while queue:
+            c, _, state, steps, score = heapq.heappop(queue)
+            if score < threshold and goal(state, score):
+                return Plan(root, root_score, steps, c)
+            if len(steps) >= max_depth:
+                continue
+            for action in self.candidates(state, kinds):
+                tr = self.apply(state, action)
+                if not tr.valid:
+                    continue
+                step_cost = float(cost(state, action))
+                if not step_cost >= 0.0:
+                    raise PlannerError(f"cost must be non-negative, got {step_cost} for {action.kind}")
+                heapq.heappush(
+                    queue,
+                    (c + step_cost, next(counter), tr.state, (*steps, PlanStep(action, tr.state, tr.score)), tr.score),
+                )
+        return None
+
+
+def default_action_models(
+    part,
+    *,
+    gripper=None,
+    support_z: float = 0.0,
+    environment=None,
+    camera=None,
+    n_extrinsic: int = 100,
+    n_sensing: int = 10,
+    mode: str = "particles",
+    kinds: Iterable[str] = ACTION_KINDS,
+) -> dict[str, ActionModel]:
+    """The real action models of :mod:`uamp_drake.actions` with ``part`` and parameters bound.
+
+    ``environment`` (touch) and ``camera`` (look) are passed through; kinds whose dependency is ``None`` and has no
+    default are left out with a :class:`PlannerError` only if explicitly requested in ``kinds``.
+    """
+    kinds = set(kinds)
+    models: dict[str, ActionModel] = {}
+    if kinds & {"place", "grasp", "push"}:
+        from uamp_drake.actions.grasp import grasp_update
+        from uamp_drake.actions.place import place_update
+        from uamp_drake.actions.push import push_update
+        from uamp_drake.gripper import GripperModel
+
+        gripper = GripperModel() if gripper is None else gripper
+
+        def place(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+            return place_update(part, b, X, support_z=support_z, gripper=gripper, mode=mode,
+                                n_particles=n_extrinsic, rng=rng)
+
+        def grasp(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+            return grasp_update(part, b, X, gripper=gripper, mode=mode, n_particles=n_extrinsic, rng=rng)
+
+        def push(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+            return push_update(part, b, X, gripper=gripper, mode=mode, n_particles=n_extrinsic, rng=rng)
+
+        models.update({"place": place, "grasp": grasp, "push": push})
+    if "touch" in kinds:
+        from uamp_drake.actions.touch import touch_update
+
+        def touch(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+            return touch_update(part, b, X, environment=environment, n_particles=n_sensing, rng=rng)
+
+        models["touch"] = touch
+    if "look" in kinds:
+        from uamp_drake.actions.look import look_update
+
+        def look(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+            return look_update(part, b, X, camera=camera, n_particles=n_sensing, rng=rng)
+
+        models["look"] = look
+    return {k: v for k, v in models.items() if k in kinds}

@@ -1,0 +1,58 @@
+"""Input validation and result assembly shared by the extrinsic actions (ALGORITHMS.md §2.3)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from uamp_drake.actions.result import ActionResult
+from uamp_drake.belief import BeliefError, PoseBelief, fit_belief, validate_pose
+
+MODES = ("particles", "linear")
+
+
+def validate_inputs(
+    belief_GO: PoseBelief,
+    X_WG: np.ndarray,
+    mode: str,
+    n_particles: int,
+    rng: np.random.Generator | None,
+) -> np.ndarray:
+    """Check the common arguments of an action update; returns ``X_WG`` as a float (4, 4) array."""
+    if not isinstance(belief_GO, PoseBelief):
+        raise TypeError(f"belief_GO must be a PoseBelief, got {type(belief_GO).__name__}")
+    if belief_GO.frame != "G":
+        raise ValueError(
+            f"belief_GO must be relative to the gripper frame (frame 'G'), got frame {belief_GO.frame!r}; "
+            "convert with belief.transformed(inverse(X_WG), 'G')"
+        )
+    if mode not in MODES:
+        raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
+    if mode == "particles":
+        if not isinstance(rng, np.random.Generator):
+            raise TypeError("particle mode needs rng: a numpy.random.Generator")
+        if int(n_particles) != n_particles or n_particles < 2:
+            raise ValueError(f"n_particles must be an integer >= 2, got {n_particles}")
+    return validate_pose(X_WG, "X_WG")
+
+
+def fit_result(poses_GO: np.ndarray, reasons: np.ndarray, initial_mean: np.ndarray) -> ActionResult:
+    """Fit the belief to the particles whose reason is "" (ALGORITHMS.md §1.4–1.5, §2.3)."""
+    reasons = np.asarray(reasons, dtype=object)
+    failed = reasons != ""
+    ok = ~failed
+    belief = None
+    if ok.sum() >= 2:
+        try:
+            belief = fit_belief(poses_GO[ok], initial_mean=initial_mean, frame="G")
+        except BeliefError as err:
+            result = ActionResult.from_failures(None, failed, reasons)
+            return ActionResult(None, failed, result.reasons + (str(err),))
+    return ActionResult.from_failures(belief, failed, reasons)
+
+
+def linear_result(mean: np.ndarray | None, cov: np.ndarray | None, reason: str) -> ActionResult:
+    """Result of a linearised update; a failure at the mean gives ``belief=None`` and the reason."""
+    if reason:
+        return ActionResult(None, np.zeros(0, dtype=bool), (reason,))
+    cov = (cov + cov.T) / 2.0
+    return ActionResult(PoseBelief(mean, cov, "G"), np.zeros(0, dtype=bool), ())

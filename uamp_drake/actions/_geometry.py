@@ -1,0 +1,383 @@
+"""Shared, vectorised geometry for the extrinsic action models (Place, Grasp, Push).
+
+Everything here is batched over leading axes (particles) and, where marked *complex-safe*, accepts complex
+arrays so that the linearised modes can differentiate the outcome maps by the **complex step**
+(``f'(x) = Im f(x + i h) / h`` with ``h = 1e-30``). Complex-step derivatives are exact to machine precision
+(no subtractive cancellation), which is why we use them instead of finite differences (ALGORITHMS.md §3.4).
+Branch decisions (signs, comparisons) are always taken on the real part.
+
+Tolerances (ALGORITHMS.md §10.3 fix): the reference compares float32-mesh coordinates with an absolute 1e-9 m,
+which fails on CAD faces that are coplanar only to 1e-7…1e-6 m, and uses an absolute 1 mm acceptance slack that is
+huge for small parts. :class:`Tolerances` scales every threshold with the part size instead; the reference values
+stay available as :meth:`Tolerances.reference` for the conformance tests.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+COMPLEX_STEP = 1e-30
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """Thresholds of the contact geometry.
+
+    Attributes
+    ----------
+    tie : float
+        Metres. Heights / coordinates closer than this count as equal in a robust argmin (rounding noise only:
+        a genuinely lower vertex must still win, or the outcome jumps by a polygon step).
+    angle : float
+        Radians. Rotation angles closer than this count as equal in a robust argmin.
+    contact : float
+        Metres. CAD-noise scale: a vertex within this distance of a support or pad plane is in contact, and a
+        CoG within this distance of being above a contact is balanced.
+    flat_angle : float
+        Radians. A rotation smaller than this counts as none (a face already on the support).
+    accept : float
+        Metres. Slack of the grasp/push acceptance test (the reference's LARGE_EPS = 1 mm).
+    """
+
+    tie: float
+    angle: float
+    contact: float
+    flat_angle: float
+    accept: float
+
+    @classmethod
+    def for_size(cls, size: float) -> Tolerances:
+        """Tolerances for a part whose bounding-box diagonal is ``size`` metres.
+
+        ``tie`` = 1e-8·size and ``angle`` = 1e-9 rad (rounding noise), ``contact`` = 1e-4·size and
+        ``flat_angle`` = 1e-4 rad (CAD coplanarity noise is 1e-7…1e-6 m on 0.05 m parts), ``accept`` =
+        min(1 mm, 2 %·size).
+        """
+        if not np.isfinite(size) or size <= 0.0:
+            raise ValueError(f"part size must be positive and finite, got {size}")
+        return cls(
+            tie=1e-8 * size, angle=1e-9, contact=1e-4 * size, flat_angle=1e-4, accept=min(1e-3, 0.02 * size)
+        )
+
+    @classmethod
+    def reference(cls) -> Tolerances:
+        """The reference implementation's absolute thresholds (EPS = 1e-9, LARGE_EPS = 1e-3)."""
+        return cls(tie=1e-9, angle=1e-9, contact=1e-9, flat_angle=1e-9, accept=1e-3)
+
+
+# --- complex-safe scalar helpers ----------------------------------------------------------------
+
+
+def atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
+    """Complex-safe ``atan2``: real value from the real parts, first-order imaginary part."""
+    if not (np.iscomplexobj(y) or np.iscomplexobj(x)):
+        return np.arctan2(y, x)
+    yr, xr = np.real(y), np.real(x)
+    r2 = xr * xr + yr * yr
+    safe = np.where(r2 > 0.0, r2, 1.0)
+    return np.arctan2(yr, xr) + 1j * (xr * np.imag(y) - yr * np.imag(x)) / safe
+
+
+def sabs(x: np.ndarray) -> np.ndarray:
+    """Complex-safe ``|x|`` (sign taken from the real part)."""
+    return x * np.where(np.real(x) < 0.0, -1.0, 1.0)
+
+
+def norm(v: np.ndarray) -> np.ndarray:
+    """Complex-safe Euclidean norm over the last axis."""
+    return np.sqrt(np.sum(v * v, axis=-1))
+
+
+def normalize(v: np.ndarray) -> np.ndarray:
+    """Complex-safe unit vectors over the last axis (zero vectors stay zero)."""
+    n = norm(v)
+    return v / np.where(np.real(n) > 0.0, n, 1.0)[..., None]
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Complex-safe cross product over the last axis."""
+    return np.stack(
+        [
+            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
+            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
+            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
+        ],
+        axis=-1,
+    )
+
+
+def axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Complex-safe Rodrigues rotation ``(..., 3, 3)`` about unit ``axis (..., 3)`` by ``angle (...)``."""
+    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
+    k = skew(axis)
+    outer = axis[..., :, None] * axis[..., None, :]
+    return c * np.eye(3) + s * k + (1.0 - c) * outer
+
+
+def rot_z(angle: np.ndarray) -> np.ndarray:
+    """Complex-safe rotation about z, ``(..., 3, 3)``."""
+    c, s = np.cos(angle), np.sin(angle)
+    zero, one = np.zeros_like(c), np.ones_like(c)
+    return np.stack([c, -s, zero, s, c, zero, zero, zero, one], axis=-1).reshape(c.shape + (3, 3))
+
+
+def skew(v: np.ndarray) -> np.ndarray:
+    """Complex-safe skew matrix ``(..., 3, 3)``."""
+    z = np.zeros_like(v[..., 0])
+    return np.stack(
+        [z, -v[..., 2], v[..., 1], v[..., 2], z, -v[..., 0], -v[..., 1], v[..., 0], z], axis=-1
+    ).reshape(v.shape[:-1] + (3, 3))
+
+
+def pose(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
+    """Complex-safe homogeneous transform from ``rot (..., 3, 3)`` and ``trans (..., 3)``."""
+    batch = np.broadcast_shapes(rot.shape[:-2], trans.shape[:-1])
+    dtype = np.result_type(rot, trans)
+    out = np.zeros(batch + (4, 4), dtype=dtype)
+    out[..., :3, :3] = rot
+    out[..., :3, 3] = trans
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """``X (..., 4, 4)`` applied to points ``p (..., K, 3)`` -> ``(..., K, 3)``."""
+    return p @ np.swapaxes(X[..., :3, :3], -1, -2) + X[..., None, :3, 3]
+
+
+def inverse(X: np.ndarray) -> np.ndarray:
+    """Complex-safe inverse of homogeneous transforms."""
+    rt = np.swapaxes(X[..., :3, :3], -1, -2)
+    return pose(rt, -np.einsum("...ij,...j->...i", rt, X[..., :3, 3]))
+
+
+def rpy_matrix(p: np.ndarray) -> np.ndarray:
+    """Complex-safe ``Trans(x,y,z) Rz(yaw) Ry(pitch) Rx(roll)`` of ``(..., 6)``."""
+    cr, sr = np.cos(p[..., 3]), np.sin(p[..., 3])
+    cp, sp = np.cos(p[..., 4]), np.sin(p[..., 4])
+    cy, sy = np.cos(p[..., 5]), np.sin(p[..., 5])
+    rot = np.stack(
+        [
+            cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr,
+            sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr,
+            -sp, cp * sr, cp * cr,
+        ],
+        axis=-1,
+    ).reshape(p.shape[:-1] + (3, 3))  # fmt: skip
+    return pose(rot, p[..., :3])
+
+
+def matrix_rpy(X: np.ndarray) -> np.ndarray:
+    """Complex-safe inverse of :func:`rpy_matrix` (same result as the reference's quaternion round trip)."""
+    rot = X[..., :3, :3]
+    s = -rot[..., 2, 0]
+    s = np.where(np.real(s) > 1.0, 1.0, np.where(np.real(s) < -1.0, -1.0, s)) if not np.iscomplexobj(
+        s
+    ) else s
+    pitch = np.arcsin(s)
+    roll = atan2(rot[..., 2, 1], rot[..., 2, 2])
+    yaw = atan2(rot[..., 1, 0], rot[..., 0, 0])
+    return np.concatenate([X[..., :3, 3], np.stack([roll, pitch, yaw], axis=-1)], axis=-1)
+
+
+def hat(xi: np.ndarray) -> np.ndarray:
+    """Complex-safe se(3) hat map of ``(..., 6)`` twists ``[ρ; φ]``."""
+    out = np.zeros(xi.shape[:-1] + (4, 4), dtype=xi.dtype)
+    out[..., :3, :3] = skew(xi[..., 3:])
+    out[..., :3, 3] = xi[..., :3]
+    return out
+
+
+def vee(m: np.ndarray) -> np.ndarray:
+    """Complex-safe vee map (reads the six defining entries)."""
+    return np.stack(
+        [m[..., 0, 3], m[..., 1, 3], m[..., 2, 3], m[..., 2, 1], m[..., 0, 2], m[..., 1, 0]], axis=-1
+    )
+
+
+def lie_perturbations(mean: np.ndarray) -> np.ndarray:
+    """``(6, 4, 4)`` complex poses ``(I + i h e_k^) X̄`` for complex-step Jacobians w.r.t. a left twist."""
+    xi = 1j * COMPLEX_STEP * np.eye(6)
+    return (np.eye(4) + hat(xi)) @ mean
+
+
+def lie_jacobian(perturbed_out: np.ndarray, mean_out: np.ndarray) -> np.ndarray:
+    """Jacobian ``∂ vee(log(X'(ξ) X̄'⁻¹)) / ∂ξ`` from the six complex-step outputs ``(6, 4, 4)``."""
+    return np.imag(vee(perturbed_out @ inverse(mean_out))).T / COMPLEX_STEP
+
+
+# --- robust selections ----------------------------------------------------------------------------
+
+
+def robust_argmin(values: np.ndarray, tol: float) -> np.ndarray:
+    """Index of the first entry within ``tol`` of the minimum along the last axis.
+
+    The vectorised counterpart of the reference's sequential "replace only if smaller by more than tol" rule:
+    a run of near-equal minima keeps the earliest index, so ties are resolved deterministically by vertex order.
+    Entries that are ``inf`` are never chosen unless all are.
+    """
+    vmin = np.min(values, axis=-1, keepdims=True)
+    return np.argmax(values <= vmin + tol, axis=-1)
+
+
+def take(points: np.ndarray, index: np.ndarray) -> np.ndarray:
+    """``points[n, index[n]]`` for ``points (N, K, D)`` and ``index (N,)`` -> ``(N, D)``."""
+    return np.take_along_axis(points, index[:, None, None], axis=1)[:, 0]
+
+
+def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest angular gap of 2-D points around the origin, per batch.
+
+    Parameters
+    ----------
+    points : (N, K, 2) array
+    mask : (N, K) bool
+        Which points belong to each set.
+
+    Returns
+    -------
+    gap : (N,) array
+        Radians in [0, 2π]; 2π for sets of fewer than two points. The origin is strictly inside the convex hull
+        of the set iff ``gap < π``, and inside or on the boundary iff ``gap <= π``.
+    count : (N,) int
+        Number of points in each set.
+    """
+    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), np.inf)
+    ang = np.sort(ang, axis=-1)
+    count = mask.sum(axis=-1)
+    k = ang.shape[-1]
+    diffs = np.diff(ang, axis=-1)
+    valid = np.arange(k - 1)[None, :] < (count[:, None] - 1)
+    inner = np.where(valid, diffs, -np.inf).max(axis=-1, initial=-np.inf)
+    last = np.take_along_axis(ang, np.clip(count - 1, 0, k - 1)[:, None], axis=-1)[:, 0]
+    wrap = ang[:, 0] + 2.0 * np.pi - last
+    gap = np.maximum(inner, wrap)
+    return np.where(count >= 2, gap, 2.0 * np.pi), count
+
+
+def strictly_inside(
+    point: np.ndarray, points: np.ndarray, mask: np.ndarray, angle_tol: float, tie: float
+) -> np.ndarray:
+    """True where ``point (N, 2)`` lies strictly inside the convex hull of the masked ``points (N, K, 2)``.
+
+    A point closer than ``tie`` to one of the set's points is on the boundary (not inside).
+    """
+    rel = points - point[:, None, :]
+    near = mask & (np.einsum("nkd,nkd->nk", rel, rel) < tie * tie)
+    gap, count = max_angular_gap(rel, mask)
+    return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
+
+
+def hulls_intersect(
+    a: np.ndarray, a_mask: np.ndarray, b: np.ndarray, b_mask: np.ndarray, angle_tol: float, tie: float
+) -> np.ndarray:
+    """True where the convex hulls of two masked 2-D point sets intersect (touching counts).
+
+    ``conv(A) ∩ conv(B) ≠ ∅`` iff the origin is in ``conv(A − B)`` (Minkowski difference); that is decided with
+    :func:`max_angular_gap`. Works for degenerate (1- or 2-point) sets. ``a (N, Ka, 2)``, ``b (N, Kb, 2)``.
+    """
+    diff = a[:, :, None, :] - b[:, None, :, :]
+    n = diff.shape[0]
+    diff = diff.reshape(n, -1, 2)
+    mask = (a_mask[:, :, None] & b_mask[:, None, :]).reshape(n, -1)
+    zero = mask & (np.einsum("nkd,nkd->nk", diff, diff) < tie * tie)
+    gap, count = max_angular_gap(diff, mask)
+    return zero.any(axis=-1) | ((count >= 2) & (gap <= np.pi + angle_tol))
+
+
+def compact(mask: np.ndarray, points: np.ndarray, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Gather the masked points of each batch to the front: ``(N, k, D)`` points and ``(N, k)`` mask."""
+    order = np.argsort(~mask, axis=-1, kind="stable")
+    k = int(mask.sum(axis=-1).max(initial=1)) if k_max is None else k_max
+    k = max(k, 1)
+    order = order[:, :k]
+    gathered = np.take_along_axis(points, order[..., None], axis=1)
+    return gathered, np.take_along_axis(mask, order, axis=1)
+
+
+# --- the part geometry the action models need ------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class PartGeometry:
+    """Arrays of a part used by the action models (object frame O, metres).
+
+    Attributes
+    ----------
+    vertices : (V, 3) array
+        Mesh vertices (used by the grasp/push cut).
+    faces : (F, 3) int array or None
+        Mesh triangles; ``None`` for a convex point set (then the cut works on the hull).
+    cog : (3,) array
+        Centre of gravity.
+    hull_vertices : (K, 3) array
+        Convex-hull vertices, in mesh order. Place and the support contact of Grasp only depend on these.
+    size : float
+        Bounding-box diagonal, the length scale of :class:`Tolerances`.
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray | None
+    cog: np.ndarray
+    hull_vertices: np.ndarray
+    size: float
+
+    @classmethod
+    def from_arrays(
+        cls,
+        vertices: np.ndarray,
+        cog: np.ndarray,
+        faces: np.ndarray | None = None,
+        hull_vertices: np.ndarray | None = None,
+    ) -> PartGeometry:
+        """Validate arrays; the hull defaults to the extreme vertices in their original order."""
+        v = np.asarray(vertices, dtype=float)
+        if v.ndim != 2 or v.shape[1] != 3 or len(v) < 4 or not np.all(np.isfinite(v)):
+            raise ValueError(f"part vertices must be a finite (V>=4, 3) array, got shape {v.shape}")
+        c = np.asarray(cog, dtype=float)
+        if c.shape != (3,) or not np.all(np.isfinite(c)):
+            raise ValueError(f"part centre of gravity must be 3 finite numbers, got {cog}")
+        f = None if faces is None else np.asarray(faces, dtype=np.int64)
+        if f is not None and (f.ndim != 2 or f.shape[1] != 3 or f.min() < 0 or f.max() >= len(v)):
+            raise ValueError("part faces must be an (F, 3) array of vertex indices")
+        if hull_vertices is None:
+            from scipy.spatial import ConvexHull
+
+            hull_vertices = v[np.sort(ConvexHull(v).vertices)]
+        h = np.asarray(hull_vertices, dtype=float)
+        size = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+        if not size > 0.0:
+            raise ValueError("part vertices span no volume")
+        return cls(v, f, c, h, size)
+
+
+_GEOMETRY_CACHE: dict[int, tuple[object, PartGeometry]] = {}
+
+
+def part_geometry(part: object) -> PartGeometry:
+    """The :class:`PartGeometry` of a :class:`uamp_drake.part.Part` (cached) or of a ``PartGeometry``."""
+    if isinstance(part, PartGeometry):
+        return part
+    hit = _GEOMETRY_CACHE.get(id(part))
+    if hit is not None and hit[0] is part:
+        return hit[1]
+    try:
+        geometry = PartGeometry.from_arrays(
+            part.vertices, part.cog, getattr(part, "faces", None), getattr(part, "hull_vertices", None)
+        )
+    except AttributeError as err:
+        raise TypeError(f"expected a Part or PartGeometry, got {type(part).__name__}: {err}") from None
+    if len(_GEOMETRY_CACHE) > 64:
+        _GEOMETRY_CACHE.clear()
+    _GEOMETRY_CACHE[id(part)] = (part, geometry)
+    return geometry
+
+
+class ActionFailed(RuntimeError):
+    """An action outcome failed at the mean (message: the reference's error string, ALGORITHMS.md §2.6)."""
+
+    @property
+    def reason(self) -> str:
+        return str(self.args[0]) if self.args else ""

@@ -1,0 +1,388 @@
+"""Look: Gaussian particle filter on a camera silhouette (ALGORITHMS.md §2.5).
+
+The grasped part is shown to a calibrated :class:`~uamp_drake.camera.PinholeCamera` at the gripper pose
+``X_WG``. The observation is a binary silhouette inside a region of interest (ROI, ``(top, bottom,
+left, right)`` pixels, rows top..bottom-1, columns left..right-1); :func:`silhouette_from_image` makes
+one from a BGR/RGB/grey photo (grey <= 100 is the dark object, as in the reference). Each particle
+``X_GO,i`` is rendered at ``X_WG X_GO,i`` and weighted by the IoU of its silhouette with the
+observation (soft weights in [0, 1], the reference's choice; ``sharpness`` > 1 raises them to a power),
+then the Gaussian is refitted (paper eq. 2–4).
+
+Rendering: :func:`render_silhouettes` is a vectorised numpy rasteriser (every mesh triangle of every
+particle is scan-converted at once; a pixel is set when its centre lies in a triangle; no depth test is
+needed for a silhouette). :class:`DrakeSilhouetteRenderer` renders the same silhouettes with Drake's
+``RenderEngineVtk`` label images and validates the numpy path in the tests.
+
+Deliberate difference from the reference (§10.1 item 6): look candidates present the part *in front of*
+the camera (the reference put it 10 cm behind and relied on the mirrored projection). Particles with a
+vertex closer than ``min_depth`` to the camera plane get likelihood 0; an expected observation at a
+mean pose that is not in front of the camera is an error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uamp_drake import se3
+from uamp_drake.actions.result import ActionResult
+from uamp_drake.belief import LikelihoodSumZeroError, PoseBelief, SingleParticleError, fit_belief
+from uamp_drake.camera import PinholeCamera
+
+__all__ = [
+    "DrakeSilhouetteRenderer",
+    "Silhouette",
+    "auto_roi",
+    "iou",
+    "look_candidates",
+    "look_update",
+    "render_silhouettes",
+    "silhouette_from_image",
+]
+
+Roi = tuple[int, int, int, int]
+
+
+def _check_roi(roi: Roi, camera: PinholeCamera) -> Roi:
+    top, bottom, left, right = (int(v) for v in roi)
+    if not (0 <= top < bottom <= camera.height and 0 <= left < right <= camera.width):
+        raise ValueError(
+            f"ROI (top, bottom, left, right) = {roi} must satisfy 0 <= top < bottom <= {camera.height} "
+            f"and 0 <= left < right <= {camera.width}"
+        )
+    return top, bottom, left, right
+
+
+@dataclass(frozen=True)
+class Silhouette:
+    """A binary observation: ``mask`` (bottom-top, right-left) bool, True = object, inside ``roi``."""
+
+    mask: np.ndarray
+    roi: Roi
+
+    def __post_init__(self) -> None:
+        mask = np.asarray(self.mask, dtype=bool)
+        top, bottom, left, right = (int(v) for v in self.roi)
+        if mask.shape != (bottom - top, right - left):
+            raise ValueError(f"silhouette mask shape {mask.shape} does not match ROI {self.roi}")
+        object.__setattr__(self, "mask", mask)
+        object.__setattr__(self, "roi", (top, bottom, left, right))
+
+
+def silhouette_from_image(
+    image: np.ndarray,
+    roi: Roi | None = None,
+    *,
+    threshold: float = 100,
+    channel_order: str = "bgr",
+) -> Silhouette:
+    """Threshold a photo into a silhouette: grey <= ``threshold`` (dark) is the object.
+
+    Parameters
+    ----------
+    image : (H, W) grey or (H, W, 3) colour image, uint8 (0..255) or float in [0, 1].
+    roi : (top, bottom, left, right); ``None`` = the whole image.
+    channel_order : "bgr" (OpenCV) or "rgb" (matplotlib/Pillow) for colour images.
+    """
+    img = np.asarray(image)
+    if img.dtype.kind == "f":
+        img = img * 255.0 if img.max() <= 1.0 else img
+    img = img.astype(float)
+    if img.ndim == 3:
+        if img.shape[2] not in (3, 4):
+            raise ValueError(f"colour image must have 3 channels, got shape {img.shape}")
+        if channel_order not in ("bgr", "rgb"):
+            raise ValueError(f"channel_order must be 'bgr' or 'rgb', got {channel_order!r}")
+        b, g, r = (0, 1, 2) if channel_order == "bgr" else (2, 1, 0)
+        grey = 0.114 * img[..., b] + 0.587 * img[..., g] + 0.299 * img[..., r]
+    elif img.ndim == 2:
+        grey = img
+    else:
+        raise ValueError(f"image must be (H,W) or (H,W,3), got shape {img.shape}")
+    h, w = grey.shape
+    roi = (0, h, 0, w) if roi is None else roi
+    top, bottom, left, right = (int(v) for v in roi)
+    if not (0 <= top < bottom <= h and 0 <= left < right <= w):
+        raise ValueError(f"ROI {roi} is outside the {w}x{h} image")
+    return Silhouette(np.round(grey[top:bottom, left:right]) <= threshold, (top, bottom, left, right))
+
+
+def _camera_points(part, X_WO: np.ndarray, camera: PinholeCamera) -> np.ndarray:
+    """(N, V, 3) mesh vertices in the camera frame."""
+    X_CO = camera.X_CW @ np.asarray(X_WO, dtype=float).reshape(-1, 4, 4)
+    return np.einsum("nij,vj->nvi", X_CO[:, :3, :3], part.vertices) + X_CO[:, None, :3, 3]
+
+
+def render_silhouettes(
+    part, X_WO: np.ndarray, camera: PinholeCamera, roi: Roi | None = None
+) -> np.ndarray:
+    """Numpy silhouettes of the part at each pose (vectorised over particles and triangles).
+
+    Parameters
+    ----------
+    part : object with ``vertices`` (V,3) [m] and ``faces`` (F,3).
+    X_WO : (N,4,4) or (4,4) part poses in the world.
+    camera : the camera; ``roi`` (top, bottom, left, right) crops the image (default: all of it).
+
+    Returns
+    -------
+    (N, bottom-top, right-left) bool; a pixel is set when its centre is inside a projected triangle
+    facing the camera (for a closed mesh their union is the silhouette).
+    Poses with a vertex behind the camera plane are not meaningful (see :func:`look_update`).
+    """
+    top, bottom, left, right = _check_roi(camera.full_roi if roi is None else roi, camera)
+    H, W = bottom - top, right - left
+    p_C = _camera_points(part, X_WO, camera)
+    uv, _ = camera.project_camera_frame(p_C)
+    uv = uv - np.array([left, top], dtype=float)
+    N = len(uv)
+    faces = np.asarray(part.faces, dtype=np.int64)
+    # The silhouette of a closed mesh is the union of its camera-facing triangles (half the work).
+    corners = p_C[:, faces]  # (N, F, 3, 3)
+    normals = np.cross(corners[:, :, 1] - corners[:, :, 0], corners[:, :, 2] - corners[:, :, 0])
+    facing = np.einsum("nfi,nfi->nf", normals, corners[:, :, 0]) <= 0
+    owner = np.nonzero(facing)[0]
+    tri = uv[:, faces][facing]  # (T, 3, 2)
+    y_lo = np.clip(np.ceil(tri[:, :, 1].min(axis=1)), 0, H)
+    y_hi = np.clip(np.floor(tri[:, :, 1].max(axis=1)), -1, H - 1)
+    counts = np.maximum(y_hi - y_lo + 1, 0).astype(np.int64)
+    keep = counts > 0
+    tri, owner, y_lo, counts = tri[keep], owner[keep], y_lo[keep].astype(np.int64), counts[keep]
+    if len(tri) == 0:
+        return np.zeros((N, H, W), dtype=bool)
+    span_tri = np.repeat(np.arange(len(tri)), counts)
+    starts = np.cumsum(counts) - counts
+    rows = y_lo[span_tri] + (np.arange(len(span_tri)) - starts[span_tri])
+    t = tri[span_tri]  # (S, 3, 2)
+    p, q = t, np.roll(t, -1, axis=1)  # the 3 directed edges p -> q
+    y = rows[:, None].astype(float)
+    dy = q[..., 1] - p[..., 1]
+    crosses = (np.minimum(p[..., 1], q[..., 1]) <= y) & (y <= np.maximum(p[..., 1], q[..., 1]))
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = p[..., 0] + (y - p[..., 1]) * (q[..., 0] - p[..., 0]) / dy
+    flat = dy == 0
+    x_lo = np.where(flat, np.minimum(p[..., 0], q[..., 0]), x)
+    x_hi = np.where(flat, np.maximum(p[..., 0], q[..., 0]), x)
+    x_lo = np.where(crosses, x_lo, np.inf).min(axis=1)
+    x_hi = np.where(crosses, x_hi, -np.inf).max(axis=1)
+    c0 = np.clip(np.ceil(x_lo), 0, W)
+    c1 = np.clip(np.floor(x_hi), -1, W - 1)
+    ok = c0 <= c1
+    base = (owner[span_tri] * H + rows) * (W + 1)
+    base, c0, c1 = base[ok], c0[ok].astype(np.int64), c1[ok].astype(np.int64)
+    size = N * H * (W + 1)
+    diff = np.bincount(base + c0, minlength=size) - np.bincount(base + c1 + 1, minlength=size)
+    return np.cumsum(diff.reshape(N, H, W + 1), axis=2)[:, :, :W] > 0
+
+
+def iou(masks: np.ndarray, observed: np.ndarray) -> np.ndarray:
+    """(N,) intersection over union of (N,H,W) masks with one (H,W) mask (1 where both are empty)."""
+    masks = np.asarray(masks, dtype=bool)
+    observed = np.asarray(observed, dtype=bool)
+    inter = np.logical_and(masks, observed).sum(axis=(1, 2))
+    union = np.logical_or(masks, observed).sum(axis=(1, 2))
+    return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
+
+
+def auto_roi(
+    part, X_WO: np.ndarray, camera: PinholeCamera, *, margin: float = 0.5, min_margin_px: int = 16
+) -> Roi:
+    """ROI around the projected part at pose X_WO, grown by ``margin`` x its size, clipped to the image."""
+    uv, depth = camera.project_camera_frame(_camera_points(part, X_WO, camera)[0])
+    if np.any(depth <= 0):
+        raise ValueError("the part is not in front of the camera: a vertex has depth <= 0")
+    (u0, v0), (u1, v1) = uv.min(axis=0), uv.max(axis=0)
+    mu = max(margin * (u1 - u0), min_margin_px)
+    mv = max(margin * (v1 - v0), min_margin_px)
+    top = int(np.clip(np.floor(v0 - mv), 0, camera.height - 1))
+    bottom = int(np.clip(np.ceil(v1 + mv) + 1, top + 1, camera.height))
+    left = int(np.clip(np.floor(u0 - mu), 0, camera.width - 1))
+    right = int(np.clip(np.ceil(u1 + mu) + 1, left + 1, camera.width))
+    return top, bottom, left, right
+
+
+class DrakeSilhouetteRenderer:
+    """Silhouettes from Drake's ``RenderEngineVtk`` (label image of the part), for validation.
+
+    Builds a MultibodyPlant + SceneGraph with the part's mesh (OBJ with normals, in memory) as the
+    visual geometry of a free body, and renders ``QueryObject.RenderLabelImage`` from ``camera``.
+    """
+
+    def __init__(self, part, camera: PinholeCamera) -> None:
+        import trimesh
+        from pydrake.common import MemoryFile
+        from pydrake.geometry import (
+            ClippingRange,
+            ColorRenderCamera,
+            InMemoryMesh,
+            MakeRenderEngineVtk,
+            Mesh,
+            RenderCameraCore,
+            RenderEngineVtkParams,
+        )
+        from pydrake.math import RigidTransform
+        from pydrake.multibody.plant import AddMultibodyPlantSceneGraph
+        from pydrake.multibody.tree import SpatialInertia
+        from pydrake.systems.framework import DiagramBuilder
+        from pydrake.systems.sensors import CameraInfo
+
+        mesh = trimesh.Trimesh(np.asarray(part.vertices), np.asarray(part.faces), process=False)
+        obj = trimesh.exchange.obj.export_obj(mesh, include_normals=True)
+        shape = Mesh(InMemoryMesh(mesh_file=MemoryFile(obj, ".obj", "part.obj")))
+        builder = DiagramBuilder()
+        plant, scene_graph = AddMultibodyPlantSceneGraph(builder, time_step=0.0)
+        scene_graph.AddRenderer("vtk", MakeRenderEngineVtk(RenderEngineVtkParams()))
+        self._body = plant.AddRigidBody("part", SpatialInertia.SolidBoxWithMass(1.0, 0.05, 0.05, 0.05))
+        plant.RegisterVisualGeometry(self._body, RigidTransform(), shape, "part_visual", [0.2, 0.2, 0.2, 1.0])
+        plant.Finalize()
+        self._diagram = builder.Build()
+        self._context = self._diagram.CreateDefaultContext()
+        self._plant = plant
+        self._plant_context = plant.GetMyMutableContextFromRoot(self._context)
+        self._scene_graph = scene_graph
+        self._sg_context = scene_graph.GetMyContextFromRoot(self._context)
+        # Drake puts pixel centres at half-integers, OpenCV (and our camera) at integers.
+        info = CameraInfo(
+            camera.width, camera.height, camera.fx, camera.fy, camera.cx + 0.5, camera.cy + 0.5
+        )
+        self._camera = ColorRenderCamera(
+            RenderCameraCore("vtk", info, ClippingRange(0.01, 10.0), RigidTransform()), False
+        )
+        self._X_WC = RigidTransform(camera.X_WC)
+        self._world = scene_graph.world_frame_id()
+        self.camera = camera
+        self._label = int(self._body.index())
+        self._RigidTransform = RigidTransform
+
+    def render(self, X_WO: np.ndarray, roi: Roi | None = None) -> np.ndarray:
+        """(N, bottom-top, right-left) bool silhouettes of the part at each pose."""
+        top, bottom, left, right = _check_roi(self.camera.full_roi if roi is None else roi, self.camera)
+        X_WO = np.asarray(X_WO, dtype=float).reshape(-1, 4, 4)
+        out = np.zeros((len(X_WO), bottom - top, right - left), dtype=bool)
+        for i, X in enumerate(X_WO):
+            self._plant.SetFreeBodyPose(self._plant_context, self._body, self._RigidTransform(X))
+            query = self._scene_graph.get_query_output_port().Eval(self._sg_context)
+            image = query.RenderLabelImage(self._camera, self._world, self._X_WC)
+            labels = np.asarray(image.data)[..., 0]
+            out[i] = labels[top:bottom, left:right] == self._label
+        return out
+
+
+def look_update(
+    part,
+    belief_GO: PoseBelief,
+    X_WG: np.ndarray,
+    *,
+    camera: PinholeCamera,
+    observation: Silhouette | None = None,
+    n_particles: int = 10,
+    rng: np.random.Generator,
+    roi: Roi | None = None,
+    sharpness: float = 1.0,
+    min_depth: float = 0.01,
+    max_particles: int | None = None,
+) -> ActionResult:
+    """Look update of a gripper-frame belief.
+
+    Parameters
+    ----------
+    part : object with ``vertices`` (V,3) [m] and ``faces`` (F,3) in the object frame O.
+    belief_GO : belief of the part relative to the gripper (frame "G").
+    X_WG : (4,4) gripper pose in the world while the camera looks.
+    camera : the calibrated camera.
+    observation : the observed silhouette; ``None`` = the silhouette rendered at the mean (planning).
+    n_particles : particles (default 10, as the reference).
+    roi : ROI for a planning observation; default :func:`auto_roi` around the mean silhouette.
+        With an observation the ROI is the observation's.
+    sharpness : weights are IoU ** sharpness (1 = the reference).
+    min_depth : [m] particles with a vertex closer than this to the camera plane get weight 0.
+    max_particles : if given, on starvation retry with 2x fresh particles while <= max_particles.
+
+    Returns
+    -------
+    ActionResult with the belief relative to G (no particle "fails").
+
+    Raises
+    ------
+    ValueError if the mean pose is not in front of the camera (planning observation);
+    LikelihoodSumZeroError, SingleParticleError on particle starvation.
+    """
+    if not isinstance(belief_GO, PoseBelief):
+        raise TypeError(f"belief_GO must be a PoseBelief, got {type(belief_GO).__name__}")
+    if belief_GO.frame != "G":
+        raise ValueError(f"look needs a belief relative to the gripper (frame 'G'), got {belief_GO.frame!r}")
+    X_WG = np.asarray(X_WG, dtype=float)
+    if X_WG.shape != (4, 4) or not np.all(np.isfinite(X_WG)):
+        raise ValueError(f"X_WG must be a finite (4,4) pose, got shape {X_WG.shape}")
+    if int(n_particles) < 2:
+        raise ValueError(f"n_particles must be >= 2 for a covariance fit, got {n_particles}")
+    if not sharpness > 0:
+        raise ValueError(f"sharpness must be positive, got {sharpness}")
+    if observation is None:
+        X_WO_mean = X_WG @ belief_GO.mean
+        depth = _camera_points(part, X_WO_mean, camera)[0, :, 2]
+        if np.min(depth) < min_depth:
+            raise ValueError(
+                f"the part at the mean pose is not in front of the camera (nearest vertex depth "
+                f"{np.min(depth):.3f} m < {min_depth} m)"
+            )
+        roi = auto_roi(part, X_WO_mean, camera) if roi is None else _check_roi(roi, camera)
+        observation = Silhouette(render_silhouettes(part, X_WO_mean, camera, roi)[0], roi)
+    elif not isinstance(observation, Silhouette):
+        raise TypeError(f"observation must be a Silhouette, got {type(observation).__name__}")
+    else:
+        _check_roi(observation.roi, camera)
+
+    n = int(n_particles)
+    while True:
+        X_GO = belief_GO.sample(n, rng)
+        X_WO = X_WG @ X_GO
+        in_front = _camera_points(part, X_WO, camera)[..., 2].min(axis=1) >= min_depth
+        weights = np.zeros(n)
+        if np.any(in_front):
+            masks = render_silhouettes(part, X_WO[in_front], camera, observation.roi)
+            weights[in_front] = iou(masks, observation.mask) ** sharpness
+        try:
+            belief = fit_belief(X_GO, weights, initial_mean=belief_GO.mean, frame="G")
+        except (LikelihoodSumZeroError, SingleParticleError):
+            if max_particles is not None and 2 * n <= max_particles:
+                n *= 2
+                continue
+            raise
+        return ActionResult(belief, np.zeros(n, dtype=bool), ())
+
+
+def look_candidates(
+    part,
+    belief_GO: PoseBelief,
+    X_WG: np.ndarray,
+    *,
+    camera: PinholeCamera,
+    looked_point: np.ndarray | None = None,
+    look_distance: float = 0.35,
+    n_rolls: int = 4,
+) -> list[np.ndarray]:
+    """Gripper poses that show the part to the camera: rolls k·2π/n_rolls about the gripper x axis,
+    translated so that the part's CoG at the mean is at ``looked_point`` (default: ``look_distance``
+    metres in front of the camera on its optical axis).
+
+    Returns
+    -------
+    list of (4,4) gripper poses X_WG' (world), those whose mean pose is entirely in front of the camera.
+    """
+    X_WG = np.asarray(X_WG, dtype=float)
+    if X_WG.shape != (4, 4):
+        raise ValueError(f"X_WG must be a (4,4) pose, got shape {X_WG.shape}")
+    target = camera.point_in_front(look_distance) if looked_point is None else np.asarray(looked_point, float)
+    cog = np.asarray(getattr(part, "cog", np.mean(part.vertices, axis=0)), dtype=float)
+    p_Gc = belief_GO.mean[:3, :3] @ cog + belief_GO.mean[:3, 3]
+    out = []
+    for k in range(int(n_rolls)):
+        X = X_WG.copy()
+        X[:3, :3] = X_WG[:3, :3] @ se3.rot_x(2 * np.pi * k / n_rolls)
+        X[:3, 3] = target - X[:3, :3] @ p_Gc
+        depth = _camera_points(part, X @ belief_GO.mean, camera)[0, :, 2]
+        if np.min(depth) > 0.01:
+            out.append(X)
+    return out

@@ -8,8 +8,10 @@ world (when released). The gripper tip frame has x = approach axis, y = closing 
 
 Deliberate differences from the reference (ALGORITHMS.md §10):
 
-* Touch rotates the gripper about its own origin (not the world origin), so the part stays in the workspace, and
-  puts the touched vertex on the support plane ``support_z`` (the reference's ground top sits 6 mm above it).
+* Touch turns a direction inside the touched vertex's normal cone (the mean of its faces' normals, as
+  :func:`uamp_drake.actions.touch.touch_candidates` does) down, so the vertex is the lowest point at the mean, and
+  puts it on the support plane ``support_z`` (the reference's ground top sits 6 mm above it). The directions are
+  computed once per part, and the rotation is about the part's CoG.
 * The 4σ push margin uses the full lever arm of the contact edge's end points in the world, not only the yaw
   variance times the edge length (the reference ignores the distance to the world origin).
 * Random subsets (touch vertices, push edges) are uniform over subsets and come from the caller's generator.
@@ -92,21 +94,29 @@ def strictly_inside_convex(polygon: np.ndarray, point: np.ndarray, margin: float
     return bool(np.all(dist > margin))
 
 
+def _axis_angle(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Rodrigues rotation (3, 3) about the unit ``axis`` by ``angle`` radians (scalar fast path)."""
+    x, y, z = axis
+    c, s = np.cos(angle), np.sin(angle)
+    k = np.array([[0.0, -z, y], [z, 0.0, -x], [-y, x, 0.0]])
+    return c * np.eye(3) + s * k + (1.0 - c) * np.outer(axis, axis)
+
+
 def rotation_to_down(v: np.ndarray) -> np.ndarray:
     """Rotation ``R (3, 3)`` taking the world direction ``v`` to -z, about a horizontal axis (A(v) of §6.3)."""
-    v = np.asarray(v, dtype=float)
-    norm = np.linalg.norm(v)
+    vx, vy, vz = np.asarray(v, dtype=float)
+    norm = np.sqrt(vx * vx + vy * vy + vz * vz)
     if not norm > EPS:
         raise ValueError("rotation_to_down needs a non-zero direction")
-    v = v / norm
-    horizontal = float(np.hypot(v[0], v[1]))
-    axis = np.cross(v, [0.0, 0.0, -1.0])
-    axis = axis / np.linalg.norm(axis) if horizontal > EPS else np.array([1.0, 0.0, 0.0])
-    return se3.rotation_about_axis(axis, np.arctan2(horizontal, -v[2]))
+    horizontal = np.hypot(vx, vy) / norm
+    # v × (-z) = (-v_y, v_x, 0)
+    axis = np.array([-vy, vx, 0.0]) / np.hypot(vx, vy) if horizontal > EPS else np.array([1.0, 0.0, 0.0])
+    return _axis_angle(axis, float(np.arctan2(horizontal, -vz / norm)))
 
 
 def _rot_z(angle: float) -> np.ndarray:
-    return se3.rotation_about_axis(np.array([0.0, 0.0, 1.0]), np.asarray(angle))
+    c, s = np.cos(angle), np.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -196,30 +206,44 @@ def place_poses(
     return out
 
 
-def touch_poses(
-    part, X_GO: np.ndarray, X_WG: np.ndarray, rng: np.random.Generator, *, support_z: float = 0.0,
-    n_candidates: int = 10,
-) -> list[tuple[int, np.ndarray]]:
-    """Gripper poses touching the support with a hull vertex of the held part (§6.3 step 2).
+def vertex_down_directions(part) -> np.ndarray:
+    """(K, 3) unit directions (object frame), one per hull vertex, inside the vertex's normal cone.
 
-    For each vertex of a random subset of ``n_candidates`` hull vertices, the gripper is rotated about its own origin
-    so that the CoG→vertex direction points down, then lowered so that the vertex is on ``z = support_z``.
+    The normalised mean of the outward normals of the hull faces meeting at a vertex; turning it to -z makes the
+    vertex the lowest point of the hull. Zero rows for vertices on no face.
+    """
+    verts = np.asarray(part.hull_vertices, dtype=float)
+    acc = np.zeros((len(verts), 3))
+    for face in part.hull_faces:
+        acc[np.asarray(face.vertex_indices, dtype=int)] += np.asarray(face.normal, dtype=float)
+    norm = np.linalg.norm(acc, axis=1, keepdims=True)
+    return np.divide(acc, norm, out=np.zeros_like(acc), where=norm > EPS)
+
+
+def touch_poses(
+    part, directions: np.ndarray, X_GO: np.ndarray, X_WG: np.ndarray, rng: np.random.Generator, *,
+    support_z: float = 0.0, n_candidates: int = 10,
+) -> list[tuple[int, np.ndarray]]:
+    """Gripper poses touching the support with one hull vertex of the held part each (§6.3 step 2).
+
+    For each vertex of a random subset of ``n_candidates`` hull vertices, the gripper is rotated about the part's
+    CoG (at the mean) so that ``directions[v]`` points down, then moved vertically so that the vertex is on
+    ``z = support_z``.
 
     Returns
     -------
     list of (hull vertex index, X_WG (4, 4)).
     """
     verts = np.asarray(part.hull_vertices, dtype=float)
-    cog = np.asarray(part.cog, dtype=float)
-    R_WO = X_WG[:3, :3] @ X_GO[:3, :3]
+    usable = np.flatnonzero(np.linalg.norm(directions, axis=1) > 0.5)
+    X_WO = X_WG @ X_GO
+    p_Wc = X_WO[:3, :3] @ np.asarray(part.cog, dtype=float) + X_WO[:3, 3]
     out: list[tuple[int, np.ndarray]] = []
-    for i in random_subset(len(verts), n_candidates, rng):
-        direction = R_WO @ (verts[i] - cog)
-        if not np.linalg.norm(direction) > EPS:
-            continue
-        X_new = _pose(rotation_to_down(direction) @ X_WG[:3, :3], X_WG[:3, 3])
-        p_W = X_new @ X_GO @ np.append(verts[i], 1.0)
-        X_new[2, 3] += support_z - p_W[2]
+    for i in usable[random_subset(len(usable), n_candidates, rng)]:
+        R = rotation_to_down(X_WO[:3, :3] @ directions[i])
+        X_new = _pose(R @ X_WG[:3, :3], R @ (X_WG[:3, 3] - p_Wc) + p_Wc)
+        p_Wv = (X_new @ X_GO)[:3, :3] @ verts[i] + (X_new @ X_GO)[:3, 3]
+        X_new[2, 3] += support_z - p_Wv[2]
         out.append((int(i), X_new))
     return out
 

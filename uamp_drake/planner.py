@@ -276,6 +276,7 @@ class Planner:
         self.seed = int(seed)
         self.n_touch, self.n_push, self.n_look = int(n_touch), int(n_push), int(n_look)
         self.faces = cand.stable_faces(part)
+        self._down = cand.vertex_down_directions(part)
         self.stats = PlannerStats()
         self._memo: dict[tuple[bytes, bytes], Transition] = {}
         self._candidate_memo: dict[bytes, list[Action]] = {}
@@ -320,9 +321,8 @@ class Planner:
                 for face, X in cand.place_poses(self.faces, mean, state.X_WG, support_z=self.support_z):
                     out.append(Action("place", X, f"face {face}"))
             if "touch" in self.models:
-                for v, X in cand.touch_poses(
-                    self.part, mean, state.X_WG, rng, support_z=self.support_z, n_candidates=self.n_touch
-                ):
+                for v, X in cand.touch_poses(self.part, self._down, mean, state.X_WG, rng,
+                                             support_z=self.support_z, n_candidates=self.n_touch):
                     out.append(Action("touch", X, f"vertex {v}"))
             if "look" in self.models:
                 for k, X in cand.look_poses(self.part, mean, state.X_WG, self.looked_point, n_rolls=self.n_look):

@@ -170,6 +170,8 @@ def _fill_holes(faces: np.ndarray) -> tuple[np.ndarray, int]:
     """Close simple boundary loops with triangle fans; returns (faces, number of loops closed)."""
     directed = {(int(t[k]), int(t[(k + 1) % 3])) for t in faces for k in range(3)}
     boundary = [(a, b) for a, b in directed if (b, a) not in directed]
+    if not boundary:  # not watertight because of non-manifold edges: nothing a fan can close
+        return faces, 0
     nxt: dict[int, int] = {}
     for a, b in sorted(boundary):
         if a in nxt:  # a vertex with two outgoing boundary edges: not a simple loop, give up

@@ -15,6 +15,7 @@ stay available as :meth:`Tolerances.reference` for the conformance tests.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from functools import cached_property
 
 import numpy as np
 
@@ -352,6 +353,20 @@ class PartGeometry:
             raise ValueError("part vertices span no volume")
         return cls(v, f, c, h, size)
 
+    @cached_property
+    def cut_mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``(vertices, edges, faces)`` cut by the grasp/push regions (the hull when there are no faces)."""
+        if self.faces is not None:
+            from uamp_drake.actions._cut import mesh_edges
+
+            return self.vertices, mesh_edges(self.faces), self.faces
+        from scipy.spatial import ConvexHull
+
+        from uamp_drake.actions._cut import mesh_edges
+
+        hull = ConvexHull(self.hull_vertices)
+        return self.hull_vertices, mesh_edges(hull.simplices), hull.simplices
+
 
 _GEOMETRY_CACHE: dict[int, tuple[object, PartGeometry]] = {}
 
@@ -381,3 +396,56 @@ class ActionFailed(RuntimeError):
     @property
     def reason(self) -> str:
         return str(self.args[0]) if self.args else ""
+
+
+# --- gift-wrapping contact walks (grasp, push) --------------------------------------------------------
+
+
+def wrap_step(
+    xy: np.ndarray,
+    mask: np.ndarray,
+    current: np.ndarray,
+    angle: np.ndarray,
+    fd: np.ndarray,
+    tol: Tolerances,
+) -> tuple[np.ndarray, np.ndarray]:
+    """One step of a contact walk around the 2-D convex hull of masked points, without building the hull.
+
+    The polygon has been turned by ``fd·angle`` about z, and a pad line x = const (on the −x side) touches it at
+    point ``current``. Turning further by ``fd·β``, the next point to reach the pad line is the next hull vertex
+    in the walking direction (the reference's ``(L − fd) mod n`` on its CCW hull); it minimises
+    ``β = atan2(d'_x, fd·d'_y)`` over the rotated offsets ``d'``. Collinear ties go to the farthest point (the
+    hull keeps extreme points only) and points within ``tol.tie`` of ``current`` are the same vertex.
+
+    Parameters
+    ----------
+    xy : (N, M, 2) array
+    mask : (N, M) bool
+    current : (N,) int
+    angle, fd : (N,) arrays
+        Rotation so far (radians, measured from the original orientation) and its sense (±1).
+
+    Returns
+    -------
+    next : (N,) int
+        Index of the next hull vertex.
+    beta : (N,) array
+        Additional angle (``inf`` when no other point exists).
+    """
+    rows = np.arange(len(xy))
+    d = xy - xy[rows, current][:, None, :]
+    c, s = np.cos(fd * angle)[:, None], np.sin(fd * angle)[:, None]
+    dx = c * d[..., 0] - s * d[..., 1]
+    dy = s * d[..., 0] + c * d[..., 1]
+    r2 = dx * dx + dy * dy
+    valid = mask & (r2 > tol.tie**2)
+    beta = np.where(valid, np.arctan2(np.maximum(dx, 0.0), fd[:, None] * dy), np.inf)
+    bmin = beta.min(axis=-1)
+    tied = valid & (beta <= bmin[:, None] + tol.angle)
+    nxt = np.argmax(np.where(tied, r2, -1.0), axis=-1)
+    return nxt, bmin
+
+
+def rotate_y(xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """y coordinate of 2-D points ``(N, 2)`` after a rotation by ``angle (N,)`` about the origin."""
+    return np.sin(angle) * xy[:, 0] + np.cos(angle) * xy[:, 1]

@@ -1,0 +1,222 @@
+"""Push: the closed fingers slide a part lying on the support (paper §III-C-3; ALGORITHMS.md §5).
+
+Model (frictionless, quasi-static): the closed gripper moves along **+z_G** (horizontal); its pushing face is the
+side of the closed fingers at z_G = +pad_width/2, spanning |y_G| ≤ pad_thickness and x_G ≤ reach. The part
+material inside that region (the per-particle cut, :mod:`._cut`) meets the face at its first point (phase 1–2:
+one contact, the part turns about the vertical), until an edge of the cut's projected hull lies on the face with
+the CoG's projection between its ends (phase 3: pure translation). The CoG keeps its coordinate along the face;
+height, roll and pitch are unchanged.
+
+Frames: ``X_WG`` is the gripper pose at the **end** of the push; the belief is ``X_GO`` relative to that G, and so
+is the result (the part is left on the table; convert with ``belief.transformed(X_WG, "W")``).
+
+Failures per particle (ALGORITHMS.md §2.6): "The object cannot be pushed, center_y: …" (CoG outside the face's
+width or nothing in the region), "center of gravity is out of the convex hull" (no edge of the cut hull has the
+CoG between its ends), "gripper does not reach the object" (the contact edge lies beyond the face's final
+position), "Invalid gripper transform" (z_G not horizontal, all particles), "Balanced at the first rotation".
+
+Fixes of the reference (ALGORITHMS.md §10.3–10.4): the walk is capped (``max_steps`` hull edges, and one full
+turn); tolerances scale with the part; a CoG exactly in front of the first contact (|δ| below the contact
+tolerance) is resolved deterministically — towards the side where an edge already lies flat on the face — and
+otherwise flagged as balanced instead of being decided by rounding noise.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from uamp_drake.actions import _geometry as geo
+from uamp_drake.actions._cut import cut_points
+from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
+from uamp_drake.actions.result import ActionResult
+from uamp_drake.gripper import GripperModel
+
+INVALID_TRANSFORM = "Invalid gripper transform"
+COG_OUTSIDE = "center of gravity is out of the convex hull"
+NOT_REACHED = "gripper does not reach the object"
+BALANCED = "Balanced at the first rotation"
+MAX_STEPS = 64
+
+
+def cannot_push(center_y: float) -> str:
+    """The reference's message for a part outside the pushing face (ALGORITHMS.md §2.6)."""
+    return f"The object cannot be pushed, center_y: {center_y:.6f}"
+
+
+def horizontal_frame(X_WG: np.ndarray, axis: int) -> np.ndarray | None:
+    """``Q X_WG`` with Q = Rz(−heading) so that gripper axis ``axis`` points along +x; None if not horizontal."""
+    d = X_WG[:3, axis]
+    if abs(d[2]) > 1e-3:
+        return None
+    Q = np.eye(4)
+    Q[:3, :3] = geo.rot_z(np.asarray(-np.arctan2(d[1], d[0])))
+    return Q @ X_WG
+
+
+def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
+    """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi``."""
+    rot, trans = X_GO[:, :3, :3], X_GO[:, :3, 3]
+    planes = []
+    for axis, lo, hi in bounds:
+        row, off = rot[:, axis], trans[:, axis]
+        if np.isfinite(hi):
+            planes.append(np.concatenate([-row, (hi - off)[:, None]], axis=1))
+        if np.isfinite(lo):
+            planes.append(np.concatenate([row, (off - lo)[:, None]], axis=1))
+    return np.stack(planes, axis=1)
+
+
+@dataclass(frozen=True)
+class _PushContacts:
+    t1: np.ndarray  # (N, 3) object-frame contact point at the start of the final edge
+    t2: np.ndarray  # (N, 3) object-frame point at its end
+    fd: np.ndarray  # (N,) rotation sense
+
+
+def _motion(u1, u2, c2, fd, x_face):
+    """World (rotated-frame) motion of the pushed part for fixed contacts (complex-safe)."""
+    e = u2 - u1
+    alpha = geo.atan2(e[:, 0], fd * e[:, 1])
+    rot = geo.rot_z(fd * alpha)
+    u1r = np.einsum("nij,nj->ni", rot, u1)
+    c2r = np.einsum("nij,nj->ni", rot, c2)
+    t = np.stack([x_face - u1r[:, 0], c2[:, 1] - c2r[:, 1], np.zeros_like(u1r[:, 0])], axis=-1)
+    return geo.pose(rot, t)
+
+
+def push_poses(
+    geom: geo.PartGeometry,
+    X_WG: np.ndarray,
+    X_GO: np.ndarray,
+    gripper: GripperModel,
+    tol: geo.Tolerances,
+    *,
+    max_steps: int = MAX_STEPS,
+) -> tuple[np.ndarray, np.ndarray, _PushContacts]:
+    """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and contacts."""
+    n = len(X_GO)
+    reasons = np.full(n, "", dtype=object)
+    dummy = _PushContacts(np.zeros((n, 3)), np.zeros((n, 3)), np.ones(n))
+    G_W = horizontal_frame(X_WG, 2)
+    if G_W is None:
+        reasons[:] = INVALID_TRANSFORM
+        return X_GO.copy(), reasons, dummy
+    vertices, edges, faces = geom.cut_mesh
+    bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
+    pts, mask = cut_points(vertices, edges, faces, region_planes(X_GO, bounds))
+    center_y = np.einsum("nj,j->n", X_GO[:, 1, :3], geom.cog) + X_GO[:, 1, 3]
+    bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
+    for i in np.flatnonzero(bad):
+        reasons[i] = cannot_push(float(center_y[i]))
+
+    C = G_W @ X_GO
+    u = geo.transform_points(C, pts)
+    xy = u[..., :2]
+    c2 = geo.transform_points(C, geom.cog[None, None])[:, 0]
+    rows = np.arange(n)
+    L0 = geo.robust_argmin(np.where(mask, xy[..., 0], np.inf), tol.tie)
+    delta = c2[:, 1] - xy[rows, L0, 1]
+    fd = np.where(delta > 0.0, 1.0, -1.0)
+    balanced = np.abs(delta) < tol.contact
+    if balanced.any():
+        zero = np.zeros(n)
+        _, b_pos = geo.wrap_step(xy, mask, L0, zero, np.ones(n), tol)
+        _, b_neg = geo.wrap_step(xy, mask, L0, zero, -np.ones(n), tol)
+        fd = np.where(balanced & (b_pos < tol.flat_angle), 1.0, fd)
+        fd = np.where(balanced & (b_pos >= tol.flat_angle) & (b_neg < tol.flat_angle), -1.0, fd)
+        flat = (b_pos < tol.flat_angle) | (b_neg < tol.flat_angle)
+        reasons[balanced & ~flat & (reasons == "")] = BALANCED
+
+    L, alpha = L0.copy(), np.zeros(n)
+    nl_done = L0.copy()
+    active = reasons == ""
+    done = np.zeros(n, dtype=bool)
+    for _ in range(max_steps):
+        if not active.any():
+            break
+        nl, beta = geo.wrap_step(xy, mask, L, alpha, fd, tol)
+        a_new = alpha + beta
+        turned = ~np.isfinite(beta) | (a_new >= 2.0 * np.pi)
+        yl = fd * geo.rotate_y(xy[rows, L], fd * a_new)
+        yn = fd * geo.rotate_y(xy[rows, nl], fd * a_new)
+        yc = fd * geo.rotate_y(c2[:, :2], fd * a_new)
+        ok = active & ~turned & (yl - tol.accept <= yc) & (yc <= yn + tol.accept) & (yl + tol.tie < yn)
+        nl_done = np.where(ok, nl, nl_done)
+        done |= ok
+        fail = active & ~ok & turned
+        reasons[fail] = COG_OUTSIDE
+        active &= ~ok & ~fail
+        L = np.where(active, nl, L)
+        alpha = np.where(active, a_new, alpha)
+    reasons[active] = COG_OUTSIDE
+
+    x_face = G_W[0, 3] + gripper.half_width
+    L_fin = np.where(done, L, L0)
+    reasons[done & (xy[rows, nl_done, 0] > x_face)] = NOT_REACHED
+    contacts = _PushContacts(pts[rows, L_fin], pts[rows, nl_done], fd)
+    motion = _motion(u[rows, L_fin], u[rows, nl_done], c2, fd, x_face)
+    out = geo.inverse(G_W) @ motion @ C
+    failed = reasons != ""
+    out[failed] = X_GO[failed]
+    return out, reasons, contacts
+
+
+def push_update(
+    part: object,
+    belief_GO,
+    X_WG: np.ndarray,
+    *,
+    gripper: GripperModel | None = None,
+    mode: str = "particles",
+    n_particles: int = 100,
+    rng: np.random.Generator | None = None,
+    tolerances: geo.Tolerances | None = None,
+) -> ActionResult:
+    """Belief of a part after a push that ends with the gripper at ``X_WG``.
+
+    Parameters
+    ----------
+    part : Part or PartGeometry
+    belief_GO : PoseBelief
+        Object pose relative to the gripper frame G at the end of the push (``frame == "G"``).
+    X_WG : (4, 4) array
+        Gripper pose (world) at the end of the push; z_G (push direction) must be horizontal.
+    gripper : GripperModel, optional
+    mode : {"particles", "linear"}
+    n_particles : int
+    rng : numpy.random.Generator
+        Required in particle mode.
+    tolerances : Tolerances, optional
+        Defaults to :meth:`Tolerances.for_size` of the part.
+
+    Returns
+    -------
+    ActionResult
+        Belief relative to the same G (part on the table), failure mask and reasons.
+    """
+    geom = geo.part_geometry(part)
+    gripper = GripperModel() if gripper is None else gripper
+    tol = geo.Tolerances.for_size(geom.size) if tolerances is None else tolerances
+    X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
+    if mode == "linear":
+        mean = belief_GO.mean
+        out, reasons, c = push_poses(geom, X_WG, mean[None], gripper, tol)
+        if reasons[0]:
+            return linear_result(None, None, str(reasons[0]))
+        G_W = horizontal_frame(X_WG, 2)
+        x_face = G_W[0, 3] + gripper.half_width
+        C_b = G_W @ geo.lie_perturbations(mean)
+        motion = _motion(
+            geo.transform_points(C_b, c.t1[:, None])[:, 0],
+            geo.transform_points(C_b, c.t2[:, None])[:, 0],
+            geo.transform_points(C_b, geom.cog[None, None])[:, 0],
+            np.repeat(c.fd, 6),
+            x_face,
+        )
+        jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
+        return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
+    particles = belief_GO.sample(n_particles, rng)
+    out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol)
+    return fit_result(out, reasons, belief_GO.mean)

@@ -1,0 +1,79 @@
+"""``uamp parts``: list the built-in parts (or the real CAD of a WRS-style folder) with their properties."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import warnings
+from pathlib import Path
+
+from uamp_drake.part import Part
+
+
+def part_summary(part: Part) -> dict:
+    """JSON-ready properties of a part (SI units, part frame)."""
+    return {
+        "name": part.name,
+        "extents_m": [float(v) for v in part.extents],
+        "volume_m3": float(part.volume),
+        "mass_kg": float(part.mass),
+        "cog_m": [float(v) for v in part.cog],
+        "n_hull_faces": len(part.hull_faces),
+        "n_hull_vertices": len(part.hull_vertices),
+        "n_vertices": len(part.vertices),
+        "n_grasps": len(part.grasps),
+        "n_subframes": len(part.subframes),
+        "symmetric_x": part.symmetric_x,
+    }
+
+
+def format_table(rows: list[dict]) -> str:
+    """A fixed-width table in display units (mm, cm³, g)."""
+    head = (f"{'name':<15} {'extents mm (x y z)':>22} {'vol cm3':>8} {'mass g':>8} "
+            f"{'CoG mm (x y z)':>24} {'hull faces':>10} {'sym_x':>5} {'grasps':>6}")
+    lines = [head, "-" * len(head)]
+    for r in rows:
+        ext = " ".join(f"{v * 1e3:6.1f}" for v in r["extents_m"])
+        cog = " ".join(f"{v * 1e3:7.2f}" for v in r["cog_m"])
+        lines.append(f"{r['name']:<15} {ext:>22} {r['volume_m3'] * 1e6:8.3f} {r['mass_kg'] * 1e3:8.1f} "
+                     f"{cog:>24} {r['n_hull_faces']:>10} {str(r['symmetric_x']):>5} {r['n_grasps']:>6}")
+    return "\n".join(lines)
+
+
+def _run(args: argparse.Namespace) -> int:
+    if args.cad is not None:
+        from uamp_drake.part import load_wrs_parts
+
+        with warnings.catch_warnings():
+            if args.json:
+                warnings.simplefilter("ignore")  # keep stdout parseable; repairs are reported in text mode
+            parts = list(load_wrs_parts(Path(args.cad)).values())
+    else:
+        from uamp_drake.parts import PART_NAMES, get_part
+
+        parts = [get_part(n) for n in PART_NAMES]
+    rows = [part_summary(p) for p in parts]
+    print(json.dumps(rows, indent=2) if args.json else format_table(rows))
+    if args.export is not None:
+        from uamp_drake.parts import export_part_models
+
+        for p in parts:
+            path = export_part_models(p, args.export)
+            if not args.json:
+                print(f"wrote {path}")
+    return 0
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser("parts", help="list the built-in parts (extents, volume, mass, CoG, hull)")
+    parser.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
+    parser.add_argument("--cad", metavar="DIR", default=None,
+                        help="list the real CAD of a WRS2020-style folder (parts_list.yaml, meshes/, "
+                             "object_metadata/) instead of the built-in parts")
+    parser.add_argument("--export", metavar="DIR", nargs="?", const=str(_default_models_dir()), default=None,
+                        help="also write OBJ+SDF models (default directory: models/parts)")
+    parser.set_defaults(func=_run)
+
+
+def _default_models_dir() -> Path:
+    return Path(__file__).resolve().parents[2] / "models" / "parts"

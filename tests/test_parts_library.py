@@ -22,7 +22,11 @@ needs_wrs = pytest.mark.skipif(not (WRS / "parts_list.yaml").is_file(), reason="
 def real_parts() -> dict[str, Part]:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # output_pulley / motor repairs are tested in test_part.py
-        return load_wrs_parts(WRS)
+        parts = load_wrs_parts(WRS)
+        # the base's metadata is written in its mesh_pose frame; ours is the mesh frame
+        parts["base_in_mesh_frame"] = Part.from_wrs_metadata(WRS / "meshes" / "01-BASE.stl", WRS / "object_metadata"
+                                                             / "base.yaml", "base", apply_mesh_pose=True)
+    return parts
 
 
 def test_part_names_in_table_order():
@@ -84,14 +88,12 @@ def test_matches_the_real_cad_in_the_same_frame(name, real_parts):
 @needs_wrs
 @pytest.mark.parametrize("name", PART_NAMES)
 def test_grasps_and_subframes_match_the_metadata(name, real_parts):
-    ours, real = get_part(name), real_parts[name]
+    ours, real = get_part(name), real_parts["base_in_mesh_frame" if name == "base" else name]
     assert list(ours.grasps) == list(real.grasps)  # names and order (the planner's candidate order)
     assert set(ours.subframes) == set(real.subframes)
-    # the base's metadata is written in its mesh_pose frame; ours is the mesh frame
-    X_MO = inverse(parse_pose_xyzrpy([0.2, 0, 0.12, 0, "pi", 0])) if name == "base" else np.eye(4)
     for kind, tol in (("grasps", 1e-3), ("subframes", 4e-3)):
         for key, X in getattr(ours, kind).items():
-            ref = X_MO @ getattr(real, kind)[key]
+            ref = getattr(real, kind)[key]
             np.testing.assert_allclose(X[:3, :3], ref[:3, :3], atol=1e-9, err_msg=f"{name} {key}")
             assert np.linalg.norm(X[:3, 3] - ref[:3, 3]) < tol, (name, key)
 
@@ -168,6 +170,14 @@ def test_cli_parts_json(capsys):
     assert main(["parts"]) == 0
     table = capsys.readouterr().out
     assert "panel_bearing" in table and "hull faces" in table
+
+
+@needs_wrs
+def test_apply_mesh_pose_maps_base_metadata_into_the_mesh_frame(real_parts):
+    raw, mapped = real_parts["base"], real_parts["base_in_mesh_frame"]
+    X_MO = inverse(parse_pose_xyzrpy([0.2, 0, 0.12, 0, "pi", 0]))
+    np.testing.assert_allclose(mapped.subframes["corner_1"], X_MO @ raw.subframes["corner_1"])
+    np.testing.assert_allclose(mapped.subframes["corner_1"][:3, 3], [0.2, 0.01, 0.12], atol=1e-12)
 
 
 @needs_wrs

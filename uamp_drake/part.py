@@ -27,7 +27,7 @@ import trimesh
 import yaml
 from scipy.spatial import ConvexHull, QhullError
 
-from uamp_drake.se3 import is_rotation, xyzrpy_to_matrix
+from uamp_drake.se3 import inverse, is_rotation, xyzrpy_to_matrix
 
 __all__ = [
     "DEFAULT_DENSITY",
@@ -456,12 +456,15 @@ class Part:
         *,
         symmetric_x: bool | None = None,
         density: float = DEFAULT_DENSITY,
+        apply_mesh_pose: bool = False,
     ) -> Part:
         """A part from WRS2020 CAD (STL in millimetres) and its ``object_metadata`` YAML.
 
         Grasps come from ``grasp_points[*]`` (``grasp_name``, ``pose_xyzrpy``), subframes from
         ``subframes[*]`` (``name``, ``pose_xyzrpy``). Like the reference planner (ALGORITHMS.md §7.4), the
-        raw mesh frame is the part frame and the YAML ``mesh_pose`` is ignored. ``symmetric_x`` defaults
+        raw mesh frame is the part frame and the YAML ``mesh_pose`` is ignored by default; with
+        ``apply_mesh_pose=True`` grasps and subframes are mapped into the mesh frame,
+        ``X_MF = mesh_pose^-1 X_OF`` (only the base has a ``mesh_pose``). ``symmetric_x`` defaults
         to the paper's list (ALGORITHMS.md §1.7) and must be given for parts not on it.
         """
         yaml_path = Path(yaml_path)
@@ -481,6 +484,14 @@ class Part:
                 raise PartError(f"part {name!r} is not one of the 13 WRS parts; pass symmetric_x explicitly")
         grasps = _named_poses(meta.get("grasp_points") or [], "grasp_name", yaml_path)
         subframes = _named_poses(meta.get("subframes") or [], "name", yaml_path)
+        mesh_pose = meta.get("mesh_pose")
+        if apply_mesh_pose and mesh_pose:
+            entry = mesh_pose[0] if isinstance(mesh_pose, list) else mesh_pose
+            if not isinstance(entry, dict) or "pose_xyzrpy" not in entry:
+                raise PartError(f"{yaml_path}: mesh_pose needs a 'pose_xyzrpy' entry")
+            X_MO = inverse(parse_pose_xyzrpy(entry["pose_xyzrpy"]))
+            grasps = {k: X_MO @ v for k, v in grasps.items()}
+            subframes = {k: X_MO @ v for k, v in subframes.items()}
         return cls.from_mesh(mesh_path, units="mm", name=name, grasps=grasps, subframes=subframes,
                              symmetric_x=symmetric_x, density=density)
 

@@ -242,6 +242,9 @@ class ActionSystem(LeafSystem):
                 duration = max(seg.duration, 1e-3)
                 arm_pieces.append(PiecewisePolynomial.ZeroOrderHold([t, t + duration], np.c_[q, q]))
                 if seg.kind == "fingers":
+                    if t > f_times[-1]:  # hold the fingers until this segment starts
+                        f_times.append(t)
+                        f_values.append(finger)
                     f_times.append(t + duration)
                     f_values.append(seg.finger)
                     finger = seg.finger

@@ -209,6 +209,10 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None
     if spec is not None:
         part_instance, part_body, part_mesh = _add_part(plant, spec, part if part is not None else _load_part(spec))
 
+    # Mechanically coupled fingers (as a real parallel gripper): without the coupler, two saturated
+    # force-limited fingers let the squeezed part slide freely along the closing axis y_G.
+    plant.AddCouplerConstraint(plant.GetJointByName(FINGER_JOINTS[0], gripper),
+                               plant.GetJointByName(FINGER_JOINTS[1], gripper), 1.0, 0.0)
     finger_bodies = [plant.GetBodyByName(n, gripper) for n in ("left_finger", "right_finger")]
     _set_proximity(plant, scene_graph, finger_bodies, scenario.pads, only="pad")
     _set_proximity(plant, scene_graph, [plant.GetBodyByName("table_top", table)], scenario.table)

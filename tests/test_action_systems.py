@@ -1,0 +1,78 @@
+"""Each action system runs once, in one closed-loop sequence: grasp → look → touch → place → push."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from uamp_drake.systems.actions import ACTION_SYSTEMS, Segment
+from uamp_drake.systems.executor import build_execution_diagram, run_action
+from uamp_drake.systems.scenario import PartSpec, Scenario
+
+from uamp_drake.planner import Action
+
+R_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x_G = -z_W, z_G = x_W
+BOX = (0.04, 0.02, 0.03)  # along x_W (= z_G), y_W (closing), z_W
+
+
+def pose(p: list[float]) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R_DOWN, p
+    return X
+
+
+@pytest.fixture(scope="module")
+def execution():
+    scenario = Scenario(part=PartSpec(mesh_file="(given)", xyzrpy=[0.45, 0.0, 0.0, 0.0, 0.0, 0.0]))
+    return build_execution_diagram(scenario, part=trimesh.creation.box(BOX), control_period=0.01)
+
+
+def test_all_kinds_have_a_system() -> None:
+    assert set(ACTION_SYSTEMS) == {"grasp", "place", "push", "touch", "look"}
+
+
+def test_sequence_runs_each_action_system_once(execution) -> None:
+    ex = execution
+    # Grasp: pads 5 mm above the table, part centre 10 mm behind the tip along x_G.
+    run = run_action(ex, Action("grasp", pose([0.45, 0.0, 0.005])))
+    assert not run.failed, run.record.error
+    X_GO = np.linalg.inv(ex.X_WG()) @ ex.X_WO()
+    np.testing.assert_allclose(X_GO[:3, 3], [-0.010, 0.0, 0.0], atol=1.5e-3)
+    np.testing.assert_allclose(X_GO[:3, :3], R_DOWN.T, atol=0.03)
+    assert ex.X_WO()[2, 3] > 0.09  # lifted
+    assert [name for _, name in run.record.phases][-3:] == ["close", "contact", "lift"]
+
+    run = run_action(ex, Action("look", pose([0.40, 0.0, 0.25])))
+    assert not run.failed, run.record.error
+    np.testing.assert_allclose(ex.X_WG()[:3, 3], [0.40, 0.0, 0.25], atol=2e-3)
+
+    # Touch: lower the held part onto the table; the contact is expected with G at z = 5 mm.
+    run = run_action(ex, Action("touch", pose([0.45, -0.1, 0.005])))
+    assert not run.failed, run.record.error
+    assert np.isfinite(run.record.contact_time)
+    assert run.record.X_WG_contact[2, 3] == pytest.approx(0.005, abs=2e-3)
+    assert ex.X_WO()[2, 3] > 0.03  # retreated with the part still grasped
+
+    X_WG_place = pose([0.50, 0.10, 0.005])
+    run = run_action(ex, Action("place", X_WG_place))
+    assert not run.failed, run.record.error
+    np.testing.assert_allclose(ex.X_WO()[:3, 3], [0.50, 0.10, 0.015], atol=2e-3)
+
+    # Push along +z_G = +x_W, ending with the closed fingers' side face (z_G = +8.5 mm) at x = 0.50.
+    run = run_action(ex, Action("push", pose([0.50 - 0.0085, 0.10, 0.005])))
+    assert not run.failed, run.record.error
+    assert ex.X_WO()[0, 3] == pytest.approx(0.50 + BOX[0] / 2, abs=3e-3)
+    assert abs(ex.X_WO()[1, 3] - 0.10) < 3e-3
+
+
+def test_unreachable_action_reports_failure(execution) -> None:
+    run = run_action(execution, Action("look", pose([2.0, 0.0, 0.3])))
+    assert run.failed and "IK failed" in run.record.error
+
+
+def test_segment_kinds_are_checked(execution) -> None:
+    system = execution.systems["grasp"]
+    with pytest.raises(ValueError, match="unknown segment"):
+        system._plan_segments(np.asarray(execution.station.scenario.q0), [Segment("jump")], 0.0)
+    with pytest.raises(ValueError, match="runs 'grasp'"):
+        system.start(system.GetMyMutableContextFromRoot(execution.context), Action("place", pose([0.5, 0, 0.1])))

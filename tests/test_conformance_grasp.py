@@ -28,7 +28,8 @@ def _cases_of(path):
         while len(stream) < 49:
             stream.extend(float(x) for x in lines[pos].split())
             pos += 1
-        gripper, mean, cov, flag = np.array(stream[:6]), np.array(stream[6:12]), np.array(stream[12:48]).reshape(6, 6), int(stream[48])
+        gripper, mean = np.array(stream[:6]), np.array(stream[6:12])
+        cov, flag = np.array(stream[12:48]).reshape(6, 6), int(stream[48])
         if flag == 0:
             cases.append((gripper, mean, cov, lines[pos], None, None))
             pos += 1
@@ -47,7 +48,8 @@ def _params():
     out = []
     for mesh in MESHES:
         for k in range(len(_cases_of(VECTORS / f"grasp_test_{mesh}_Lie_1.txt"))):
-            marks = [pytest.mark.xfail(reason=KNOWN_BAD[(mesh, k + 1)], strict=True)] if (mesh, k + 1) in KNOWN_BAD else []
+            bad = KNOWN_BAD.get((mesh, k + 1))
+            marks = [pytest.mark.xfail(reason=bad, strict=True)] if bad else []
             out.append(pytest.param(mesh, k, marks=marks, id=f"{mesh}-{k + 1}"))
     return out
 

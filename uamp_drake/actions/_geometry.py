@@ -245,7 +245,7 @@ def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, n
     count : (N,) int
         Number of points in each set.
     """
-    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), np.inf)
+    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), 4.0 * np.pi)  # finite sentinel
     ang = np.sort(ang, axis=-1)
     count = mask.sum(axis=-1)
     k = ang.shape[-1]

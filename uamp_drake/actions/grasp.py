@@ -199,7 +199,8 @@ def grasp_poses(
         other = _walk(xy, mask, L0, R0, -fd, tol, max_steps)
         use_other = balanced & other[5] & (other[0] < tol.flat_angle) & ~(ok & (angle < tol.flat_angle))
         fd = np.where(use_other, -fd, fd)
-        angle, side, t1, t2, t3, ok = (np.where(use_other, o, s) for o, s in zip(other, (angle, side, t1, t2, t3, ok), strict=True))
+        mine = (angle, side, t1, t2, t3, ok)
+        angle, side, t1, t2, t3, ok = (np.where(use_other, o, s) for o, s in zip(other, mine, strict=True))
         bad = balanced & ~(ok & (angle < tol.flat_angle))
         reasons[bad & (reasons == "")] = BALANCED_FIRST
     reasons[~ok & (reasons == "")] = UNSTABLE
@@ -227,11 +228,10 @@ def grasp_poses(
     same = best % 2 == 0
     con = _GraspContacts(t1, t2, t3, t4, same, side, fd, sigma2)
 
-    low2 = geo.take(support, np.zeros(n, dtype=np.int64))  # placeholder index; replaced below
     x_center = G_W[0, 3]
     p4 = u[rows, np.maximum(t4, 0)]
-    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, low2, con, x_center)
-    # Lowest point after the rotation (full hull), then the motion with the right height.
+    # The rotation does not depend on the height term: find the lowest hull point after it first.
+    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, support[:, 0], con, x_center)
     low_idx = np.argmin(np.einsum("nj,nkj->nk", motion[:, 2, :3], support), axis=1)
     low2 = support[rows, low_idx]
     motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, low2, con, x_center)

@@ -121,7 +121,7 @@ class PhysicsConfig:
     mu_pad: float = 0.02
     grip_force: float = 10.0
     close_speed: float = 0.05
-    push_speed: float = 0.02
+    push_speed: float = 0.04
     settle_speed: float = 1e-3
     settle_rate: float = 1e-2
     settle_checks: int = 5
@@ -613,3 +613,289 @@ def compare_poses(part: object, X_pred: np.ndarray, X_sim: np.ndarray) -> PoseCo
     fp, fs = face_index(part, X_pred), face_index(part, X_sim)
     return PoseComparison(rot, tilt, float(np.linalg.norm(d)), float(np.linalg.norm(d[:2])), float(d[2]),
                           fp, fs, same_face(part, fp, fs))
+
+
+# --------------------------------------------------------------------------------------------- trials
+
+
+@dataclass(frozen=True)
+class TrialRecord:
+    """One cross-check trial: the model's prediction against the simulated outcome.
+
+    Attributes
+    ----------
+    action : str
+        "place", "grasp" or "push".
+    model_reason : str
+        "" when the model accepts the particle, else its failure string (then ``comparison`` is None).
+    result : TrialResult or None
+        Simulated outcome (None when the model failed and the trial was not simulated).
+    comparison : PoseComparison or None
+        World-frame comparison of predicted and simulated ``X_WO``.
+    cog_error_G : (3,) array or None
+        Simulated minus predicted CoG in the action's gripper frame G [m]: along x_G (approach), y_G (closing
+        axis), z_G (along the pads, the push direction for Push).
+    """
+
+    action: str
+    model_reason: str
+    result: TrialResult | None
+    comparison: PoseComparison | None
+    cog_error_G: np.ndarray | None
+
+
+def _tolerances(part: object):
+    from uamp_drake.actions import _geometry as geo
+
+    geom = geo.part_geometry(part)
+    return geom, geo.Tolerances.for_size(geom.size)
+
+
+def resting_pose(part: object, normal_O: np.ndarray, yaw: float, p_xy: np.ndarray) -> np.ndarray:
+    """``X_WO`` with the hull face of outward normal ``normal_O`` on the table (z = 0), yawed by ``yaw`` about
+    the vertical and the CoG above ``p_xy`` [m]."""
+    from uamp_drake.candidates import rotation_to_down
+
+    R = _rot_z(yaw) @ rotation_to_down(np.asarray(normal_O, dtype=float))
+    X = np.eye(4)
+    X[:3, :3] = R
+    v = np.asarray(part.hull_vertices, dtype=float) @ R.T
+    c = R @ np.asarray(part.cog, dtype=float)
+    X[:3, 3] = [p_xy[0] - c[0], p_xy[1] - c[1], -v[:, 2].min()]
+    return X
+
+
+def _rot_z(angle: float) -> np.ndarray:
+    c, s = math.cos(angle), math.sin(angle)
+    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+
+
+def largest_stable_faces(part: object, k: int) -> list[np.ndarray]:
+    """Outward normals (object frame) of the ``k`` largest-area stable hull faces."""
+    from uamp_drake.candidates import stable_faces
+
+    faces = sorted(stable_faces(part), key=lambda f: -part.hull_faces[f.index].area)
+    return [np.asarray(f.normal, dtype=float) for f in faces[:k]]
+
+
+def planar_jitter(X_WO: np.ndarray, cog: np.ndarray, std_xy: float, std_yaw: float,
+                  rng: np.random.Generator) -> np.ndarray:
+    """A resting pose perturbed in the table plane: yaw about the vertical through the CoG, then a shift."""
+    c = X_WO[:3, :3] @ cog + X_WO[:3, 3]
+    X = np.eye(4)
+    X[:3, :3] = _rot_z(float(rng.normal(0.0, std_yaw)))
+    X[:3, 3] = c - X[:3, :3] @ c + np.r_[rng.normal(0.0, std_xy, 2), 0.0]
+    return X @ X_WO
+
+
+def _cog_error_G(part: object, X_WG: np.ndarray, X_pred: np.ndarray, X_sim: np.ndarray) -> np.ndarray:
+    cog = np.asarray(part.cog, dtype=float)
+    d = (X_sim[:3, :3] - X_pred[:3, :3]) @ cog + X_sim[:3, 3] - X_pred[:3, 3]
+    return X_WG[:3, :3].T @ d
+
+
+def place_trials(
+    part: object,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    tilt_std: float = 0.1,
+    n_faces: int = 2,
+    config: PhysicsConfig | None = None,
+    drop_height: float = 0.002,
+) -> list[TrialRecord]:
+    """Place cross-check: the part held by a gripper frame G at its CoG, resting-face-down on average, with a
+    gripper-frame belief of rotation std ``tilt_std`` [rad] (about G = the CoG); each sampled ``X_GO`` is placed
+    by the model and dropped in Drake. Trials cycle over the ``n_faces`` largest stable faces with random yaw."""
+    from uamp_drake.actions.place import place_poses
+    from uamp_drake.belief import PoseBelief
+    from uamp_drake.se3 import inverse
+
+    geom, tol = _tolerances(part)
+    scene = PlaceScene(part, config)
+    normals = largest_stable_faces(part, n_faces)
+    records = []
+    for i in range(n):
+        X_WO = resting_pose(part, normals[i % len(normals)], float(rng.uniform(-math.pi, math.pi)), np.zeros(2))
+        X_WG = np.eye(4)
+        X_WG[:3, :3] = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x_G down
+        X_WG[:3, 3] = X_WO[:3, :3] @ part.cog + X_WO[:3, 3]  # G at the CoG: belief rotations turn about it
+        belief = PoseBelief.from_std(inverse(X_WG) @ X_WO, 0.0, tilt_std, frame="G")
+        X_GO = belief.sample(1, rng)
+        pred, reason = place_poses(geom.hull_vertices, geom.cog, X_WG, X_GO, tolerances=tol)
+        X_pred = X_WG @ pred[0]
+        result = scene.run(X_WG @ X_GO[0], drop_height=drop_height)
+        records.append(TrialRecord("place", str(reason[0]), result,
+                                   compare_poses(part, X_pred, result.X_WO),
+                                   _cog_error_G(part, X_WG, X_pred, result.X_WO)))
+    return records
+
+
+def _grasp_candidate(part: object, gripper: GripperModel, n_faces: int):
+    """(X_WO resting, X_WG) of the first top-down-ish grasp (approach within 60° of straight down) that the
+    model accepts, on one of the ``n_faces`` largest stable faces; None if there is none."""
+    from uamp_drake.actions.grasp import grasp_poses
+    from uamp_drake.candidates import grasp_poses as candidates
+    from uamp_drake.se3 import inverse
+
+    geom, tol = _tolerances(part)
+    for normal in largest_stable_faces(part, n_faces):
+        X_WO = resting_pose(part, normal, 0.0, np.zeros(2))
+        for _, X_WG in candidates(part, X_WO):
+            if X_WG[2, 0] > -0.5:
+                continue
+            _, reason, _ = grasp_poses(geom, X_WG, (inverse(X_WG) @ X_WO)[None], gripper, tol)
+            if not reason[0]:
+                return X_WO, X_WG
+    return None
+
+
+def _extreme(pieces: list[np.ndarray], X_GO: np.ndarray, lo: np.ndarray, hi: np.ndarray, axis: int,
+             sign: float) -> float | None:
+    """max of ``sign · p[axis]`` over the convex pieces (posed by ``X_GO``) inside the box ``lo ≤ p ≤ hi`` (an
+    LP per piece; None when no piece reaches into the box)."""
+    from scipy.optimize import linprog
+    from scipy.spatial import ConvexHull
+
+    bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None), strict=True))
+    c = np.zeros(3)
+    c[axis] = -sign
+    best = None
+    for piece in pieces:
+        eq = ConvexHull(np.asarray(piece) @ X_GO[:3, :3].T + X_GO[:3, 3]).equations  # a·p + b <= 0
+        res = linprog(c, A_ub=eq[:, :3], b_ub=-eq[:, 3], bounds=bounds, method="highs")
+        if res.status == 0:
+            value = sign * float(res.x[axis])
+            best = value if best is None else max(best, value)
+    return best
+
+
+def _opening(
+    part: object, X_WG: np.ndarray, X_WOs: list[np.ndarray], gripper: GripperModel, pieces: list[np.ndarray],
+    pad_length: float = 0.08,
+) -> float:
+    """Pad opening that clears the convex pieces at every start pose: the largest |y_G| of the pieces inside the
+    pads' sweep (x_G ∈ [reach − pad_length, reach], |z_G| ≤ w/2, 1 mm margin) + 5 mm a side."""
+    m = 1e-3
+    lo = np.array([gripper.reach - pad_length - m, -np.inf, -gripper.half_width - m])
+    hi = np.array([gripper.reach + m, np.inf, gripper.half_width + m])
+    X_GW = np.linalg.inv(X_WG)
+    y = 0.0
+    for X in X_WOs:
+        for sign in (1.0, -1.0):
+            e = _extreme(pieces, X_GW @ X, lo, hi, 1, sign)
+            y = max(y, e or 0.0)
+    opening = 2.0 * y + 0.01
+    if opening > gripper.max_opening:
+        raise PhysicsCheckError(f"{part.name}: needs a {opening * 1e3:.1f} mm opening, more than the gripper's "
+                                f"{gripper.max_opening * 1e3:.1f} mm")
+    return opening
+
+
+def grasp_trials(
+    part: object,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    std_xy: float = 0.002,
+    std_yaw: float = 0.1,
+    gripper: GripperModel | None = None,
+    config: PhysicsConfig | None = None,
+    pieces: list[np.ndarray] | None = None,
+    n_faces: int = 3,
+) -> list[TrialRecord]:
+    """Grasp cross-check: the part resting on a stable face, jittered in the table plane (``std_xy`` [m],
+    ``std_yaw`` [rad]); a fixed top-down grasp of the part's metadata closes two pads on it."""
+    from uamp_drake.actions.grasp import grasp_poses
+    from uamp_drake.se3 import inverse
+
+    gripper = gripper or GripperModel()
+    found = _grasp_candidate(part, gripper, n_faces)
+    if found is None:
+        raise PhysicsCheckError(f"{part.name}: no top-down grasp with a horizontal closing axis is valid")
+    X_WO0, X_WG = found
+    geom, tol = _tolerances(part)
+    starts = [planar_jitter(X_WO0, np.asarray(part.cog), std_xy, std_yaw, rng) for _ in range(n)]
+    if pieces is None:
+        pieces = [np.asarray(part.hull_vertices, dtype=float)]
+    opening = _opening(part, X_WG, starts, gripper, pieces)
+    scene = GraspScene(part, X_WG, gripper, config, opening=opening, pieces=pieces)
+    X_GO = np.stack([inverse(X_WG) @ X for X in starts])
+    pred, reasons, _ = grasp_poses(geom, X_WG, X_GO, gripper, tol)
+    records = []
+    for X, P, r in zip(starts, pred, reasons, strict=True):
+        if r:
+            records.append(TrialRecord("grasp", str(r), None, None, None))
+            continue
+        result = scene.run(X)
+        X_pred = X_WG @ P
+        records.append(TrialRecord("grasp", "", result, compare_poses(part, X_pred, result.X_WO),
+                                   _cog_error_G(part, X_WG, X_pred, result.X_WO)))
+    return records
+
+
+def push_trials(
+    part: object,
+    n: int,
+    rng: np.random.Generator,
+    *,
+    std_xy: float = 0.002,
+    std_yaw: float = 0.1,
+    gripper: GripperModel | None = None,
+    config: PhysicsConfig | None = None,
+    pieces: list[np.ndarray] | None = None,
+) -> list[TrialRecord]:
+    """Push cross-check: the part resting on its largest stable face, jittered in the table plane; the closed
+    fingers push it along a planner push candidate (an edge of its projected hull that the CoG projects onto,
+    ending 4σ inside the nominal edge)."""
+    from uamp_drake.actions.push import push_poses
+    from uamp_drake.candidates import push_poses as candidates
+    from uamp_drake.se3 import inverse
+
+    gripper = gripper or GripperModel()
+    X_WO0 = resting_pose(part, largest_stable_faces(part, 1)[0], 0.0, np.zeros(2))
+    cov = np.diag([std_xy**2, std_xy**2, 0.0, 0.0, 0.0, std_yaw**2])
+    options = candidates(part, X_WO0, cov, np.random.default_rng(0), pusher_half_width=gripper.half_width,
+                         n_candidates=64)
+    if not options:
+        raise PhysicsCheckError(f"{part.name}: no push candidate")
+    X_WG = options[0][1]
+    geom, tol = _tolerances(part)
+    starts = [planar_jitter(X_WO0, np.asarray(part.cog), std_xy, std_yaw, rng) for _ in range(n)]
+    X_GO = np.stack([inverse(X_WG) @ X for X in starts])
+    if pieces is None:
+        pieces = [np.asarray(part.hull_vertices, dtype=float)]
+    m = 2e-3  # the pusher's sweep: |y_G| <= t, x_G in [reach - 8 cm, reach], with a margin
+    lo = np.array([gripper.reach - 0.08 - m, -gripper.pad_thickness - m, -np.inf])
+    hi = np.array([gripper.reach + m, gripper.pad_thickness + m, np.inf])
+    near = [_extreme(pieces, X, lo, hi, 2, -1.0) for X in X_GO]
+    if any(e is None for e in near):
+        raise PhysicsCheckError(f"{part.name}: the pusher's sweep misses the part")
+    travel = gripper.half_width + max(near) + 0.005  # start 5 mm clear of the nearest piece
+    scene = PushScene(part, X_WG, travel, gripper, config, pieces=pieces)
+    pred, reasons, _ = push_poses(geom, X_WG, X_GO, gripper, tol)
+    records = []
+    for X, P, r in zip(starts, pred, reasons, strict=True):
+        if r:
+            records.append(TrialRecord("push", str(r), None, None, None))
+            continue
+        result = scene.run(X)
+        X_pred = X_WG @ P
+        records.append(TrialRecord("push", "", result, compare_poses(part, X_pred, result.X_WO),
+                                   _cog_error_G(part, X_WG, X_pred, result.X_WO)))
+    return records
+
+
+def default_pieces(part: object, n_slabs: int = 6) -> list[np.ndarray]:
+    """Convex pieces for Grasp/Push: an L-panel split 0.2 mm off the inner face of its wall (plate + wall,
+    exact for contact up to a 0.2 mm sliver), parts symmetric about x and the motor in ``n_slabs`` slabs along
+    x (follows steps and grooves), else the hull."""
+    lo, hi = np.asarray(part.mesh.vertices).min(axis=0), np.asarray(part.mesh.vertices).max(axis=0)
+    if part.name.startswith("panel_"):
+        from uamp_drake.parts.plates import PLATE_T
+
+        # 0.2 mm into the plate: a cut exactly at the wall's inner face would put that face into both slabs.
+        return split_pieces(part, 1, [PLATE_T * 1e-3 + 2e-4])
+    if part.symmetric_x or part.name == "motor":
+        return split_pieces(part, 0, np.linspace(lo[0], hi[0], n_slabs + 1)[1:-1])
+    return [np.asarray(part.hull_vertices, dtype=float)]

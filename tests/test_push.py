@@ -1,0 +1,90 @@
+"""Push: behaviour of the closed-finger push (paper §III-C-3) and the L-plate sequence of paper §V."""
+
+import numpy as np
+import pytest
+import trimesh
+
+from uamp_drake import se3
+from uamp_drake.actions._geometry import PartGeometry
+from uamp_drake.actions.grasp import grasp_update
+from uamp_drake.actions.place import place_update
+from uamp_drake.actions.push import COG_OUTSIDE, NOT_REACHED, push_update
+from uamp_drake.belief import PoseBelief
+
+R_TOP_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # z_G = +x_W: push along +x
+
+
+def geometry(mesh):
+    return PartGeometry.from_arrays(mesh.vertices, mesh.center_mass, mesh.faces)
+
+
+def in_gripper(X_WO, cov_w, X_WG):
+    return PoseBelief(X_WO, cov_w, "W").transformed(se3.inverse(X_WG), "G")
+
+
+@pytest.mark.parametrize("mode", ["particles", "linear"])
+def test_push_along_a_face_collapses_yaw_and_push_axis(mode):
+    part = geometry(trimesh.creation.box((0.04, 0.03, 0.02)))
+    X_WG = se3.make_pose(R_TOP_DOWN, np.array([-0.0185, 0.0, 0.005]))  # face ends at x = -0.01
+    X_WO = se3.xyzrpy_to_matrix(np.array([0.0, 0.002, 0.01, 0.0, 0.0, 0.1]))
+    belief = in_gripper(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.1**2]), X_WG)
+    result = push_update(part, belief, X_WG, mode=mode, rng=np.random.default_rng(0))
+    assert result.valid
+    world = result.belief.transformed(X_WG, "W")
+    std = np.sqrt(np.clip(np.diag(world.cov), 0, None))
+    assert std[0] < 1e-9 and std[5] < 1e-9 and 7e-4 < std[1] < 1.5e-3
+    assert world.mean[0, 3] == pytest.approx(0.01, abs=1e-9)
+    assert np.allclose(world.mean[:3, :3], np.eye(3), atol=1e-9)
+
+
+def test_pusher_that_stops_short():
+    part = geometry(trimesh.creation.box((0.04, 0.03, 0.02)))
+    X_WG = se3.make_pose(R_TOP_DOWN, np.array([-0.04, 0.0, 0.005]))
+    X_WO = se3.xyzrpy_to_matrix(np.array([0.0, 0.0, 0.01, 0.0, 0.0, 0.1]))
+    result = push_update(part, in_gripper(X_WO, np.eye(6) * 1e-10, X_WG), X_WG, mode="linear")
+    assert result.reasons == (NOT_REACHED,)
+
+
+def test_cog_outside_the_pushed_material():
+    # Only a thin rim (below the face's reach) sticks out towards the pusher, far from the CoG.
+    rim = trimesh.creation.box((0.01, 0.01, 0.02))
+    rim.apply_translation((-0.025, 0.04, 0.0))
+    part = geometry(trimesh.util.concatenate([trimesh.creation.box((0.04, 0.03, 0.02)), rim]))
+    X_WG = se3.make_pose(R_TOP_DOWN, np.array([-0.030, 0.04, 0.005]))
+    X_WO = se3.make_pose(None, np.array([0.0, 0.0, 0.01]))
+    result = push_update(part, in_gripper(X_WO, np.eye(6) * 1e-10, X_WG), X_WG, mode="linear")
+    assert not result.valid and result.reasons[0].startswith("The object cannot be pushed, center_y: ")
+    assert COG_OUTSIDE != result.reasons[0]
+
+
+def l_plate():
+    base = trimesh.creation.box((0.06, 0.04, 0.005))
+    base.apply_translation((0.0, 0.0, 0.0025))
+    flange = trimesh.creation.box((0.06, 0.005, 0.04))
+    flange.apply_translation((0.0, 0.0175, 0.02))
+    mesh = trimesh.boolean.union([base, flange]) if trimesh.boolean.engines_available else None
+    if mesh is None:
+        pytest.skip("no boolean engine")
+    return geometry(mesh)
+
+
+def test_l_plate_grasp_place_push_leaves_sub_mm_uncertainty():
+    """Paper §V: grasp the flange, place back, push along the plate: every direction ends below 1 mm / 1 mrad."""
+    part = l_plate()
+    rng = np.random.default_rng(5)
+    X_WO = se3.make_pose(None, np.zeros(3))
+    belief_w = PoseBelief(X_WO, np.diag([1e-4, 1e-4, 0.0, 0.0, 0.0, 1e-4]) * 0.01, "W")  # 1 mm, 10 mrad
+    X_grasp = se3.make_pose(R_TOP_DOWN, np.array([0.0, 0.0175, 0.03]))
+    grasp = grasp_update(part, belief_w.transformed(se3.inverse(X_grasp), "G"), X_grasp, rng=rng)
+    assert grasp.valid
+    lifted = se3.make_pose(None, np.array([0.0, 0.0, 0.01])) @ X_grasp
+    place = place_update(part, grasp.belief, lifted, rng=rng)
+    assert place.valid
+    placed_w = place.belief.transformed(lifted, "W")
+    assert placed_w.sigma_t_mm[1] < 1e-3 and placed_w.sigma_t_mm[0] > 0.5  # x (along the pads) still open
+    x_min = -0.03
+    X_push = se3.make_pose(R_TOP_DOWN, np.array([x_min + 0.004 - 0.0085, part.cog[1], 0.002]))
+    push = push_update(part, placed_w.transformed(se3.inverse(X_push), "G"), X_push, rng=rng)
+    assert push.valid
+    final = push.belief.transformed(X_push, "W")
+    assert np.all(final.sigma_t_mm < 1.0) and np.all(final.sigma_r_mrad < 1.0)

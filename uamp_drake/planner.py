@@ -12,6 +12,10 @@ Two searches are offered:
 * :meth:`Planner.search` — uniform-cost search with a depth limit and pluggable cost and goal that stops at the
   first goal state.
 
+Sensing updates (Touch, Look) are particle filters with few particles; one whose fitted covariance has a lower
+rank than the prior's (fewer surviving particles than dimensions) is treated as invalid, since its apparent
+certainty is an artefact of particle starvation, not information.
+
 Random numbers: the planner owns a seed. Every action evaluation and every candidate subset draws from a
 generator seeded by (seed, digest of the state[, digest of the action]), so a result depends only on *what* is
 evaluated, not on the order of the search. Identical evaluations are memoised, and the three action sets of
@@ -23,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import heapq
 import itertools
+import time
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -48,6 +53,16 @@ NEEDS_HELD: dict[str, bool] = {"touch": True, "look": True, "place": True, "gras
 ActionModel = Callable[[PoseBelief, np.ndarray, np.random.Generator], ActionResult]
 #: exceptions of an action model that make a candidate invalid instead of aborting the search
 ACTION_ERRORS: tuple[type[BaseException], ...] = (ValueError, ArithmeticError, np.linalg.LinAlgError)
+
+
+SENSING = frozenset({"touch", "look"})
+STARVED = "particle starvation: the fitted covariance lost rank"
+
+
+def _rank(cov: np.ndarray, rel_tol: float = 1e-9) -> int:
+    """Numerical rank of a covariance (eigenvalues above ``rel_tol`` times the largest)."""
+    eig = np.linalg.eigvalsh(cov)
+    return int(np.sum(eig > rel_tol * max(float(eig[-1]), 1e-300)))
 
 
 class PlannerError(ValueError):
@@ -186,6 +201,8 @@ class PlannerStats:
     invalid: int = 0
     rejected_by_validity: int = 0
     reasons: dict[str, int] = field(default_factory=dict)
+    seconds_by_kind: dict[str, float] = field(default_factory=dict)
+    evaluations_by_kind: dict[str, int] = field(default_factory=dict)
 
 
 def resolve_action_set(action_set: str | Iterable[str]) -> frozenset[str]:
@@ -373,13 +390,22 @@ class Planner:
         belief_in = state.belief if state.grasped else state.belief.transformed(se3.inverse(action.X_WG), "G")
         rng = self.rng_for(*memo_key, stream=2)
         self.stats.evaluations += 1
+        kind = action.kind
+        t0 = time.perf_counter()
         try:
             result = model(belief_in, action.X_WG, rng)
         except ACTION_ERRORS as err:
             return Transition(None, np.inf, 1.0, (str(err),))
+        finally:
+            st = self.stats
+            st.seconds_by_kind[kind] = st.seconds_by_kind.get(kind, 0.0) + time.perf_counter() - t0
+            st.evaluations_by_kind[kind] = st.evaluations_by_kind.get(kind, 0) + 1
         if not result.valid:
             return Transition(None, np.inf, result.failure_fraction, result.reasons)
         belief = result.belief
+        if kind in SENSING and _rank(belief.cov) < _rank(belief_in.cov):
+            # fewer surviving particles than dimensions: the fit is singular, not informative
+            return Transition(None, np.inf, 1.0, (STARVED,))
         held = HOLDS_AFTER[action.kind]
         if belief.frame != "G":
             raise PlannerError(f"{action.kind} model returned a belief in frame {belief.frame!r}, expected 'G'")
@@ -483,11 +509,16 @@ def default_action_models(
     n_sensing: int = 10,
     mode: str = "particles",
     kinds: Iterable[str] = ACTION_KINDS,
+    touch_options: Mapping | None = None,
+    look_options: Mapping | None = None,
+    look_part=None,
 ) -> dict[str, ActionModel]:
     """The real action models of :mod:`uamp_drake.actions` with ``part`` and parameters bound.
 
-    ``environment`` (touch) and ``camera`` (look) are passed through; kinds whose dependency is ``None`` and has no
-    default are left out with a :class:`PlannerError` only if explicitly requested in ``kinds``.
+    ``environment`` (an :class:`uamp_drake.scene_query.Environment`) is what Touch touches and ``camera`` (a
+    :class:`uamp_drake.camera.PinholeCamera`) what Look renders with; ``touch_options`` / ``look_options`` are
+    extra keyword arguments of ``touch_update`` / ``look_update``. ``look_part`` optionally replaces the part's
+    mesh for rendering (e.g. its convex hull, to plan faster). Only the requested ``kinds`` are built.
     """
     kinds = set(kinds)
     models: dict[str, ActionModel] = {}
@@ -513,15 +544,24 @@ def default_action_models(
     if "touch" in kinds:
         from uamp_drake.actions.touch import touch_update
 
+        if environment is None:
+            raise PlannerError("a touch model needs an environment")
+        t_opts = dict(touch_options or {})
+
         def touch(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
-            return touch_update(part, b, X, environment=environment, n_particles=n_sensing, rng=rng)
+            return touch_update(part, b, X, environment=environment, n_particles=n_sensing, rng=rng, **t_opts)
 
         models["touch"] = touch
     if "look" in kinds:
         from uamp_drake.actions.look import look_update
 
+        if camera is None:
+            raise PlannerError("a look model needs a camera")
+        l_opts = dict(look_options or {})
+        shown = part if look_part is None else look_part
+
         def look(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
-            return look_update(part, b, X, camera=camera, n_particles=n_sensing, rng=rng)
+            return look_update(shown, b, X, camera=camera, n_particles=n_sensing, rng=rng, **l_opts)
 
         models["look"] = look
     return {k: v for k, v in models.items() if k in kinds}

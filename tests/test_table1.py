@@ -1,0 +1,147 @@
+"""Table I harness: paper data, initial state, aggregation/reasons, JSON shape, plot and the CLI commands."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+from test_planner import LOOK_AT, fake_models, lplate_part  # noqa: I001
+
+from uamp_drake import se3
+from uamp_drake.cli import main
+from uamp_drake.experiments import table1 as t1
+from uamp_drake.planner import Planner
+
+SHARED = Path(__file__).resolve().parents[1].parent / "shared"
+
+
+def test_paper_table_is_complete_and_consistent():
+    assert len(t1.PAPER_TABLE1) == 13 and tuple(t1.PAPER_TABLE1) == t1.PART_ORDER
+    for sets in t1.PAPER_TABLE1.values():
+        # row 0 (no action) is the same for every set; one extrinsic action never ends grasped
+        assert sets["all"][0] == sets["extrinsic"][0] == sets["static"][0]
+        assert sets["extrinsic"][1] is None
+    assert t1.PAPER_TABLE1["motor"]["extrinsic"][2:] == [None, None]
+    assert t1.PAPER_TABLE1["base"]["all"][3] == pytest.approx(0.0035)
+    assert t1.initial_grasp_name("panel_motor") == "default_grasp" and t1.initial_grasp_name("shaft") == "grasp_1"
+
+
+def test_initial_state_is_the_grasp_of_the_prior_in_the_gripper_frame():
+    part = lplate_part()
+    seen = {}
+
+    def grasp(belief, X_WG, rng):
+        seen["belief"], seen["X_WG"] = belief, X_WG
+        return fake_models()["grasp"](belief, X_WG, rng)
+
+    state, failed = t1.initial_state(part, grasp, np.random.default_rng(0), grasp_name="plate")
+    assert state.grasped and state.belief.frame == "G" and failed == 0.0
+    np.testing.assert_allclose(seen["belief"].mean, se3.inverse(part.grasps["plate"]))
+    np.testing.assert_allclose(seen["belief"].cov, t1.SIGMA0)
+    np.testing.assert_allclose(seen["X_WG"][:3, 0], [0, 0, -1], atol=1e-12)  # pointing down
+    with pytest.raises(KeyError, match="no grasp"):
+        t1.initial_state(part, grasp, np.random.default_rng(0), grasp_name="default_grasp")
+
+
+def _fake_result(part, seed: int) -> t1.PartResult:
+    planner_models = fake_models()
+    return t1.run_part(part, seed=seed, models=planner_models, looked_point=LOOK_AT, pusher_half_width=0.0085)
+
+
+def test_run_part_and_aggregate_json_shape_and_reasons():
+    part = lplate_part()
+    part.name = "panel_bearing"  # compare against the paper's column (c)
+    part.grasps["default_grasp"] = part.grasps["plate"]
+    results = [_fake_result(part, s) for s in (0, 1)]
+    report = t1.aggregate(results, 1.5, [0, 1])
+    assert report["wall_time_s"] == 1.5 and report["seeds"] == [0, 1]
+    cell = report["parts"]["panel_bearing"]["extrinsic"]
+    assert len(cell["scores"]) == 4 and cell["scores"][1] is None
+    assert cell["sequences"][2] == ["place", "grasp"]
+    assert len(cell["per_seed"]["scores"]) == 2 and len(cell["spread"]) == 4
+    assert cell["paper"] == t1.PAPER_TABLE1["panel_bearing"]["extrinsic"]
+    # the fakes never reach zero: the extrinsic rows 2-3 (paper 0.0549 / 0.0000) differ at row 3 only
+    assert any("extrinsic, 3 action(s): paper 0.0000" in r for r in cell["differences"])
+    assert not any("1 action(s)" in r for r in cell["differences"])
+    # the static fakes never reach zero, like the paper: no reason for the static column
+    assert report["parts"]["panel_bearing"]["static"]["differences"] == []
+    json.dumps(report)  # serialisable
+    text = t1.format_table(report)
+    assert "panel_beari" in text and "(0.0549)" in text
+
+
+def test_all_never_worse_than_subsets_in_run_part():
+    part = lplate_part()
+    part.grasps["grasp_1"] = part.grasps["plate"]
+    r = _fake_result(part, 3)
+    for k in range(4):
+        subset = [r.scores[s][k] for s in ("extrinsic", "static") if r.scores[s][k] is not None]
+        assert r.scores["all"][k] <= min(subset)
+
+
+def test_plot_writes_a_png(tmp_path):
+    part = lplate_part()
+    part.name = "panel_bearing"
+    part.grasps["default_grasp"] = part.grasps["plate"]
+    report = t1.aggregate([_fake_result(part, 0)], 0.1, [0])
+    out = tmp_path / "fig4.png"
+    t1.plot_fig4(report, out)
+    assert out.stat().st_size > 1000 and out.read_bytes()[:4] == b"\x89PNG"
+
+
+@pytest.mark.skipif(not (SHARED / "wrs2020").is_dir(), reason="needs ../shared/wrs2020")
+def test_plan_command_json_on_real_cad(capsys):
+    code = main(["plan", "--part", "panel_motor", "--cad", str(SHARED / "wrs2020"), "--actions", "extrinsic",
+                 "--depth", "2", "--json"])
+    assert code == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["part"] == "panel_motor" and out["action_set"] == "extrinsic"
+    assert [p["depth"] for p in out["plans"]] == [0, 1, 2]
+    assert out["plans"][0]["actions"] == [] and out["plans"][0]["steps"] == []
+    assert out["plans"][1]["score"] is None  # one extrinsic action cannot end grasped
+    two = out["plans"][2]
+    assert two["actions"] == ["place", "grasp"] and len(two["steps"]) == 2
+    step = two["steps"][-1]
+    assert set(step) == {"action", "gripper_pose", "score", "sigma_t_mm", "sigma_r_mrad"}
+    assert len(step["gripper_pose"]) == 6 and len(step["sigma_t_mm"]) == 3
+    assert step["score"] == pytest.approx(two["score"]) and two["score"] < out["plans"][0]["score"]
+
+
+@pytest.mark.skipif(not (SHARED / "wrs2020").is_dir(), reason="needs ../shared/wrs2020")
+def test_table1_command_on_two_parts(tmp_path, capsys):
+    path = tmp_path / "t1.json"
+    code = main(["table1", "--cad", str(SHARED / "wrs2020"), "--parts", "panel_motor", "idler_pin",
+                 "--processes", "1", "--json", str(path)])
+    assert code == 0
+    report = json.loads(path.read_text())
+    assert set(report) >= {"wall_time_s", "seeds", "parts"} and report["seeds"] == [0]
+    for part in ("panel_motor", "idler_pin"):
+        for s in ("all", "extrinsic", "static"):
+            cell = report["parts"][part][s]
+            assert len(cell["scores"]) == 4 and len(cell["sequences"]) == 4
+            for k, seq in enumerate(cell["sequences"]):
+                assert (seq is None) == (cell["scores"][k] is None)
+                if seq is not None:
+                    assert len(seq) == k
+        static = report["parts"][part]["static"]["scores"]
+        assert all(v is not None and v > 1e-3 for v in static)  # static never eliminates
+    assert "Table I" in capsys.readouterr().out
+
+
+def test_lplate_known_good_sequence_is_found_with_real_models():
+    """Released L-plate: grasp → place → push → grasp removes (almost) all uncertainty."""
+    from uamp_drake.belief import PoseBelief
+    from uamp_drake.planner import PlannerState
+
+    part = lplate_part()
+    models, looked_point, half_width, validity = t1.standard_setup(part)
+    extrinsic = {k: v for k, v in models.items() if k in ("place", "grasp", "push")}
+    planner = Planner(part, extrinsic, seed=0, pusher_half_width=half_width, validity=validity)
+    root = PlannerState(PoseBelief(np.eye(4), t1.SIGMA0, "W"), np.eye(4), False)
+    plan = planner.search(root, action_set="extrinsic", max_depth=4, threshold=1e-3)
+    assert plan is not None, planner.stats
+    assert plan.kinds == ["grasp", "place", "push", "grasp"]
+    assert plan.final_state.grasped and plan.score <= 1e-3
+    del looked_point

@@ -1,0 +1,96 @@
+"""``uamp plan``: the best action sequence of each length for one part (paper §III-E, Table I setup)."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+
+import numpy as np
+
+from uamp_drake.planner import ACTION_SETS, Plan
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "plan", help="plan the best 0..depth action sequences for one part (Table I setup)",
+        description="Exhaustive search over action sequences ending with the part held, from the Table I "
+                    "initial grasp (gripper pointing down, Σ₀ = diag(1e-5 ×3, 1e-3 ×3) in the gripper frame).",
+    )
+    parser.add_argument("--part", default="panel_bearing", help="part name (default panel_bearing)")
+    parser.add_argument("--cad", default=None, help="WRS2020 folder with real CAD (default: built-in parts)")
+    parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="all", help="action set")
+    parser.add_argument("--depth", type=int, default=3, help="maximum number of actions (default 3)")
+    parser.add_argument("--seed", type=int, default=0, help="planner seed")
+    parser.add_argument("--no-collision-check", action="store_true",
+                        help="do not reject gripper poses penetrating the table")
+    parser.add_argument("--json", action="store_true", help="print JSON instead of text")
+    parser.set_defaults(func=run)
+
+
+def plan_to_json(plan: Plan | None, depth: int) -> dict:
+    """One entry of the ``plans`` list: depth, score (None if no plan), action kinds and per-step details."""
+    if plan is None:
+        return {"depth": depth, "score": None, "actions": [], "steps": []}
+    from uamp_drake import se3
+
+    steps = []
+    for s in plan.steps:
+        b = s.state.belief
+        steps.append({
+            "action": s.action.kind,
+            "gripper_pose": [float(v) for v in se3.matrix_to_xyzrpy(s.action.X_WG)],
+            "score": float(s.score),
+            "sigma_t_mm": [float(v) for v in b.sigma_t_mm],
+            "sigma_r_mrad": [float(v) for v in b.sigma_r_mrad],
+        })
+    return {"depth": depth, "score": float(plan.score), "actions": plan.kinds, "steps": steps}
+
+
+def run(args: argparse.Namespace) -> int:
+    from uamp_drake.experiments.table1 import _load_part, initial_state, standard_setup
+
+    if args.depth < 0:
+        print("error: --depth must be >= 0", file=sys.stderr)
+        return 2
+    t0 = time.perf_counter()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        part = _load_part(args.part, args.cad)
+    models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check)
+    from uamp_drake.planner import Planner
+
+    root, _ = initial_state(part, models["grasp"], np.random.default_rng([args.seed, 7]))
+    planner = Planner(part, models, seed=args.seed, looked_point=looked_point, validity=validity,
+                      pusher_half_width=half_width)
+    t_setup = time.perf_counter() - t0
+    plans = planner.best_per_depth(root, args.depth, args.actions)
+    t_total = time.perf_counter() - t0
+    out = {
+        "part": part.name,
+        "action_set": args.actions,
+        "plans": [plan_to_json(p, k) for k, p in enumerate(plans)],
+    }
+    if args.json:
+        print(json.dumps(out, indent=2))
+    else:
+        print(f"{part.name}, action set {args.actions!r}, depth {args.depth}, seed {args.seed}")
+        root_b = root.belief
+        print(f"  initial: score {planner.score(root):.4f}, sigma_t {np.round(root_b.sigma_t_mm, 3).tolist()} mm, "
+              f"sigma_r {np.round(root_b.sigma_r_mrad, 2).tolist()} mrad")
+        for entry, p in zip(out["plans"], plans, strict=True):
+            if entry["score"] is None:
+                print(f"  {entry['depth']} action(s): no plan")
+                continue
+            print(f"  {entry['depth']} action(s): score {entry['score']:.4f}")
+            for s, a in zip(entry["steps"], p.actions, strict=True):
+                print(f"    {s['action']:<6} {a.label:<18} score {s['score']:.4f}  "
+                      f"sigma_t {np.round(s['sigma_t_mm'], 3).tolist()} mm  "
+                      f"sigma_r {np.round(s['sigma_r_mrad'], 2).tolist()} mrad")
+        st = planner.stats
+        print(f"  {st.evaluations} action evaluations, {st.memo_hits} memo hits, {st.invalid} invalid "
+              f"({st.rejected_by_validity} by the collision check)")
+    print(f"plan: set-up {t_setup:.2f} s, total {t_total:.2f} s", file=sys.stderr)
+    return 0

@@ -131,17 +131,29 @@ def test_table1_command_on_two_parts(tmp_path, capsys):
 
 
 def test_lplate_known_good_sequence_is_found_with_real_models():
-    """Released L-plate: grasp → place → push → grasp removes (almost) all uncertainty."""
+    """A released L-plate (planar uncertainty): grasp → place → push → grasp removes all uncertainty (paper §V)."""
+    from test_planner import top_down, trimesh
+
     from uamp_drake.belief import PoseBelief
+    from uamp_drake.part import Part
     from uamp_drake.planner import PlannerState
 
-    part = lplate_part()
-    models, looked_point, half_width, validity = t1.standard_setup(part)
+    plate = trimesh.creation.box([0.116, 0.09, 0.005])
+    plate.apply_translation([0.058, 0.045, 0.0025])
+    flange = trimesh.creation.box([0.116, 0.005, 0.025])
+    flange.apply_translation([0.058, 0.0025, 0.0125])
+    mesh = trimesh.boolean.union([plate, flange], engine="manifold")
+    part = Part.from_mesh(mesh, units="m", name="lplate", grasps={"flange": top_down([0.058, 0.0025, 0.015])})
+    models, _, half_width, validity = t1.standard_setup(part)
     extrinsic = {k: v for k, v in models.items() if k in ("place", "grasp", "push")}
     planner = Planner(part, extrinsic, seed=0, pusher_half_width=half_width, validity=validity)
-    root = PlannerState(PoseBelief(np.eye(4), t1.SIGMA0, "W"), np.eye(4), False)
-    plan = planner.search(root, action_set="extrinsic", max_depth=4, threshold=1e-3)
-    assert plan is not None, planner.stats
-    assert plan.kinds == ["grasp", "place", "push", "grasp"]
-    assert plan.final_state.grasped and plan.score <= 1e-3
-    del looked_point
+    # resting on its plate: 2 mm in x and y, 32 mrad in yaw
+    root = PlannerState(PoseBelief(np.eye(4), np.diag([4e-6, 4e-6, 0, 0, 0, 1e-3]), "W"), np.eye(4), False)
+    plans = planner.best_per_depth(root, 4, "extrinsic")
+    assert plans[0] is None and plans[2] is None  # released at the root; grasp→push/place never ends held
+    assert plans[1].kinds == ["grasp"] and plans[1].score > 0.04  # the grasp keeps the along-pad uncertainty
+    assert plans[4] is not None and plans[4].kinds == ["grasp", "place", "push", "grasp"]
+    assert plans[4].score <= 1e-3 and plans[4].final_state.grasped
+    # the uniform-cost search stops at the first (shallowest) plan under the threshold
+    found = planner.search(root, action_set="extrinsic", max_depth=4, threshold=1e-3)
+    assert found is not None and found.score <= 1e-3 and len(found.steps) <= 4

@@ -507,6 +507,7 @@ def default_action_models(
     camera=None,
     n_extrinsic: int = 100,
     n_sensing: int = 10,
+    n_touch: int | None = None,
     mode: str = "particles",
     kinds: Iterable[str] = ACTION_KINDS,
     touch_options: Mapping | None = None,
@@ -517,8 +518,9 @@ def default_action_models(
 
     ``environment`` (an :class:`uamp_drake.scene_query.Environment`) is what Touch touches and ``camera`` (a
     :class:`uamp_drake.camera.PinholeCamera`) what Look renders with; ``touch_options`` / ``look_options`` are
-    extra keyword arguments of ``touch_update`` / ``look_update``. ``look_part`` optionally replaces the part's
-    mesh for rendering (e.g. its convex hull, to plan faster). Only the requested ``kinds`` are built.
+    extra keyword arguments of ``touch_update`` / ``look_update``. ``n_touch`` overrides ``n_sensing`` for Touch.
+    ``look_part`` optionally replaces the part's mesh for rendering (e.g. its convex hull, to plan faster).
+    Only the requested ``kinds`` are built.
     """
     kinds = set(kinds)
     models: dict[str, ActionModel] = {}
@@ -547,9 +549,10 @@ def default_action_models(
         if environment is None:
             raise PlannerError("a touch model needs an environment")
         t_opts = dict(touch_options or {})
+        n_t = n_sensing if n_touch is None else int(n_touch)
 
         def touch(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
-            return touch_update(part, b, X, environment=environment, n_particles=n_sensing, rng=rng, **t_opts)
+            return touch_update(part, b, X, environment=environment, n_particles=n_t, rng=rng, **t_opts)
 
         models["touch"] = touch
     if "look" in kinds:

@@ -166,6 +166,9 @@ class HullProxy:
         self.cog = part.cog
 
 
+#: Touch particles while planning: with the reference's 10, a binary 2 mm contact band keeps ~2 particles, so the
+#: refitted covariance is a starvation artefact (ALGORITHMS.md §10.1 item 5); 50 keep ~10.
+TOUCH_PARTICLES = 50
 #: Look renders at this fraction of the camera resolution while planning (1920x1080 -> 480x270)
 LOOK_SCALE = 0.25
 
@@ -174,7 +177,7 @@ def standard_setup(part, *, validity: Callable | None = None, collision_check: b
     """The action models, look point, pusher half width and validity check used for Table I.
 
     Gripper: :class:`uamp_drake.gripper.GripperModel` defaults. Touch: a table whose top is the support plane
-    ``z = 0`` (exact numpy distance, the part's hull against the table). Look:
+    ``z = 0`` (exact numpy distance, the part's hull against the table), :data:`TOUCH_PARTICLES` particles. Look:
     :func:`uamp_drake.camera.default_camera` at a quarter of its resolution rendering the part's convex hull,
     parts presented at its look target. Validity: the gripper pads at the action pose must not penetrate the
     table (Drake SceneGraph query), unless ``collision_check`` is False.
@@ -187,7 +190,7 @@ def standard_setup(part, *, validity: Callable | None = None, collision_check: b
     environment = Environment.table(0.0)
     models = default_action_models(
         part, gripper=gripper, support_z=0.0, environment=environment,
-        camera=default_camera().scaled(LOOK_SCALE), touch_options={"backend": "numpy"},
+        camera=default_camera().scaled(LOOK_SCALE), touch_options={"backend": "numpy"}, n_touch=TOUCH_PARTICLES,
         look_part=HullProxy(part),
     )
     if validity is None and collision_check:

@@ -8,6 +8,8 @@ per plant step):
 
 * ``arm_desired_state`` (12: q, v of the UR5e), ``gripper_desired_state`` (4: q_left, q_right, v_left, v_right)
 * ``status`` (3: active, done, failed)
+* ``record`` (abstract `ActionRecord`: plan, phase times, error, measured gripper pose ``X_WG_measured`` at the
+  start of the system's ``key_phase``, the moment the action model refers to)
 
 Inputs: ``arm_state`` (12), ``gripper_state`` (4) and, for Touch, ``contact_results``. Finger joint value =
 distance of a pad's inner face from the gripper centre plane (0: closed; commanded past contact, the 40 N effort
@@ -81,6 +83,12 @@ class ActionRecord:
     error: str = ""
     contact_time: float = np.nan
     X_WG_contact: np.ndarray | None = None  # measured gripper pose at the detected contact (Touch)
+    X_WG_measured: np.ndarray | None = None  # measured gripper pose (4,4) when the key phase starts
+
+    @property
+    def done(self) -> bool:
+        """The action finished (successfully or not)."""
+        return not np.isnan(self.t_end)
     phases: tuple[tuple[float, str], ...] = field(default_factory=tuple)
 
 
@@ -102,6 +110,9 @@ class ActionSystem(LeafSystem):
     """
 
     kind: str = ""
+    #: phase at whose start the gripper is at the action's pose X_WG (grasp: fingers start closing,
+    #: place: fingers start opening, push: end of the push, look: the camera looks)
+    key_phase: str = "contact"
 
     def __init__(self, planner: ArmPlanner, q0: np.ndarray, finger0: float = FINGER_OPEN, *,
                  control_period: float = 0.005, settle_time: float = 0.2) -> None:
@@ -119,6 +130,7 @@ class ActionSystem(LeafSystem):
         self.DeclareStateOutputPort("arm_desired_state", self._arm_cmd)
         self.DeclareStateOutputPort("gripper_desired_state", self._finger_cmd)
         self.DeclareStateOutputPort("status", self._status)
+        self.DeclareStateOutputPort("record", self._record)
         self.DeclarePeriodicUnrestrictedUpdateEvent(control_period, 0.0, self._update)
 
     # ------------------------------------------------------------------------------------------ public API
@@ -141,6 +153,12 @@ class ActionSystem(LeafSystem):
             context.get_mutable_discrete_state(int(self._finger_cmd)).set_value(np.r_[g[:2], 0.0, 0.0])
         context.get_mutable_abstract_state(int(self._record)).set_value(ActionRecord(action=action, pending=True))
         context.get_mutable_discrete_state(int(self._status)).set_value(np.array([1.0, 0.0, 0.0]))
+
+    def start_commands(self, context: Context, q: np.ndarray, finger: float) -> None:
+        """Hold arm joints ``q`` (6,) and finger opening ``finger`` (m) until an action starts (this context)."""
+        context.get_mutable_discrete_state(int(self._arm_cmd)).set_value(np.r_[np.asarray(q, float)[:6],
+                                                                               np.zeros(6)])
+        context.get_mutable_discrete_state(int(self._finger_cmd)).set_value(np.array([finger, finger, 0.0, 0.0]))
 
     def commands(self, context: Context) -> tuple[np.ndarray, np.ndarray]:
         """Current (arm 12, gripper 4) desired states of this system (its context)."""
@@ -178,6 +196,10 @@ class ActionSystem(LeafSystem):
         plan = record.plan
         if plan is None or not np.isnan(record.t_end):
             return
+        if record.X_WG_measured is None and self._key_time(plan) <= t:
+            X = self.planner.fk(self._arm_state.Eval(context)[:6], self._gripper_state.Eval(context)[0])
+            record = replace(record, X_WG_measured=X.GetAsMatrix4())
+            state.get_mutable_abstract_state(int(self._record)).set_value(record)
         if plan.guarded_window is not None and np.isnan(record.contact_time):
             t0, t1 = plan.guarded_window
             if t0 <= t <= t1 and self._contact(context):
@@ -195,6 +217,10 @@ class ActionSystem(LeafSystem):
         if t >= plan.t_end + self.settle_time:
             state.get_mutable_abstract_state(int(self._record)).set_value(replace(record, t_end=t))
             state.get_mutable_discrete_state(int(self._status)).set_value(np.array([0.0, 1.0, 0.0]))
+
+    def _key_time(self, plan: Plan) -> float:
+        times = [t for t, name in plan.phases if name == self.key_phase]
+        return times[0] if times else np.inf
 
     def _contact(self, context: Context) -> bool:  # overridden by guarded actions
         return False
@@ -272,6 +298,7 @@ class GraspSystem(ActionSystem):
     """Grasp: open, free move to a pre-grasp ``retreat`` back along x_G, approach, close, lift ``lift`` up."""
 
     kind = "grasp"
+    key_phase = "close"
 
     def __init__(self, *args, pre_distance: float = 0.08, lift: float = 0.10, close_time: float = 0.6,
                  **kwargs) -> None:
@@ -298,6 +325,7 @@ class PlaceSystem(ActionSystem):
     """Place: free move above the release pose, straight down to ``X_WG``, open, retreat back along x_G, up."""
 
     kind = "place"
+    key_phase = "release"
 
     def __init__(self, *args, above: float = 0.08, retreat: float = 0.06, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -323,6 +351,7 @@ class PushSystem(ActionSystem):
     """Push with closed fingers along +z_G over ``distance``, ending at ``X_WG``; then up."""
 
     kind = "push"
+    key_phase = "up"
 
     def __init__(self, *args, distance: float = 0.05, above: float = 0.08, **kwargs) -> None:
         super().__init__(*args, **kwargs)
@@ -373,6 +402,7 @@ class TouchSystem(ActionSystem):
     """
 
     kind = "touch"
+    key_phase = ""  # the measured pose is the one at the detected contact
 
     def __init__(self, *args, contact_force: Callable[[ContactResults], float], above: float = 0.04,
                  overshoot: float = 0.01, force_threshold: float = 2.0, speed: float = 0.02, **kwargs) -> None:
@@ -402,7 +432,8 @@ class TouchSystem(ActionSystem):
                                       finger_start=FINGER_CLOSED)
         phases = tuple(p for p in record.phases if p[0] < t) + retreat.phases
         plan = replace(retreat, phases=phases, guarded_window=None)
-        return replace(record, plan=plan, phases=phases, contact_time=t, X_WG_contact=X_WG_contact.GetAsMatrix4())
+        X = X_WG_contact.GetAsMatrix4()
+        return replace(record, plan=plan, phases=phases, contact_time=t, X_WG_contact=X, X_WG_measured=X)
 
     @property
     def _finger0(self) -> float:

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import hashlib
 import os
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -21,7 +20,6 @@ from pydrake.geometry import (
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     CollisionFilterDeclaration,
-    Mesh,
     Meshcat,
     MeshcatVisualizer,
     MeshcatVisualizerParams,
@@ -41,8 +39,6 @@ from pydrake.multibody.tree import (
     ModelInstanceIndex,
     PdControllerGains,
     RigidBody,
-    RotationalInertia,
-    SpatialInertia,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from uamp_drake.systems.models import (
@@ -72,6 +68,8 @@ class Station:
     part_mesh: trimesh.Trimesh | None  # in the part frame O, metres
     scenario: Scenario
     meshcat: Meshcat | None = None
+    part_visual_file: Path | None = None  # OBJ (facet normals) of the part, for extra Meshcat copies
+    visualizer: MeshcatVisualizer | None = None
 
     @property
     def tip_frame(self):
@@ -87,15 +85,15 @@ def xyzrpy_to_transform(xyzrpy: list[float] | np.ndarray) -> RigidTransform:
     return RigidTransform(RollPitchYaw(v[3:]), v[:3])
 
 
-def _mesh_of(part: Any) -> tuple[trimesh.Trimesh, float | None, str]:
-    """Mesh (metres, part frame), mass or None and name of a `Part`-like object or a trimesh."""
+def _as_part(part: Any, spec: PartSpec) -> Any:
+    """A `uamp_drake.part.Part` from a Part (returned as is) or a trimesh in metres (``spec.density``)."""
+    from uamp_drake.part import Part
+
+    if isinstance(part, Part):
+        return part
     if isinstance(part, trimesh.Trimesh):
-        return part, None, "part"
-    mesh = getattr(part, "mesh", None)
-    if not isinstance(mesh, trimesh.Trimesh):
-        raise TypeError(f"part must be a trimesh.Trimesh or have a .mesh trimesh, got {type(part).__name__}")
-    mass = getattr(part, "mass", None)
-    return mesh, (float(mass) if mass is not None else None), str(getattr(part, "name", "part"))
+        return Part.from_mesh(part, units="m", name="part", density=spec.density)
+    raise TypeError(f"part must be a uamp_drake.part.Part or a trimesh.Trimesh, got {type(part).__name__}")
 
 
 def _load_part(spec: PartSpec) -> Any:
@@ -103,26 +101,19 @@ def _load_part(spec: PartSpec) -> Any:
         from uamp_drake.parts import get_part  # lazily: the part library is optional for the builder
 
         return get_part(spec.name)
-    mesh = trimesh.load(spec.mesh_file, force="mesh")
-    if spec.units == "mm":
-        mesh.apply_scale(1e-3)
-    return mesh
+    from uamp_drake.part import Part
+
+    return Part.from_mesh(spec.mesh_file, units=spec.units, density=spec.density)
 
 
-def write_obj(mesh: trimesh.Trimesh, name: str) -> Path:
-    """Write ``mesh`` as OBJ with normals into the cache (content-addressed, atomic); return the path."""
+def part_model_dir(part: Any) -> Path:
+    """Cache folder of a part's Drake model files, keyed by its name and mesh (distinct parts never share one)."""
     digest = hashlib.sha1(
-        np.ascontiguousarray(mesh.vertices, dtype=np.float64).tobytes()
-        + np.ascontiguousarray(mesh.faces, dtype=np.int64).tobytes()
+        np.ascontiguousarray(part.vertices, dtype=np.float64).tobytes()
+        + np.ascontiguousarray(part.faces, dtype=np.int64).tobytes()
+        + np.float64(part.mass).tobytes()
     ).hexdigest()[:16]
-    PART_CACHE.mkdir(parents=True, exist_ok=True)
-    path = PART_CACHE / f"{name}-{digest}.obj"
-    if not path.exists():
-        fd, tmp = tempfile.mkstemp(suffix=".obj", dir=PART_CACHE)
-        with os.fdopen(fd, "w") as f:
-            f.write(trimesh.exchange.obj.export_obj(mesh, include_normals=True, include_texture=False))
-        os.replace(tmp, path)
-    return path
+    return PART_CACHE / f"{part.name}-{digest}"
 
 
 def _contact_properties(spec: ContactSpec) -> ProximityProperties:
@@ -148,27 +139,17 @@ def _set_proximity(plant: MultibodyPlant, scene_graph: SceneGraph, bodies, spec:
             scene_graph.AssignRole(plant.get_source_id(), gid, _contact_properties(spec), RoleAssign.kReplace)
 
 
-def _add_part(plant: MultibodyPlant, spec: PartSpec, part: Any) -> tuple:
-    mesh, mass, name = _mesh_of(part)
-    if not mesh.is_watertight or mesh.volume <= 0:
-        raise ScenarioError(f"part mesh {name!r} must be watertight with positive volume")
-    if mass is None:
-        mass = spec.density * float(mesh.volume)
-    com = np.asarray(mesh.center_mass, dtype=float)
-    inertia = np.asarray(mesh.moment_inertia, dtype=float) * (mass / float(mesh.mass))  # about the CoM
-    instance = plant.AddModelInstance(name)
-    body = plant.AddRigidBody(
-        name, instance, SpatialInertia.MakeFromCentralInertia(mass, com, RotationalInertia(*np.diag(inertia),
-                                                                                               inertia[0, 1],
-                                                                                               inertia[0, 2],
-                                                                                               inertia[1, 2]))
-    )
-    obj = str(write_obj(mesh, name))
-    plant.RegisterVisualGeometry(body, RigidTransform(), Mesh(obj), f"{name}_visual",
-                                 np.array([0.3, 0.6, 0.9, 1.0]))
-    plant.RegisterCollisionGeometry(body, RigidTransform(), Mesh(obj), f"{name}_collision",
-                                    _contact_properties(spec.contact))
-    return instance, body, mesh
+def _add_part(plant: MultibodyPlant, parser, spec: PartSpec, part: Any) -> tuple:
+    """Parse the part's SDF (`uamp_drake.parts.export_part_models`: OBJ with normals, mass and inertia)."""
+    from uamp_drake.parts import export_part_models
+
+    part = _as_part(part, spec)
+    if not part.mesh.is_watertight or part.mesh.volume <= 0:
+        raise ScenarioError(f"part mesh {part.name!r} must be watertight with positive volume")
+    sdf = export_part_models(part, part_model_dir(part), friction=spec.contact.mu)
+    instance = parser.AddModels(str(sdf))[0]
+    body = plant.GetBodyByName(part.name, instance)
+    return instance, body, part.mesh, sdf.with_name(f"{part.name}_visual.obj")
 
 
 def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None,
@@ -178,8 +159,9 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None
     Parameters
     ----------
     part
-        A `uamp_drake.part.Part` (or any object with a ``.mesh`` trimesh in metres and optional ``.mass``) or a
-        ``trimesh.Trimesh``; overrides the mesh source of ``scenario.part`` (whose pose and contact are used).
+        A `uamp_drake.part.Part` or a ``trimesh.Trimesh`` in metres (made a Part of density ``scenario.part.density``);
+        overrides the mesh source of ``scenario.part`` (whose pose and contact are used). Its model files come from
+        `uamp_drake.parts.export_part_models` in a per-part cache folder (`part_model_dir`).
     meshcat
         If given, a `MeshcatVisualizer` (illustration) is added.
     """
@@ -202,12 +184,13 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None
     plant.set_gravity_enabled(arm, False)
     plant.set_gravity_enabled(gripper, False)
 
-    part_instance = part_body = part_mesh = None
+    part_instance = part_body = part_mesh = part_visual = None
     spec = scenario.part
     if part is not None and spec is None:
-        spec = PartSpec(name="given")
+        spec = PartSpec(mesh_file="(given)")
     if spec is not None:
-        part_instance, part_body, part_mesh = _add_part(plant, spec, part if part is not None else _load_part(spec))
+        part_instance, part_body, part_mesh, part_visual = _add_part(
+            plant, parser, spec, part if part is not None else _load_part(spec))
 
     # Mechanically coupled fingers (as a real parallel gripper): without the coupler, two saturated
     # force-limited fingers let the squeezed part slide freely along the closing axis y_G.
@@ -216,6 +199,8 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None
     finger_bodies = [plant.GetBodyByName(n, gripper) for n in ("left_finger", "right_finger")]
     _set_proximity(plant, scene_graph, finger_bodies, scenario.pads, only="pad")
     _set_proximity(plant, scene_graph, [plant.GetBodyByName("table_top", table)], scenario.table)
+    if part_body is not None:
+        _set_proximity(plant, scene_graph, [part_body], spec.contact)
     plant.Finalize()
 
     # PD gains only after Finalize (GetJointActuatorIndices is [] before, silently).
@@ -245,10 +230,13 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None
             X_WO = RigidTransform(X_WO.rotation(), p_WO)
         plant.SetDefaultFloatingBaseBodyPose(part_body, X_WO)
 
+    visualizer = None
     if meshcat is not None:
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
-                                       MeshcatVisualizerParams(role=Role.kIllustration, prefix="station"))
-    return Station(plant, scene_graph, arm, gripper, table, part_instance, part_body, part_mesh, scenario, meshcat)
+        visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                                    MeshcatVisualizerParams(role=Role.kIllustration,
+                                                                            prefix="station"))
+    return Station(plant, scene_graph, arm, gripper, table, part_instance, part_body, part_mesh, scenario, meshcat,
+                   part_visual, visualizer)
 
 
 def make_station(scenario: Scenario, *, part: Any = None, meshcat: Meshcat | None = None) -> tuple[Diagram, Station]:

@@ -1,0 +1,419 @@
+"""Whole-plan execution: a planner's action sequence run closed loop on the station, with the belief estimator.
+
+Build once, run many trials (the experiments run hundreds)::
+
+    from uamp_drake.systems.plan_executor import PlanExecutor, execute_plan
+
+    executor = PlanExecutor(part)                      # diagram, IK planner, estimator: built once (~1-2 s)
+    for k, X_WO_true in enumerate(true_poses):          # e.g. sampled from the initial belief
+        result = executor.run(plan.actions, initial_belief, X_WO_true, initially_grasped=False, seed=k)
+        result.X_WO_final_true, result.belief_final_W, result.steps[i].belief_W, result.success, ...
+
+    result = execute_plan(part, plan.actions, belief, X_WO_true, initially_grasped=False)   # one-shot
+
+`PlanExecutor.run` resets the diagram context to its defaults (time 0), puts the part's free body at
+``X_WO_true`` (``initially_grasped=False``: resting on the table; ``True``: held by the gripper at
+``X_WG_initial``, fingers closed on it), lets it settle for ``settle_time`` seconds, and then runs each action on
+its action system until done; the `BeliefEstimator` applies the action's belief update with the simulated
+observation. Execution stops at the first failed step unless ``stop_on_failure=False``.
+
+Beliefs: ``initial_belief`` is ``X_WO`` (frame "W") for a part on the table and ``X_GO`` (frame "G", relative to the
+gripper tip frame G) for a held part, as `uamp_drake.planner.PlannerState`. Every `StepLog` carries the estimator's
+belief after the step in the world (``belief_W``) and the true part pose ``X_WO_true`` at the same moment.
+
+Meshcat: with ``meshcat=`` the station is drawn (illustration role) and a `BeliefVisualizer` shows the belief next
+to the true part — the mean as a translucent orange copy of the part with a triad, ``n_ghosts`` particle ghosts
+sampled from the belief as faint copies — refreshed after every action and carried by the gripper while the part
+is held. ``record=True`` records the run into a Meshcat animation; `PlanExecution.html` is then the
+self-contained HTML page (``Meshcat.StaticHtml``), also written to ``html_path`` if given.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import Mesh, Meshcat, Rgba
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import Context, LeafSystem
+from uamp_drake.systems.actions import FINGER_CLOSED
+from uamp_drake.systems.estimator import KINDS, BeliefEstimator, BeliefUpdate, EstimatorState, SensingSetup
+from uamp_drake.systems.executor import ExecutionDiagram, build_execution_diagram, run_action
+from uamp_drake.systems.models import ARM_JOINTS, FINGER_JOINTS
+from uamp_drake.systems.scenario import PartSpec, Scenario
+from uamp_drake.systems.station import Station
+
+from uamp_drake import se3
+from uamp_drake.belief import PoseBelief
+
+#: Pad extent in the gripper frame (m): x_G in [-PAD_LENGTH, 0], |z_G| <= PAD_HALF_WIDTH (models/gripper).
+PAD_LENGTH = 0.03
+PAD_HALF_WIDTH = 0.0085
+
+
+class ExecutionError(RuntimeError):
+    """A plan cannot be started (bad initial state, unreachable initial gripper pose)."""
+
+
+@dataclass(frozen=True)
+class StepLog:
+    """One executed action.
+
+    Poses are (4,4) in the world, metres; ``X_WG_measured`` is the gripper pose at the action's key moment
+    (None if it never got there). ``belief_W`` is the estimator's belief ``X_WO`` after the step and
+    ``X_WO_true`` the simulated part pose at that moment. ``status`` is "ok", "action failed" or "update failed"
+    (``reason`` says why). ``sim_time`` and ``wall_time`` are seconds spent on this step.
+    """
+
+    index: int
+    kind: str
+    label: str
+    X_WG_commanded: np.ndarray
+    X_WG_measured: np.ndarray | None
+    belief: PoseBelief
+    belief_W: PoseBelief
+    grasped: bool
+    X_WO_true: np.ndarray
+    status: str
+    reason: str
+    failure_fraction: float
+    sim_time: float
+    wall_time: float
+
+    @property
+    def ok(self) -> bool:
+        return self.status == "ok"
+
+    @property
+    def error_twist(self) -> np.ndarray:
+        """``log(X_WO_true X̄⁻¹)`` (6,): world-frame error of the predicted mean [m, rad]."""
+        return self.belief_W.error_twist(self.X_WO_true)
+
+    @property
+    def position_error(self) -> float:
+        """|p_true - p_mean| (m)."""
+        return float(np.linalg.norm(self.X_WO_true[:3, 3] - self.belief_W.mean[:3, 3]))
+
+    @property
+    def angle_error(self) -> float:
+        """Rotation angle (rad) between the true and the predicted orientation."""
+        return float(np.linalg.norm(se3.so3_log(self.belief_W.mean[:3, :3].T @ self.X_WO_true[:3, :3])))
+
+
+@dataclass(frozen=True)
+class PlanExecution:
+    """Outcome of one executed plan.
+
+    ``completed``: every action ran and updated the belief; ``success`` additionally requires the final true pose
+    to be within the final belief (see :meth:`within`). ``real_time_factor`` = simulated / wall time of the steps.
+    """
+
+    X_WO_initial_true: np.ndarray
+    X_WO_final_true: np.ndarray
+    belief_initial: PoseBelief
+    belief_final: PoseBelief  # X_GO if grasped_final else X_WO
+    belief_final_W: PoseBelief
+    grasped_final: bool
+    steps: tuple[StepLog, ...]
+    n_actions: int
+    sim_time: float
+    wall_time: float
+    html: str | None = None
+
+    @property
+    def completed(self) -> bool:
+        return len(self.steps) == self.n_actions and all(s.ok for s in self.steps)
+
+    @property
+    def real_time_factor(self) -> float:
+        return self.sim_time / self.wall_time if self.wall_time > 0 else np.inf
+
+    @property
+    def success(self) -> bool:
+        return self.completed and self.within()
+
+    def within(self, n_sigma: float = 3.0, slack_t: float = 1e-3, slack_r: float = 2e-2) -> bool:
+        """Final true pose within ``n_sigma`` of the final belief, per component of the object-frame error.
+
+        The object-frame error ``log(X̄⁻¹ X_true)`` is compared with ``n_sigma`` times the body-frame standard
+        deviations plus a contact-model slack (``slack_t`` m, ``slack_r`` rad): the place model collapses some
+        rotations to σ = 0 while a simulated part rests a few mrad off.
+        """
+        b = self.belief_final_W
+        xi = se3.log(se3.inverse(b.mean) @ self.X_WO_final_true)
+        sigma = np.sqrt(np.clip(np.diag(b.body_cov), 0.0, None))
+        slack = np.r_[np.full(3, slack_t), np.full(3, slack_r)]
+        return bool(np.all(np.abs(xi) <= n_sigma * sigma + slack))
+
+
+class BeliefVisualizer(LeafSystem):
+    """Draws the estimator's belief in Meshcat: mean (translucent part + triad) and particle ghosts.
+
+    Periodic publish (``period`` s) reading the ``estimate`` input and the gripper body pose (for a held belief);
+    ghosts are resampled only when the estimate changes. Poses are recorded when the Meshcat is recording.
+    """
+
+    def __init__(self, meshcat: Meshcat, mesh_file: str | Path, station: Station, *, n_ghosts: int = 8,
+                 period: float = 1 / 32, prefix: str = "belief", seed: int = 0) -> None:
+        super().__init__()
+        self.set_name("belief_visualizer")
+        self.meshcat, self.prefix, self.n_ghosts, self.seed = meshcat, prefix, int(n_ghosts), seed
+        plant = station.plant
+        tip = station.tip_frame
+        self._gripper_body_index = int(tip.body().index())
+        self._X_BG = tip.GetFixedPoseInBodyFrame().GetAsMatrix4()
+        self._estimate = self.DeclareAbstractInputPort("estimate", AbstractValue.Make(
+            EstimatorState(PoseBelief(np.eye(4), np.eye(6) * 1e-6, "W"), np.eye(4), False)))
+        self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
+        del plant
+        shape = Mesh(str(mesh_file))
+        meshcat.SetObject(f"{prefix}/mean/part", shape, Rgba(1.0, 0.55, 0.0, 0.55))
+        from pydrake.geometry import Cylinder
+
+        for axis, rgba, X in (
+            ("x", Rgba(1, 0, 0, 1), RigidTransform(_rot(1, np.pi / 2), [0.02, 0, 0])),
+            ("y", Rgba(0, 1, 0, 1), RigidTransform(_rot(0, -np.pi / 2), [0, 0.02, 0])),
+            ("z", Rgba(0, 0, 1, 1), RigidTransform([0, 0, 0.02])),
+        ):
+            meshcat.SetObject(f"{prefix}/mean/triad/{axis}", Cylinder(0.0015, 0.04), rgba)
+            meshcat.SetTransform(f"{prefix}/mean/triad/{axis}", X)
+        for i in range(self.n_ghosts):
+            meshcat.SetObject(f"{prefix}/ghosts/{i}/part", shape, Rgba(1.0, 0.55, 0.0, 0.12))
+        self._cache: tuple[int, np.ndarray] | None = None  # (id of the estimate, (n_ghosts, 4,4) relative poses)
+        self._recording = False
+        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
+        self.DeclareForcedPublishEvent(self._publish)
+
+    def _publish(self, context: Context) -> None:
+        estimate: EstimatorState = self._estimate.Eval(context)
+        if self._cache is None or self._cache[0] != id(estimate):
+            rng = np.random.default_rng([self.seed, len(estimate.updates)])
+            samples = estimate.belief.sample(self.n_ghosts, rng) if self.n_ghosts else np.zeros((0, 4, 4))
+            self._cache = (id(estimate), samples)
+            self._estimate_ref = estimate  # keep the object alive so that its id stays unique
+        samples = self._cache[1]
+        X_frame = np.eye(4)
+        if estimate.grasped:
+            X_WB = self._body_poses.Eval(context)[self._gripper_body_index].GetAsMatrix4()
+            X_frame = X_WB @ self._X_BG
+        when = context.get_time() if self._recording else None
+        self.meshcat.SetTransform(f"{self.prefix}/mean", RigidTransform(X_frame @ estimate.belief.mean), when)
+        for i, X in enumerate(samples):
+            self.meshcat.SetTransform(f"{self.prefix}/ghosts/{i}", RigidTransform(X_frame @ X), when)
+
+    def set_recording(self, on: bool) -> None:
+        """Pass ``time_in_recording`` to Meshcat (sim time) while the Meshcat records."""
+        self._recording = bool(on)
+
+
+def _rot(axis: int, angle: float):
+    from pydrake.math import RotationMatrix
+
+    return [RotationMatrix.MakeXRotation, RotationMatrix.MakeYRotation, RotationMatrix.MakeZRotation][axis](angle)
+
+
+class PlanExecutor:
+    """The execution diagram with a belief estimator (and optional Meshcat belief display), reusable over trials.
+
+    Parameters
+    ----------
+    part
+        `uamp_drake.part.Part` to manipulate.
+    scenario
+        Station scenario; default: `Scenario` with this part (its pose is set per trial).
+    meshcat
+        Optional `Meshcat` for the station and belief display (needed for ``record=True``).
+    n_particles, n_sensing
+        Particles of the estimator's extrinsic and sensing updates.
+    sensing
+        Touch environment / Look camera (`SensingSetup`; default: table top, default camera at 1/4 resolution).
+    control_period
+        Period (s) of the action systems' command events.
+    n_ghosts
+        Particle ghosts shown in Meshcat.
+    """
+
+    def __init__(self, part, scenario: Scenario | None = None, *, meshcat: Meshcat | None = None,
+                 n_particles: int = 100, n_sensing: int = 10, sensing: SensingSetup | None = None,
+                 control_period: float = 0.01, estimator_period: float = 0.02, n_ghosts: int = 8) -> None:
+        self.part = part
+        scenario = scenario or Scenario(part=PartSpec(mesh_file="(given)"))
+        if scenario.part is None:
+            scenario.part = PartSpec(mesh_file="(given)")
+        self.scenario = scenario
+        self.meshcat = meshcat
+        self.estimator_period = estimator_period
+        self.visualizer: BeliefVisualizer | None = None
+        holder: dict[str, Any] = {}
+
+        def extra(builder, station: Station, systems) -> None:
+            plant = station.plant
+            est = builder.AddSystem(BeliefEstimator(
+                part, int(station.part_body.index()), support_z=float(scenario.table_xyzrpy[2]),
+                n_particles=n_particles, n_sensing=n_sensing, sensing=sensing, period=estimator_period))
+            for kind in KINDS:
+                builder.Connect(systems[kind].GetOutputPort("record"), est.GetInputPort(f"{kind}_record"))
+            builder.Connect(plant.get_body_poses_output_port(), est.GetInputPort("body_poses"))
+            holder["estimator"] = est
+            if meshcat is not None:
+                vis = builder.AddSystem(BeliefVisualizer(meshcat, station.part_visual_file, station,
+                                                         n_ghosts=n_ghosts))
+                builder.Connect(est.GetOutputPort("estimate"), vis.GetInputPort("estimate"))
+                builder.Connect(plant.get_body_poses_output_port(), vis.GetInputPort("body_poses"))
+                holder["visualizer"] = vis
+
+        self.execution: ExecutionDiagram = build_execution_diagram(scenario, part=part, meshcat=meshcat,
+                                                                   control_period=control_period, extra=extra)
+        self.estimator: BeliefEstimator = holder["estimator"]
+        self.visualizer = holder.get("visualizer")
+        self.station = self.execution.station
+
+    # -------------------------------------------------------------------------------------------- reset
+    def reset(self, initial_belief: PoseBelief, X_WO_true: np.ndarray, *, initially_grasped: bool,
+              X_WG_initial: np.ndarray | None = None, seed: int = 0) -> None:
+        """Default context at time 0, part at ``X_WO_true``, robot home (or holding the part), estimator reset."""
+        X_WO_true = _pose(X_WO_true, "X_WO_true")
+        if not isinstance(initial_belief, PoseBelief):
+            raise TypeError(f"initial_belief must be a PoseBelief, got {type(initial_belief).__name__}")
+        expected = "G" if initially_grasped else "W"
+        if initial_belief.frame != expected:
+            raise ExecutionError(f"a {'held' if initially_grasped else 'resting'} part needs an initial belief in "
+                                 f"frame {expected!r}, got {initial_belief.frame!r}")
+        ex = self.execution
+        context = ex.simulator.get_mutable_context()
+        ex.diagram.SetDefaultContext(context)
+        context.SetTime(0.0)
+        plant, station = self.station.plant, self.station
+        plant_context = plant.GetMyMutableContextFromRoot(context)
+        plant.SetFreeBodyPose(plant_context, station.part_body, RigidTransform(X_WO_true))
+        ex.select(ex._kinds[0])
+        if initially_grasped:
+            if X_WG_initial is None:
+                raise ExecutionError("initially_grasped=True needs X_WG_initial (the gripper pose holding the part)")
+            X_WG_initial = _pose(X_WG_initial, "X_WG_initial")
+            from uamp_drake.systems.ik import PlanningError
+
+            try:
+                q = ex.planner.solve(X_WG_initial, q_seed=np.asarray(self.scenario.q0), finger=FINGER_CLOSED)
+            except PlanningError as err:
+                raise ExecutionError(f"initial gripper pose unreachable: {err}") from err
+            finger = self._finger_contact(X_WG_initial, X_WO_true)
+            for name, value in zip(ARM_JOINTS, q, strict=True):
+                plant.GetJointByName(name, station.arm).set_angle(plant_context, float(value))
+            for name in FINGER_JOINTS:
+                plant.GetJointByName(name, station.gripper).set_translation(plant_context, finger)
+            for system in ex.systems.values():
+                system.start_commands(system.GetMyMutableContextFromRoot(context), q, FINGER_CLOSED)
+        else:
+            X_WG_initial = station.tip_frame.CalcPoseInWorld(plant_context).GetAsMatrix4()
+        self.estimator.reset(self.estimator.GetMyMutableContextFromRoot(context), initial_belief, X_WG_initial,
+                             initially_grasped, seed)
+        ex.simulator.Initialize()
+
+    def _finger_contact(self, X_WG: np.ndarray, X_WO: np.ndarray) -> float:
+        """Finger opening (m) just outside the part between the pads at the true pose (fingers then close)."""
+        p_G = (se3.inverse(X_WG) @ X_WO)[None, :3, :3] @ self.part.vertices[..., None]
+        p_G = p_G[..., 0] + (se3.inverse(X_WG) @ X_WO)[:3, 3]
+        between = (p_G[:, 0] >= -PAD_LENGTH) & (p_G[:, 0] <= 0.0) & (np.abs(p_G[:, 2]) <= PAD_HALF_WIDTH)
+        pts = p_G[between] if np.any(between) else p_G
+        return float(min(np.abs(pts[:, 1]).max() + 5e-4, 0.045))
+
+    # ---------------------------------------------------------------------------------------------- run
+    def run(self, actions, initial_belief: PoseBelief, X_WO_true: np.ndarray, *, initially_grasped: bool,
+            X_WG_initial: np.ndarray | None = None, seed: int = 0, record: bool = False,
+            html_path: str | Path | None = None, settle_time: float = 0.3, timeout: float = 30.0,
+            stop_on_failure: bool = True) -> PlanExecution:
+        """Execute ``actions`` (planner `Action`\\ s: ``kind``, ``X_WG``, ``label``) from a reset state.
+
+        ``seed`` seeds the estimator's particle draws. ``record`` needs the executor's Meshcat.
+        """
+        actions = list(actions)
+        for a in actions:
+            if getattr(a, "kind", None) not in KINDS:
+                raise ExecutionError(f"not an action: {a!r}")
+        if record and self.meshcat is None:
+            raise ExecutionError("record=True needs a PlanExecutor built with meshcat=")
+        self.reset(initial_belief, X_WO_true, initially_grasped=initially_grasped, X_WG_initial=X_WG_initial,
+                   seed=seed)
+        ex = self.execution
+        visualizer = self.station.visualizer
+        if record:
+            self.meshcat.DeleteRecording()
+            visualizer.StartRecording()
+            self.visualizer.set_recording(True)
+        try:
+            if settle_time > 0:
+                ex.simulator.AdvanceTo(settle_time)
+            X_WO0 = ex.X_WO()
+            steps: list[StepLog] = []
+            sim_total = wall_total = 0.0
+            for i, action in enumerate(actions):
+                step = self._run_step(i, action, timeout)
+                steps.append(step)
+                sim_total += step.sim_time
+                wall_total += step.wall_time
+                if not step.ok and stop_on_failure:
+                    break
+            if self.visualizer is not None:
+                self.visualizer.ForcedPublish(self.visualizer.GetMyContextFromRoot(ex.context))
+        finally:
+            html = None
+            if record:
+                visualizer.StopRecording()
+                visualizer.PublishRecording()
+                self.visualizer.set_recording(False)
+                html = self.meshcat.StaticHtml()
+                if html_path is not None:
+                    Path(html_path).write_text(html)
+        estimate = self.estimator.estimate(self.estimator.GetMyContextFromRoot(ex.context))
+        final_W = estimate.belief.transformed(ex.X_WG(), "W") if estimate.grasped else estimate.belief
+        return PlanExecution(X_WO0, ex.X_WO(), initial_belief, estimate.belief, final_W, estimate.grasped,
+                             tuple(steps), len(actions), sim_total, wall_total, html)
+
+    def _run_step(self, index: int, action, timeout: float) -> StepLog:
+        ex = self.execution
+        est_context = self.estimator.GetMyContextFromRoot(ex.context)
+        n_before = len(self.estimator.estimate(est_context).updates)
+        w0, t0 = time.perf_counter(), ex.context.get_time()
+        run = run_action(ex, action, timeout=timeout)
+        deadline = ex.context.get_time() + 10 * self.estimator_period
+        while len(self.estimator.estimate(est_context).updates) == n_before:
+            if ex.context.get_time() > deadline:
+                raise RuntimeError("the belief estimator did not process the finished action")
+            ex.simulator.AdvanceTo(ex.context.get_time() + self.estimator_period)
+        update: BeliefUpdate = self.estimator.estimate(est_context).updates[-1]
+        # A held belief X_GO is carried by the gripper's pose now (the part moved with it since the key moment).
+        belief_W = update.belief.transformed(ex.X_WG(), "W") if update.grasped else update.belief
+        if run.failed:
+            status, reason = "action failed", run.record.error
+        elif update.error:
+            status, reason = "update failed", update.error
+        else:
+            status, reason = "ok", ""
+        return StepLog(index, action.kind, getattr(action, "label", ""), np.asarray(action.X_WG, float),
+                       update.X_WG_measured, update.belief, belief_W, update.grasped, ex.X_WO(), status,
+                       reason, update.failure_fraction, ex.context.get_time() - t0, time.perf_counter() - w0)
+
+
+def _pose(X: np.ndarray, name: str) -> np.ndarray:
+    X = np.asarray(X, dtype=float)
+    if X.shape != (4, 4) or not np.all(np.isfinite(X)):
+        raise ExecutionError(f"{name} must be a finite 4x4 pose, got shape {X.shape}")
+    return X
+
+
+def execute_plan(part, plan_actions, initial_belief: PoseBelief, X_WO_true: np.ndarray, *, initially_grasped: bool,
+                 X_WG_initial: np.ndarray | None = None, scenario: Scenario | None = None,
+                 meshcat: Meshcat | None = None, record: bool = False, html_path: str | Path | None = None,
+                 seed: int = 0, **kwargs) -> PlanExecution:
+    """Build a `PlanExecutor` and run one plan (see the module notes; reuse a `PlanExecutor` for many trials).
+
+    ``kwargs`` go to `PlanExecutor` (``n_particles``, ``sensing``, ...).
+    """
+    executor = PlanExecutor(part, scenario, meshcat=meshcat, **kwargs)
+    return executor.run(plan_actions, initial_belief, X_WO_true, initially_grasped=initially_grasped,
+                        X_WG_initial=X_WG_initial, seed=seed, record=record, html_path=html_path)

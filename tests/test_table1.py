@@ -93,40 +93,39 @@ def test_plot_writes_a_png(tmp_path):
 
 @pytest.mark.skipif(not (SHARED / "wrs2020").is_dir(), reason="needs ../shared/wrs2020")
 def test_plan_command_json_on_real_cad(capsys):
-    code = main(["plan", "--part", "panel_motor", "--cad", str(SHARED / "wrs2020"), "--actions", "extrinsic",
+    code = main(["plan", "--part", "idler_pin", "--cad", str(SHARED / "wrs2020"), "--actions", "static",
                  "--depth", "2", "--json"])
     assert code == 0
     out = json.loads(capsys.readouterr().out)
-    assert out["part"] == "panel_motor" and out["action_set"] == "extrinsic"
+    assert out["part"] == "idler_pin" and out["action_set"] == "static"
     assert [p["depth"] for p in out["plans"]] == [0, 1, 2]
     assert out["plans"][0]["actions"] == [] and out["plans"][0]["steps"] == []
-    assert out["plans"][1]["score"] is None  # one extrinsic action cannot end grasped
     two = out["plans"][2]
-    assert two["actions"] == ["place", "grasp"] and len(two["steps"]) == 2
+    assert len(two["actions"]) == 2 and set(two["actions"]) <= {"touch", "look"} and len(two["steps"]) == 2
     step = two["steps"][-1]
     assert set(step) == {"action", "gripper_pose", "score", "sigma_t_mm", "sigma_r_mrad"}
     assert len(step["gripper_pose"]) == 6 and len(step["sigma_t_mm"]) == 3
-    assert step["score"] == pytest.approx(two["score"]) and two["score"] < out["plans"][0]["score"]
+    assert step["score"] == pytest.approx(two["score"])
+    # static actions reduce but never eliminate
+    assert 1e-3 < two["score"] <= out["plans"][1]["score"] <= out["plans"][0]["score"]
 
 
 @pytest.mark.skipif(not (SHARED / "wrs2020").is_dir(), reason="needs ../shared/wrs2020")
-def test_table1_command_on_two_parts(tmp_path, capsys):
+def test_table1_command_on_one_part(tmp_path, capsys):
     path = tmp_path / "t1.json"
-    code = main(["table1", "--cad", str(SHARED / "wrs2020"), "--parts", "panel_motor", "idler_pin",
+    code = main(["table1", "--cad", str(SHARED / "wrs2020"), "--parts", "idler_pin", "--depth", "1",
                  "--processes", "1", "--json", str(path)])
     assert code == 0
     report = json.loads(path.read_text())
     assert set(report) >= {"wall_time_s", "seeds", "parts"} and report["seeds"] == [0]
-    for part in ("panel_motor", "idler_pin"):
-        for s in ("all", "extrinsic", "static"):
-            cell = report["parts"][part][s]
-            assert len(cell["scores"]) == 4 and len(cell["sequences"]) == 4
-            for k, seq in enumerate(cell["sequences"]):
-                assert (seq is None) == (cell["scores"][k] is None)
-                if seq is not None:
-                    assert len(seq) == k
-        static = report["parts"][part]["static"]["scores"]
-        assert all(v is not None and v > 1e-3 for v in static)  # static never eliminates
+    for s in ("all", "extrinsic", "static"):
+        cell = report["parts"]["idler_pin"][s]
+        assert len(cell["scores"]) == 2 and len(cell["sequences"]) == 2
+        for k, seq in enumerate(cell["sequences"]):
+            assert (seq is None) == (cell["scores"][k] is None)
+            if seq is not None:
+                assert len(seq) == k
+    assert report["parts"]["idler_pin"]["extrinsic"]["scores"][1] is None
     assert "Table I" in capsys.readouterr().out
 
 

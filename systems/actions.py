@@ -13,7 +13,8 @@ per plant step):
 
 Inputs: ``arm_state`` (12), ``gripper_state`` (4) and, for Touch, ``contact_results``. Finger joint value =
 distance of a pad's inner face from the gripper centre plane (0: closed; commanded past contact, the 40 N effort
-limit caps the grip). Frames: W world, G gripper tip (x_G approach, y_G closing, z_G along the pads).
+limit caps the grip; with finger kp 3000 N/m a 10 mm opening gives 30 N). Frames: W world, G gripper tip (x_G
+approach, y_G closing, z_G along the pads).
 """
 
 from __future__ import annotations
@@ -35,7 +36,7 @@ except ImportError:  # pragma: no cover - the planner is part of the package
     Action = None  # type: ignore[assignment]
 
 FINGER_OPEN = 0.04  # m per finger (80 mm between the pads)
-FINGER_CLOSED = 0.0  # commanded past contact: the effort limit caps the grip force
+FINGER_CLOSED = 0.0  # commanded past contact: grip force = finger_kp · opening, capped by the 40 N effort limit
 
 
 def _translate_world(X: RigidTransform, dp: np.ndarray) -> RigidTransform:
@@ -89,6 +90,11 @@ class ActionRecord:
     def done(self) -> bool:
         """The action finished (successfully or not)."""
         return not np.isnan(self.t_end)
+
+    def __deepcopy__(self, memo: dict) -> ActionRecord:
+        # Immutable (replaced, never mutated): Drake clones abstract state in every unrestricted update event,
+        # and a real deep copy of the plan's trajectories cost a third of the simulation's wall time.
+        return self
     phases: tuple[tuple[float, str], ...] = field(default_factory=tuple)
 
 

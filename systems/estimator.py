@@ -63,6 +63,9 @@ class BeliefUpdate:
     reasons: tuple[str, ...] = ()
     error: str = ""
 
+    def __deepcopy__(self, memo: dict) -> BeliefUpdate:
+        return self  # immutable, see EstimatorState.__deepcopy__
+
 
 @dataclass(frozen=True)
 class EstimatorState:
@@ -85,6 +88,10 @@ class EstimatorState:
         if self.belief.frame != expected:
             raise ValueError(f"a {'held' if self.grasped else 'released'} part needs a belief in frame "
                              f"{expected!r}, got {self.belief.frame!r}")
+
+    def __deepcopy__(self, memo: dict) -> EstimatorState:
+        # Immutable (replaced, never mutated): Drake clones abstract state in every unrestricted update event.
+        return self
 
     @property
     def belief_W(self) -> PoseBelief:

@@ -63,8 +63,8 @@ class Scenario:
     finger_q0: float = 0.04
     arm_kp: list[float] = field(default_factory=lambda: [4000.0, 4000.0, 3000.0, 800.0, 800.0, 400.0])
     arm_kd: list[float] = field(default_factory=list)  # empty: kd = 3 sqrt(kp)
-    finger_kp: float = 10000.0
-    finger_kd: float = 50.0
+    finger_kp: float = 3000.0  # N/m; stiffer finger PD made SAP slow with a held part (RTF 0.9 at 1e4)
+    finger_kd: float = 30.0
     pads: ContactSpec = field(
         default_factory=lambda: ContactSpec(hydroelastic_modulus=1e6, resolution_hint=0.01, mu=1.0)
     )

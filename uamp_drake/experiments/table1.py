@@ -129,7 +129,14 @@ def run_part(
     t0 = time.perf_counter()
     if models is None:
         models, looked_point, pusher_half_width, validity = standard_setup(part, validity=validity)
-    root, root_failure = initial_state(part, models["grasp"], np.random.default_rng([seed, 7]))
+    try:
+        root, root_failure = initial_state(part, models["grasp"], np.random.default_rng([seed, 7]))
+    except RuntimeError as err:  # the initial grasp itself is impossible: no column at all
+        none = {s: [None] * (depth + 1) for s in sets}
+        return PartResult(part.name, seed, none, dict(none), dict(none), 1.0,
+                          {"initial_grasp_error": str(err), "stable_faces": [], "root_candidates": {},
+                           "invalid_reasons": {str(err): 1}, "rejected_by_validity": 0},
+                          time.perf_counter() - t0)
     planner = Planner(part, models, seed=seed, looked_point=looked_point, validity=validity,
                       pusher_half_width=0.0085 if pusher_half_width is None else pusher_half_width)
     scores, seqs, labels = {}, {}, {}

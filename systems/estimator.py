@@ -8,14 +8,14 @@ re-express the world belief in the action's gripper frame, place and push return
 
 Observations come from the simulation, not from the planner's assumption:
 
-* the gripper pose of every update is the *measured* one at the action's key moment (``ActionRecord.X_WG_measured``:
-  fingers start closing / opening, end of the push, camera looks, contact detected), the commanded one if the
-  action never got there;
-* Touch: the gripper pose at the simulated contact (TouchSystem's guarded move) and the touched body (the table,
-  the station's only environment body); no detected contact is a failed step;
-* Look: a label image of the true simulated part pose rendered by Drake's VTK engine
-  (:class:`uamp_drake.actions.look.DrakeSilhouetteRenderer`) from the look camera, cropped to the ROI around the
-  predicted mean.
+* grasp, place and push use the commanded gripper pose (the planner's, whose exact structure — a horizontal closing
+  axis or push direction — the models check; the measured pose at the key moment, ``ActionRecord.X_WG_measured``,
+  differs by the arm's tracking error and is logged);
+* Touch: the measured gripper pose at the simulated contact (TouchSystem's guarded move) and the touched body (the
+  table, the station's only environment body); no detected contact is a failed step;
+* Look: the measured gripper pose while the camera looks, and a label image of the true simulated part pose
+  rendered by Drake's VTK engine (:class:`uamp_drake.actions.look.DrakeSilhouetteRenderer`) from the look camera,
+  cropped to the ROI around the predicted mean.
 
 Ports: inputs ``<kind>_record`` (abstract `ActionRecord`, one per action kind) and ``body_poses`` (the plant's);
 output ``estimate`` (abstract `EstimatorState`, a state output port). The only event is a periodic unrestricted
@@ -218,7 +218,8 @@ class BeliefEstimator(LeafSystem):
             return refused(f"action failed: {record.error}")
         if NEEDS_HELD[kind] != current.grasped:
             return refused(f"{kind} needs the part {'held' if NEEDS_HELD[kind] else 'released'}")
-        X_WG = X_meas if X_meas is not None else X_cmd
+        sensing = kind in ("touch", "look")
+        X_WG = X_meas if sensing and X_meas is not None else X_cmd
         if kind == "touch" and X_meas is None:
             return refused("touch: no contact detected along the guarded move")
         belief_in = current.belief if current.grasped else current.belief.transformed(se3.inverse(X_WG), "G")

@@ -78,6 +78,7 @@ class StepLog:
     belief_W: PoseBelief
     grasped: bool
     X_WO_true: np.ndarray
+    X_WG_after: np.ndarray  # gripper pose when the step was logged (carries a held belief)
     status: str
     reason: str
     failure_fraction: float
@@ -395,7 +396,7 @@ class PlanExecutor:
         else:
             status, reason = "ok", ""
         return StepLog(index, action.kind, getattr(action, "label", ""), np.asarray(action.X_WG, float),
-                       update.X_WG_measured, update.belief, belief_W, update.grasped, ex.X_WO(), status,
+                       update.X_WG_measured, update.belief, belief_W, update.grasped, ex.X_WO(), ex.X_WG(), status,
                        reason, update.failure_fraction, ex.context.get_time() - t0, time.perf_counter() - w0)
 
 

@@ -1,0 +1,149 @@
+"""Belief estimator updates, whole-plan execution (grasp → place within the predicted tolerance), HTML recording."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from uamp_drake.systems.actions import ActionRecord
+from uamp_drake.systems.estimator import BeliefEstimator, EstimatorState, SensingSetup
+from uamp_drake.systems.plan_executor import ExecutionError, PlanExecutor
+
+from uamp_drake import se3
+from uamp_drake.actions.grasp import grasp_update
+from uamp_drake.actions.place import place_update
+from uamp_drake.actions.touch import touch_update
+from uamp_drake.belief import PoseBelief
+from uamp_drake.part import Part
+from uamp_drake.planner import Action
+from uamp_drake.scene_query import Environment
+
+R_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # x_G = -z_W, y_G = y_W
+BOX = (0.04, 0.02, 0.03)
+
+
+def pose(R: np.ndarray, p: list[float]) -> np.ndarray:
+    X = np.eye(4)
+    X[:3, :3], X[:3, 3] = R, p
+    return X
+
+
+@pytest.fixture(scope="module")
+def part() -> Part:
+    return Part.from_mesh(trimesh.creation.box(BOX), units="m", name="box")
+
+
+X_WO0 = pose(np.eye(3), [0.45, 0.0, BOX[2] / 2])
+COV0 = np.diag([1e-6, 1e-6, 1e-8, 1e-4, 1e-4, 1e-4])
+X_GRASP = pose(R_DOWN, [0.45, 0.0, 0.005])
+X_PLACE = pose(se3.rotation_about_axis(np.array([0.0, 0.0, 1.0]), 0.6) @ R_DOWN, [0.52, 0.08, 0.005])
+
+
+def record(action: Action, X_measured: np.ndarray | None = None, error: str = "") -> ActionRecord:
+    return ActionRecord(action=action, t_start=1.0, t_end=2.0, X_WG_measured=X_measured, error=error)
+
+
+def test_estimator_applies_the_matching_update_per_action(part) -> None:
+    est = BeliefEstimator(part, 0, n_particles=50, n_sensing=20)
+    state = EstimatorState(PoseBelief(X_WO0, COV0, "W"), np.eye(4), False, seed=3)
+
+    grasped = est.apply(state, "grasp", record(Action("grasp", X_GRASP), X_GRASP), X_WO0)
+    expected = grasp_update(part, state.belief.transformed(se3.inverse(X_GRASP), "G"), X_GRASP, n_particles=50,
+                            rng=np.random.default_rng([3, 0]))
+    assert grasped.grasped and grasped.belief.frame == "G" and not grasped.updates[-1].error
+    np.testing.assert_allclose(grasped.belief.mean, expected.belief.mean)
+    np.testing.assert_allclose(grasped.belief.cov, expected.belief.cov)
+
+    # Touch: the measured contact pose (here 1 mm lower than the mean predicts) is the observation's geometry.
+    X_touch = pose(R_DOWN, [0.45, -0.1, 0.0])
+    X_WO_mean = X_touch @ grasped.belief.mean
+    X_touch[2, 3] = 0.001 - float(np.min(part.vertices @ X_WO_mean[:3, :3].T[:, 2] + X_WO_mean[2, 3]))
+    touched = est.apply(grasped, "touch", record(Action("touch", X_touch), X_touch), X_WO0)
+    expected = touch_update(part, grasped.belief, X_touch, environment=Environment.table(0.0), observation="ground",
+                            n_particles=20, rng=np.random.default_rng([3, 1]))
+    assert not touched.updates[-1].error, touched.updates[-1].error
+    np.testing.assert_allclose(touched.belief.mean, expected.belief.mean)
+
+    placed = est.apply(touched, "place", record(Action("place", X_PLACE), X_PLACE), X_WO0)
+    expected = place_update(part, touched.belief, X_PLACE, n_particles=50, rng=np.random.default_rng([3, 2]))
+    assert not placed.grasped and placed.belief.frame == "W"
+    np.testing.assert_allclose(placed.belief.mean, X_PLACE @ expected.belief.mean, atol=1e-12)
+    assert [u.kind for u in placed.updates] == ["grasp", "touch", "place"]
+
+
+def test_estimator_look_uses_the_rendered_true_pose(part) -> None:
+    from uamp_drake.camera import DEFAULT_LOOK_TARGET_W
+
+    # Sharp weights (IoU ** 50): a few pixels of shift must matter at the 1/4-resolution default camera.
+    est = BeliefEstimator(part, 0, n_sensing=40, sensing=SensingSetup(look_options={"sharpness": 50.0}))
+    X_GO = pose(R_DOWN.T, [-0.01, 0.0, 0.0])
+    X_look = pose(R_DOWN, list(DEFAULT_LOOK_TARGET_W - R_DOWN @ X_GO[:3, 3]))
+    prior = EstimatorState(PoseBelief(X_GO, np.diag([4e-6] * 3 + [1e-3] * 3), "G"), X_look, True, seed=1)
+    # The true part is 3 mm off the mean along z_G (= x_W, across the camera's view): the belief must follow it.
+    X_WO_true = X_look @ pose(R_DOWN.T, [-0.01, 0.0, 0.003])
+    observed = est.observe_silhouette(X_look @ X_GO, X_WO_true)
+    assert observed.mask.sum() > 1000 and not observed.mask[0].any()  # the whole part, inside the ROI
+    looked = est.apply(prior, "look", record(Action("look", X_look), X_look), X_WO_true)
+    assert not looked.updates[-1].error, looked.updates[-1].error
+    assert looked.belief.mean[2, 3] > 0.001, looked.belief.mean[:3, 3]
+
+
+def test_estimator_refuses_failed_actions(part) -> None:
+    est = BeliefEstimator(part, 0)
+    state = EstimatorState(PoseBelief(X_WO0, COV0, "W"), np.eye(4), False)
+    failed = est.apply(state, "grasp", record(Action("grasp", X_GRASP), error="IK failed"), X_WO0)
+    assert "IK failed" in failed.updates[-1].error and failed.belief is state.belief
+    held = EstimatorState(PoseBelief(np.eye(4), COV0, "G"), X_GRASP, True)
+    no_contact = est.apply(held, "touch", record(Action("touch", X_GRASP)), X_WO0)
+    assert "no contact" in no_contact.updates[-1].error
+    wrong = est.apply(state, "place", record(Action("place", X_PLACE), X_PLACE), X_WO0)
+    assert "needs the part held" in wrong.updates[-1].error
+
+
+@pytest.fixture(scope="module")
+def executor(part) -> PlanExecutor:
+    return PlanExecutor(part, n_particles=100)
+
+
+def test_grasp_place_plan_ends_within_the_predicted_tolerance(executor) -> None:
+    plan = [Action("grasp", X_GRASP), Action("place", X_PLACE)]
+    belief = PoseBelief(X_WO0, COV0, "W")
+    results = []
+    for k, dx in enumerate((0.0, 0.002)):  # two trials on one diagram, different true poses
+        X_true = X_WO0.copy()
+        X_true[0, 3] += dx
+        results.append(executor.run(plan, belief, X_true, initially_grasped=False, seed=k))
+    for result in results:
+        assert result.completed, [(s.kind, s.status, s.reason) for s in result.steps]
+        assert result.within(), (result.X_WO_final_true, result.belief_final_W.mean)
+        assert [s.kind for s in result.steps] == ["grasp", "place"]
+        grasp = result.steps[0]
+        assert grasp.grasped and grasp.X_WO_true[2, 3] > 0.09  # lifted, carried belief follows the gripper
+        assert grasp.position_error < 3e-3
+        assert result.real_time_factor > 0.2
+    assert abs(results[1].X_WO_initial_true[0, 3] - results[0].X_WO_initial_true[0, 3] - 0.002) < 5e-4
+
+
+def test_run_checks_its_inputs(executor) -> None:
+    with pytest.raises(ExecutionError, match="frame 'G'"):
+        executor.run([], PoseBelief(X_WO0, COV0, "W"), X_WO0, initially_grasped=True, X_WG_initial=X_GRASP)
+    with pytest.raises(ExecutionError, match="needs X_WG_initial"):
+        executor.run([], PoseBelief(np.eye(4), COV0, "G"), X_WO0, initially_grasped=True)
+    with pytest.raises(ExecutionError, match="meshcat"):
+        executor.run([], PoseBelief(X_WO0, COV0, "W"), X_WO0, initially_grasped=False, record=True)
+
+
+def test_recording_writes_a_self_contained_html(part, tmp_path) -> None:
+    from pydrake.geometry import Meshcat
+
+    meshcat = Meshcat()
+    executor = PlanExecutor(part, meshcat=meshcat, n_particles=50, n_ghosts=4)
+    out = tmp_path / "run.html"
+    result = executor.run([Action("grasp", X_GRASP)], PoseBelief(X_WO0, COV0, "W"), X_WO0,
+                          initially_grasped=False, record=True, html_path=out, settle_time=0.1)
+    assert result.completed
+    html = out.read_text()
+    assert html == result.html and html.lstrip().lower().startswith("<!doctype html")
+    assert len(html) > 100_000  # the scene and the animation are embedded (no server needed)
+    for path in ("belief/mean/part", "belief/mean/triad/x", "belief/ghosts/3/part", "station"):
+        assert meshcat.HasPath(path), path

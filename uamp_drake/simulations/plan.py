@@ -1,0 +1,164 @@
+"""``uamp simulate plan``: plan for a part resting on the table, execute the best plan once in Drake.
+
+The part rests on its most stable hull face (lowest centre of gravity) with its CoG above ``(0.45, 0.0)`` m, the
+belief about it is that pose with σ = 2 mm in x, y and 50 mrad in yaw (world frame), and the true pose is drawn
+from that belief (``--seed``). The planner (`uamp_drake.planner.Planner`, real action models) searches plans of up
+to ``--depth`` actions that end with the part held and the lowest uncertainty score; candidates the UR5e cannot
+reach, or whose gripper would hit the table, are rejected by an IK check on the station's robot. The best plan is
+executed by `uamp_drake.systems.plan_executor.PlanExecutor`, and predicted vs simulated pose are printed per step.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from uamp_drake import se3
+from uamp_drake.belief import PoseBelief
+from uamp_drake.planner import ACTION_SETS, Action, Plan, Planner, PlannerState, default_action_models
+
+#: Where the part rests (m, world): its CoG above this point.
+REST_XY = np.array([0.45, 0.0])
+#: Initial belief: σ in x, y (m) and yaw (rad), world frame.
+SIGMA_XY, SIGMA_YAW = 0.001, 0.02
+
+
+def resting_pose(part, xy: np.ndarray = REST_XY, rank: int = 0, support_z: float = 0.0) -> np.ndarray:
+    """X_WO (4,4) with the part on its ``rank``-th most stable face (by CoG height) and its CoG above ``xy``."""
+    from uamp_drake import candidates as cand
+
+    faces = cand.stable_faces(part)
+    if not faces:
+        raise ValueError(f"part {part.name!r} has no stable face")
+    heights = [float(np.dot(f.point - part.cog, -f.normal)) for f in faces]  # CoG height above the face
+    face = faces[int(np.argsort(heights)[min(rank, len(faces) - 1)])]
+    R = cand.rotation_to_down(face.normal)
+    X = np.eye(4)
+    X[:3, :3] = R
+    X[:2, 3] = np.asarray(xy, float) - (R @ part.cog)[:2]
+    X[2, 3] = support_z - float((R @ face.point)[2])
+    return X
+
+
+def initial_belief(X_WO: np.ndarray) -> PoseBelief:
+    """World belief at ``X_WO`` with σ ``SIGMA_XY`` in x, y and ``SIGMA_YAW`` about z (world axes)."""
+    return PoseBelief(X_WO, np.diag([SIGMA_XY**2, SIGMA_XY**2, 1e-10, 1e-10, 1e-10, SIGMA_YAW**2]), "W")
+
+
+def reachability_check(arm_planner):
+    """``validity(state, action)``: IK reaches ``action.X_WG`` with the robot clear of the table (a few ms)."""
+    from uamp_drake.systems.actions import FINGER_CLOSED, FINGER_OPEN
+    from uamp_drake.systems.ik import PlanningError
+
+    def valid(state: PlannerState, action: Action) -> bool:
+        finger = FINGER_OPEN if action.kind in ("grasp", "place") else FINGER_CLOSED
+        try:
+            q = arm_planner.solve(action.X_WG, finger=finger)
+        except PlanningError:
+            return False
+        return arm_planner.table_distance(q, finger) >= 0.0
+
+    return valid
+
+
+def make_planner(part, arm_planner, *, seed: int = 0) -> Planner:
+    """A `Planner` with the real action models, the default camera and the table (z = 0) as touch environment."""
+    from uamp_drake.camera import DEFAULT_LOOK_TARGET_W, default_camera
+    from uamp_drake.gripper import GripperModel
+    from uamp_drake.scene_query import Environment
+
+    gripper = GripperModel()
+    models = default_action_models(part, gripper=gripper, support_z=0.0, environment=Environment.table(0.0),
+                                   camera=default_camera().scaled(0.25), touch_options={"backend": "numpy"})
+    return Planner(part, models, seed=seed, looked_point=DEFAULT_LOOK_TARGET_W,
+                   validity=reachability_check(arm_planner), pusher_half_width=float(gripper.half_width))
+
+
+def best_plan(planner: Planner, root: PlannerState, depth: int, action_set: str) -> Plan | None:
+    """The lowest-score plan of 1..``depth`` actions ending with the part held (``None`` if there is none)."""
+    plans = [p for p in planner.best_per_depth(root, depth, action_set)[1:] if p is not None]
+    return min(plans, key=lambda p: p.score) if plans else None
+
+
+def _fmt_pose(X: np.ndarray) -> str:
+    v = se3.matrix_to_xyzrpy(X)
+    return f"({1e3 * v[0]:7.1f} {1e3 * v[1]:7.1f} {1e3 * v[2]:6.1f}) mm  rpy ({v[3]:+.3f} {v[4]:+.3f} {v[5]:+.3f})"
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "plan", help="plan for a part on the table and execute the best plan once",
+        description=__doc__.split("\n\n")[1] if __doc__ else None)
+    parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
+    parser.add_argument("--record", default=None, metavar="FILE.html", help="write a Meshcat animation (HTML)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the true pose, planner and estimator")
+    parser.add_argument("--depth", type=int, default=2, help="maximum number of actions (default 2)")
+    parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="extrinsic", help="action set")
+    parser.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from uamp_drake.parts import PART_NAMES, get_part
+    from uamp_drake.systems.plan_executor import PlanExecutor
+
+    if args.part not in PART_NAMES:
+        print(f"error: unknown part {args.part!r}; valid: {', '.join(PART_NAMES)}", file=sys.stderr)
+        return 2
+    if args.depth < 1:
+        print("error: --depth must be >= 1", file=sys.stderr)
+        return 2
+    part = get_part(args.part)
+    meshcat = None
+    if args.record:
+        from pydrake.geometry import StartMeshcat
+
+        meshcat = StartMeshcat()
+    t0 = time.perf_counter()
+    executor = PlanExecutor(part, meshcat=meshcat)
+    from uamp_drake import candidates as cand
+
+    rng = np.random.default_rng([args.seed, 11])
+    plan = None
+    X_WG_home = executor.station.tip_frame.CalcPoseInWorld(executor.station.plant.CreateDefaultContext())
+    reachable = reachability_check(executor.execution.planner)
+    for rank in range(len(cand.stable_faces(part))):  # the most stable face first whose grasps the robot reaches
+        X_WO_mean = resting_pose(part, rank=rank)
+        if not any(reachable(None, Action("grasp", X)) for _, X in cand.grasp_poses(part, X_WO_mean)):
+            continue
+        belief = initial_belief(X_WO_mean)
+        root = PlannerState(belief, X_WG_home.GetAsMatrix4(), False)
+        planner = make_planner(part, executor.execution.planner, seed=args.seed)
+        plan = best_plan(planner, root, args.depth, args.actions)
+        if plan is not None:
+            break
+    if plan is None:
+        print(f"{part.name}: no plan of <= {args.depth} actions ends with the part held", file=sys.stderr)
+        return 1
+    t_plan = time.perf_counter() - t0
+    X_WO_true = se3.exp(belief.sample_twists(1, rng)[0]) @ belief.mean
+    X_WO_true[2, 3] = X_WO_mean[2, 3]  # resting on the table
+    print(f"{part.name}: plan {' → '.join(f'{a.kind}({a.label})' for a in plan.actions)}, "
+          f"predicted score {plan.score:.4f} (planning {t_plan:.1f} s)")
+    result = executor.run(plan.actions, belief, X_WO_true, initially_grasped=False, seed=args.seed,
+                          record=bool(args.record), html_path=args.record)
+    print(f"  start   true {_fmt_pose(result.X_WO_initial_true)}")
+    print(f"          mean {_fmt_pose(belief.mean)}")
+    for step, planned in zip(result.steps, plan.steps, strict=False):
+        b = step.belief_W
+        print(f"  {step.index + 1}. {step.kind:<5} {step.status}{': ' + step.reason if step.reason else ''}")
+        st = planned.state
+        X_pred = (step.X_WG_after @ st.belief.mean) if st.grasped else st.belief.mean  # carried by the gripper
+        print(f"     planner    {_fmt_pose(X_pred)}")
+        print(f"     estimator  {_fmt_pose(b.mean)}  σ_t {np.round(b.sigma_t_mm, 2).tolist()} mm  "
+              f"σ_r {np.round(b.sigma_r_mrad, 1).tolist()} mrad")
+        print(f"     simulated  {_fmt_pose(step.X_WO_true)}  error {1e3 * step.position_error:.2f} mm, "
+              f"{1e3 * step.angle_error:.1f} mrad")
+    print(f"  completed {result.completed}, final pose within belief {result.within()}, "
+          f"real-time factor {result.real_time_factor:.2f} ({result.sim_time:.1f} s simulated)")
+    if args.record:
+        print(f"  recording: {Path(args.record).resolve()} ({len(result.html or '') / 1e6:.1f} MB)")
+    return 0 if result.completed else 1

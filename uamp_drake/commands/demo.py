@@ -1,0 +1,455 @@
+"""``uamp demo``: plan for a part, execute the plan in the Drake simulation, write a short report folder.
+
+The scenario is the Table I set-up (paper §IV-A) moved over the table so that the UR5e can execute it: the gripper
+points straight down at ``DEMO_GRIPPER_XYZ`` (world, metres) holding the part at its initial grasp with
+``Σ₀ = diag(1e-5 ×3, 1e-3 ×3)`` in the gripper frame, followed by the grasp update (the part settles between the
+pads). The planner searches the shortest sequence (at most ``--depth`` actions, ending with the part held) whose
+score is below ``--threshold``; candidate actions the arm cannot execute are rejected by a reachability check
+(IK at the action pose and, clear of the table, at the pose the action system approaches from). Each trial draws
+a true part pose from the initial belief, executes the plan closed loop on the station
+(:class:`uamp_drake.systems.plan_executor.PlanExecutor`) and compares the final true pose with the final belief.
+
+Report folder: ``plan.json``, ``belief_plan.png`` (predicted beliefs), ``belief_executed.png`` (the estimator's
+beliefs in trial 0 with the true pose), ``uncertainty.png``, ``recording.html`` (Meshcat recording of trial 0),
+``trials.json`` and ``summary.md``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from uamp_drake import se3
+from uamp_drake.belief import PoseBelief
+
+#: where the gripper holds the part at the start (world, metres): over the table, in the arm's workspace
+DEMO_GRIPPER_XYZ = (0.45, 0.0, 0.25)
+#: how far behind the action pose the grasp system starts its approach / how high place and push start [m]
+APPROACH_BACK = 0.08
+APPROACH_ABOVE = 0.08
+#: clearance of the robot to the table at the approach pose [m]
+TABLE_CLEARANCE = 0.003
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "demo", help="plan for a part, execute the plan in simulation, write a report folder",
+        description="Plans the shortest action sequence that removes the uncertainty of a held part, executes it "
+                    "closed loop in the Drake simulation for a few trials and writes plan JSON, belief pictures, "
+                    "a Meshcat HTML recording and success statistics.",
+    )
+    parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
+    parser.add_argument("--out", default="uamp_demo_report", help="report folder (default ./uamp_demo_report)")
+    parser.add_argument("--trials", type=int, default=3, help="simulated executions of the plan (default 3)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the planner and the trials (default 0)")
+    parser.add_argument("--actions", choices=("all", "extrinsic", "static"), default="extrinsic",
+                        help="action set (default extrinsic; 'all' plans much longer because of Look rendering)")
+    parser.add_argument("--depth", type=int, default=3, help="maximum number of actions (default 3)")
+    parser.add_argument("--threshold", type=float, default=1e-3,
+                        help="goal: predicted score below this (default 1e-3, 'uncertainty eliminated')")
+    parser.add_argument("--no-record", action="store_true", help="skip the Meshcat HTML recording")
+    parser.set_defaults(func=run)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# set-up: initial state, reachability, planning
+# ----------------------------------------------------------------------------------------------------------------
+def demo_gripper_pose() -> np.ndarray:
+    """``X_WG₀``: the gripper pointing down (``Ry(π/2)``, x_G = −z_W) at :data:`DEMO_GRIPPER_XYZ`."""
+    X = np.eye(4)
+    X[:3, :3] = se3.rot_y(np.pi / 2)
+    X[:3, 3] = DEMO_GRIPPER_XYZ
+    return X
+
+
+def demo_root_state(part, grasp_model, rng: np.random.Generator, X_WG0: np.ndarray | None = None):
+    """Held planner state at ``X_WG0``: the Table I prior ``(X_OG⁻¹, Σ₀)`` after the grasp update.
+
+    Returns the :class:`uamp_drake.planner.PlannerState` and the fraction of prior particles whose grasp failed.
+    """
+    from uamp_drake.experiments.table1 import SIGMA0, initial_grasp_name
+    from uamp_drake.planner import PlannerState
+
+    X_WG0 = demo_gripper_pose() if X_WG0 is None else np.asarray(X_WG0, dtype=float)
+    name = initial_grasp_name(part.name)
+    if name not in part.grasps:
+        raise KeyError(f"part {part.name!r} has no grasp {name!r}; grasps are {list(part.grasps)}")
+    prior = PoseBelief(se3.inverse(part.grasps[name]), SIGMA0, "G")
+    result = grasp_model(prior, X_WG0, rng)
+    if result.belief is None:
+        raise RuntimeError(f"{part.name}: every particle of the initial grasp {name!r} failed "
+                           f"({', '.join(result.reasons)})")
+    return PlannerState(result.belief, X_WG0, True), result.failure_fraction
+
+
+def approach_pose(kind: str, X_WG: np.ndarray) -> np.ndarray:
+    """The pose an action system moves to in free space before its Cartesian part (``systems/actions.py``).
+
+    Grasp: ``APPROACH_BACK`` back along x_G. Place, push, touch: ``APPROACH_ABOVE`` above (for push above the
+    start of the stroke, which ends at ``X_WG``; the stroke length does not change the check much and is ignored).
+    Look: the action pose itself.
+    """
+    X = np.array(X_WG, dtype=float)
+    if kind == "grasp":
+        X[:3, 3] -= APPROACH_BACK * X[:3, 0]
+    elif kind in ("place", "push", "touch"):
+        X[2, 3] += APPROACH_ABOVE
+    return X
+
+
+def reachability_check(arm_planner) -> Callable:
+    """Planner validity ``(state, action) -> bool``: the UR5e can execute the action.
+
+    IK must succeed at the action pose and at its :func:`approach_pose`, and at the approach pose the robot must
+    keep :data:`TABLE_CLEARANCE` from the table (grasps also at the action pose, with the fingers open). This is
+    a necessary check, not a full motion plan: the action systems' free-space moves can still fail.
+    """
+    from uamp_drake.systems.ik import PlanningError
+
+    def valid(state, action) -> bool:
+        try:
+            q = arm_planner.solve(action.X_WG)
+            if action.kind == "grasp" and arm_planner.table_distance(q) < 0.0:
+                return False
+            q = arm_planner.solve(approach_pose(action.kind, action.X_WG), q_seed=q)
+            return arm_planner.table_distance(q) >= TABLE_CLEARANCE
+        except PlanningError:
+            return False
+
+    return valid
+
+
+def tipping_angle(part, X_WO: np.ndarray, tol: float = 1e-3) -> float:
+    """Angle [rad] the part resting at ``X_WO`` must tilt to topple: ``atan(margin / height)``.
+
+    ``margin`` is the distance from the CoG's projection to the nearest edge of the support polygon (hull vertices
+    within ``tol`` of the lowest one), ``height`` the CoG height above that support. 0 if the CoG projects
+    outside (or on the edge of) the support polygon.
+    """
+    from uamp_drake.candidates import convex_hull_2d
+
+    X_WO = np.asarray(X_WO, dtype=float)
+    p = np.asarray(part.hull_vertices) @ X_WO[:3, :3].T + X_WO[:3, 3]
+    cog = X_WO[:3, :3] @ np.asarray(part.cog) + X_WO[:3, 3]
+    z0 = p[:, 2].min()
+    support = p[p[:, 2] <= z0 + tol, :2]
+    idx = convex_hull_2d(support)
+    if len(idx) < 3:
+        return 0.0
+    poly = support[idx]
+    edges = np.roll(poly, -1, axis=0) - poly
+    normal = np.c_[edges[:, 1], -edges[:, 0]] / np.linalg.norm(edges, axis=1, keepdims=True)  # outward (CCW)
+    margin = float(np.min(np.einsum("ij,ij->i", poly - cog[:2], normal)))
+    return float(np.arctan2(max(margin, 0.0), max(cog[2] - z0, 1e-9)))
+
+
+def stability_cost(part, *, weight: float = 0.1) -> Callable:
+    """Search cost: 1 per action, plus ``weight / tan(tipping angle)`` for a place (at the held mean).
+
+    Placing a plate on its narrow edge is "stable" for the action model (the CoG projects inside the face) but
+    topples in simulation at the slightest disturbance; this prefers low, wide rests.
+    """
+
+    def cost(state, action) -> float:
+        if action.kind != "place":
+            return 1.0
+        theta = tipping_angle(part, action.X_WG @ state.belief.mean)
+        return 1.0 + weight / max(np.tan(theta), 1e-3)
+
+    return cost
+
+
+def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int = 3, threshold: float = 1e-3):
+    """Plan for the demo: (planner, root state, plan, how the plan was found).
+
+    Uniform-cost search for the shortest plan below ``threshold``; if none exists within ``depth`` actions, the
+    lowest-score plan ending held (exhaustive, fewest actions on ties).
+    """
+    from uamp_drake.experiments.table1 import standard_setup
+    from uamp_drake.planner import Planner
+    from uamp_drake.systems.ik import ArmPlanner
+
+    models, looked_point, half_width, table_check = standard_setup(part)
+    reach = reachability_check(ArmPlanner())
+
+    def validity(state, action) -> bool:
+        return table_check(state, action) and reach(state, action)
+
+    root, _ = demo_root_state(part, models["grasp"], np.random.default_rng([seed, 7]))
+    planner = Planner(part, models, seed=seed, looked_point=looked_point, validity=validity,
+                      pusher_half_width=half_width)
+    plan = planner.search(root, action_set=action_set, max_depth=depth, threshold=threshold,
+                          cost=stability_cost(part))
+    how = (f"cheapest plan with score < {threshold:g} (cost: 1 per action + 0.1 / tan(tipping angle) per place, "
+           "preferring low, wide rests)")
+    if plan is None:
+        plans = [p for p in planner.best_per_depth(root, depth, action_set) if p is not None]
+        plan = min(plans, key=lambda p: (p.score, len(p.steps)))
+        how = f"no plan reaches score < {threshold:g} within {depth} actions: lowest-score plan"
+    return planner, root, plan, how
+
+
+def surface_points(part, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` points (n, 3) uniformly on the part's surface (object frame, metres), area-weighted."""
+    tri = np.asarray(part.vertices)[np.asarray(part.faces)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    idx = rng.choice(len(tri), n, p=area / area.sum())
+    u = rng.random((n, 2))
+    flip = u.sum(axis=1) > 1.0
+    u[flip] = 1.0 - u[flip]
+    t = tri[idx]
+    return t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+
+
+def make_executor(part, *, meshcat=None, n_surface: int = 20000):
+    """A :class:`~uamp_drake.systems.plan_executor.PlanExecutor` whose held start closes the fingers on the
+    part's *surface*.
+
+    Workaround: ``PlanExecutor._finger_contact`` looks for mesh *vertices* between the pads; a plate gripped in
+    the middle of a face has none there, so the fingers start fully open and the part drops while they close.
+    Here the opening comes from surface samples instead (same pad region and margin).
+    """
+    from uamp_drake.systems import plan_executor as pe
+
+    points = surface_points(part, n_surface, np.random.default_rng(0))
+
+    class DemoExecutor(pe.PlanExecutor):
+        def _finger_contact(self, X_WG: np.ndarray, X_WO: np.ndarray) -> float:
+            X_GO = se3.inverse(X_WG) @ X_WO
+            p_G = points @ X_GO[:3, :3].T + X_GO[:3, 3]
+            between = (p_G[:, 0] >= -pe.PAD_LENGTH) & (p_G[:, 0] <= 0.0) & (np.abs(p_G[:, 2]) <= pe.PAD_HALF_WIDTH)
+            if not np.any(between):
+                return super()._finger_contact(X_WG, X_WO)
+            return float(min(np.abs(p_G[between, 1]).max() + 5e-4, 0.045))
+
+    return DemoExecutor(part, meshcat=meshcat)
+
+
+# ----------------------------------------------------------------------------------------------------------------
+# trials and report
+# ----------------------------------------------------------------------------------------------------------------
+@dataclass
+class DemoReport:
+    """What ``uamp demo`` produced: the plan, trial outcomes, timings and the files written."""
+
+    part: str
+    plan_kinds: list[str]
+    initial_score: float
+    predicted_score: float
+    trials: list[dict]
+    timings: dict[str, float]
+    files: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def n_success(self) -> int:
+        return sum(t["success"] for t in self.trials)
+
+    @property
+    def n_completed(self) -> int:
+        return sum(t["completed"] for t in self.trials)
+
+
+def _step_json(step) -> dict:
+    b = step.belief_W
+    return {
+        "action": step.kind, "label": step.label, "status": step.status, "reason": step.reason,
+        "position_error_mm": 1e3 * step.position_error, "angle_error_mrad": 1e3 * step.angle_error,
+        "sigma_t_mm": b.sigma_t_mm.tolist(), "sigma_r_mrad": b.sigma_r_mrad.tolist(),
+        "sim_time_s": step.sim_time, "wall_time_s": step.wall_time,
+    }
+
+
+def trial_json(k: int, execution) -> dict:
+    """One trial's outcome: completed / success flags, final errors, predicted σ and per-step details."""
+    final = execution.belief_final_W
+    err = se3.log(se3.inverse(final.mean) @ execution.X_WO_final_true)
+    return {
+        "trial": k,
+        "completed": bool(execution.completed),
+        "success": bool(execution.success),
+        "final_position_error_mm": float(1e3 * np.linalg.norm(err[:3])),
+        "final_angle_error_mrad": float(1e3 * np.linalg.norm(err[3:])),
+        "final_sigma_t_mm": final.sigma_t_mm.tolist(),
+        "final_sigma_r_mrad": final.sigma_r_mrad.tolist(),
+        "real_time_factor": float(execution.real_time_factor),
+        "sim_time_s": float(execution.sim_time),
+        "wall_time_s": float(execution.wall_time),
+        "steps": [_step_json(s) for s in execution.steps],
+    }
+
+
+def _summary_md(report: DemoReport, plan, how: str, args: argparse.Namespace) -> str:
+    lines = [
+        f"# uamp demo: {report.part}",
+        "",
+        f"Command: `uamp demo --part {args.part} --trials {args.trials} --seed {args.seed} "
+        f"--actions {args.actions} --depth {args.depth}`",
+        "",
+        "## Plan",
+        "",
+        f"Initial state: the part held at its initial grasp, gripper pointing down at {list(DEMO_GRIPPER_XYZ)} m, "
+        f"predicted score {report.initial_score:.4f}. Planner: {how}.",
+        "",
+        "| step | action | candidate | predicted score | σt [mm] | σr [mrad] |",
+        "|---|---|---|---|---|---|",
+        f"| 0 | (initial) | | {report.initial_score:.4f} | "
+        f"{np.round(plan.root.belief.sigma_t_mm, 2).tolist()} | "
+        f"{np.round(plan.root.belief.sigma_r_mrad, 1).tolist()} |",
+    ]
+    for k, s in enumerate(plan.steps, start=1):
+        b = s.state.belief
+        lines.append(f"| {k} | {s.action.kind} | {s.action.label} | {s.score:.4f} | "
+                     f"{np.round(b.sigma_t_mm, 2).tolist()} | {np.round(b.sigma_r_mrad, 1).tolist()} |")
+    lines += ["", "## Simulated trials", ""]
+    if report.trials:
+        lines += [
+            f"{report.n_completed}/{len(report.trials)} executions completed every action; "
+            f"{report.n_success}/{len(report.trials)} ended with the true pose within 3σ (+1 mm, +20 mrad "
+            "contact slack) of the final belief.",
+            "",
+            "| trial | completed | success | final position error [mm] | final angle error [mrad] | "
+            "real-time factor | failed step |",
+            "|---|---|---|---|---|---|---|",
+        ]
+        for t in report.trials:
+            failed = next((f"{s['action']}: {s['status']} ({s['reason']})" for s in t["steps"]
+                           if s["status"] != "ok"), "")
+            lines.append(f"| {t['trial']} | {t['completed']} | {t['success']} | {t['final_position_error_mm']:.2f} "
+                         f"| {t['final_angle_error_mrad']:.1f} | {t['real_time_factor']:.2f} | {failed} |")
+    else:
+        lines.append("No trials were run (--trials 0).")
+    lines += ["", "## Files", ""]
+    lines += [f"- `{name}`: {what}" for name, what in report.files.items()]
+    lines += ["", "## Timings", ""]
+    lines += [f"- {k}: {v:.1f} s" for k, v in report.timings.items()]
+    return "\n".join(lines) + "\n"
+
+
+FILE_NOTES = {
+    "plan.json": "the plan (same shape as `uamp plan --json`, plus candidate labels and gripper poses)",
+    "belief_plan.png": "predicted belief before and after each action (top and side views)",
+    "belief_executed.png": "the estimator's belief after each simulated action of trial 0, true pose dashed",
+    "uncertainty.png": "predicted σ and score per step",
+    "recording.html": "Meshcat recording of trial 0 (self-contained HTML; open in a browser)",
+    "trials.json": "per-trial outcome, final errors and per-step details",
+    "summary.md": "this summary",
+}
+
+
+def run_demo(args: argparse.Namespace) -> DemoReport:
+    """Do the work of ``uamp demo`` (see the module docstring); returns the report, files written to ``args.out``."""
+    from tqdm import tqdm
+
+    from uamp_drake import plotting
+    from uamp_drake.commands.plan import plan_to_json
+    from uamp_drake.parts import get_part
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    timings: dict[str, float] = {}
+    t_start = time.perf_counter()
+    total = 3 + args.trials + (0 if args.trials == 0 else 1)
+    with tqdm(total=total, desc="demo", unit="step", file=sys.stderr) as bar:
+        bar.set_postfix_str(f"planning {args.part}")
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            part = get_part(args.part)
+        t0 = time.perf_counter()
+        planner, root, plan, how = plan_demo(part, seed=args.seed, action_set=args.actions, depth=args.depth,
+                                             threshold=args.threshold)
+        timings["planning"] = time.perf_counter() - t0
+        bar.update(1)
+
+        bar.set_postfix_str("pictures")
+        t0 = time.perf_counter()
+        plan_json = {"part": part.name, "action_set": args.actions, "seed": args.seed, "how": how,
+                     "initial_gripper_pose": se3.matrix_to_xyzrpy(root.X_WG).tolist(),
+                     "initial_score": planner.score(root), "initial_sigma_t_mm": root.belief.sigma_t_mm.tolist(),
+                     "initial_sigma_r_mrad": root.belief.sigma_r_mrad.tolist(),
+                     "plan": plan_to_json(plan, len(plan.steps)),
+                     "labels": [a.label for a in plan.actions],
+                     "planner_stats": {"evaluations": planner.stats.evaluations,
+                                       "invalid": planner.stats.invalid,
+                                       "rejected_by_validity": planner.stats.rejected_by_validity}}
+        (out / "plan.json").write_text(json.dumps(plan_json, indent=2))
+        panels = plotting.plan_panels(plan, initial_title="0. initial (held)")
+        rng_fig = np.random.default_rng(args.seed)
+        plotting.save_figure(plotting.belief_figure(part, panels, rng_fig, exaggerate=3.0), out / "belief_plan.png")
+        plotting.save_figure(plotting.uncertainty_figure(panels, coeffs=planner.coeffs), out / "uncertainty.png")
+        timings["pictures"] = time.perf_counter() - t0
+        bar.update(1)
+
+        trials: list[dict] = []
+        if args.trials > 0:
+            bar.set_postfix_str("building the station")
+            t0 = time.perf_counter()
+            meshcat = None
+            if not args.no_record:
+                from pydrake.geometry import Meshcat
+
+                meshcat = Meshcat(0)  # an ephemeral port: the demo only records, nobody needs to connect
+            executor = make_executor(part, meshcat=meshcat)
+            timings["station build"] = time.perf_counter() - t0
+            bar.update(1)
+            rng = np.random.default_rng([args.seed, 11])
+            t0 = time.perf_counter()
+            first = None
+            for k in range(args.trials):
+                bar.set_postfix_str(f"trial {k + 1}/{args.trials}")
+                X_GO_true = root.belief.sample(1, rng)[0]
+                record = k == 0 and meshcat is not None
+                execution = executor.run(plan.actions, root.belief, root.X_WG @ X_GO_true, initially_grasped=True,
+                                         X_WG_initial=root.X_WG, seed=args.seed * 1000 + k, record=record,
+                                         html_path=out / "recording.html" if record else None)
+                trials.append(trial_json(k, execution))
+                if first is None:
+                    first = execution
+                bar.update(1)
+            timings["simulation"] = time.perf_counter() - t0
+            executed = [plotting.BeliefPanel("0. initial (held)", first.belief_initial.transformed(root.X_WG, "W"),
+                                             root.X_WG, first.X_WO_initial_true)]
+            executed += [plotting.BeliefPanel(f"{s.index + 1}. {s.kind} ({s.status})", s.belief_W,
+                                              s.X_WG_measured if s.X_WG_measured is not None else s.X_WG_commanded,
+                                              s.X_WO_true) for s in first.steps]
+            plotting.save_figure(plotting.belief_figure(part, executed, rng_fig, exaggerate=3.0),
+                                 out / "belief_executed.png")
+            (out / "trials.json").write_text(json.dumps(
+                {"part": part.name, "plan": plan.kinds, "labels": [a.label for a in plan.actions],
+                 "n_trials": len(trials), "n_completed": sum(t["completed"] for t in trials),
+                 "n_success": sum(t["success"] for t in trials), "trials": trials}, indent=2))
+        bar.update(1)
+    timings["total"] = time.perf_counter() - t_start
+    files = {name: note for name, note in FILE_NOTES.items() if (out / name).exists() or name == "summary.md"}
+    report = DemoReport(part.name, plan.kinds, planner.score(root), float(plan.score), trials, timings, files)
+    (out / "summary.md").write_text(_summary_md(report, plan, how, args))
+    report.files = {name: str(out / name) for name in files}
+    return report
+
+
+def run(args: argparse.Namespace) -> int:
+    if args.trials < 0:
+        print("error: --trials must be >= 0", file=sys.stderr)
+        return 2
+    if args.depth < 1:
+        print("error: --depth must be >= 1", file=sys.stderr)
+        return 2
+    from uamp_drake.parts import PART_NAMES
+
+    if args.part not in PART_NAMES:
+        print(f"error: unknown part {args.part!r}; built-in parts: {', '.join(PART_NAMES)}", file=sys.stderr)
+        return 2
+    report = run_demo(args)
+    seq = " → ".join(report.plan_kinds) or "(no action)"
+    trials = (f"{report.n_success}/{len(report.trials)} simulated trials succeeded"
+              if report.trials else "no simulated trials")
+    print(f"uamp demo: {report.part}: plan {seq}, predicted score {report.initial_score:.4f} → "
+          f"{report.predicted_score:.4f}; {trials}; report in {args.out} ({report.timings['total']:.0f} s)")
+    return 0

@@ -15,8 +15,10 @@ material the pads can touch. It is *not* conv(mesh) ∩ region: for a non-convex
 contain empty space of the hull, which a pad cannot push on.
 
 Cost control: the planes are fixed in the gripper frame and particles differ by small motions, so only edges and
-triangles that straddle a plane for *some* particle are processed per particle, and vertices inside the region for
-*every* particle are replaced by their convex-hull vertices (exact: it does not change the hull of the union).
+triangles that straddle a plane for *some* particle (by the per-vertex range of the signed distances over the
+particles) are examined, only the (particle, edge) pairs that really cross are evaluated (sparse), and vertices
+inside the region for *every* particle are replaced by their convex-hull vertices (exact: it does not change the
+hull of the union). The output is gathered per particle (ragged rows padded to the longest).
 """
 
 from __future__ import annotations
@@ -56,95 +58,121 @@ def cut_points(
 
     Returns
     -------
-    points : (N, M, 3) array
-        Candidate points (object frame).
-    mask : (N, M) bool
+    points : (N, K, 3) array
+        Candidate points (object frame), gathered to the front of each row.
+    mask : (N, K) bool
         Which candidates exist for each particle. A particle with no point has an empty cut.
+
+    Work is sparse: only (particle, edge) pairs that actually cross a plane are evaluated, and candidate edges
+    are first narrowed with the per-vertex range of the signed distances over the particles.
     """
     n_part, n_planes = planes.shape[:2]
-    dist = np.einsum("vk,npk->npv", vertices, planes[..., :3]) + planes[..., 3:4]  # (N, P, V)
+    dist = planes[..., :3] @ vertices.T + planes[..., 3:4]  # (N, P, V)
+    dmin, dmax = dist.min(axis=0), dist.max(axis=0)  # (P, V)
     inside = np.all(dist >= 0.0, axis=1)  # (N, V)
-    always = inside.all(axis=0)
-    sometimes = inside.any(axis=0) & ~always
+    always = np.all(dmin >= 0.0, axis=0)
     core = np.flatnonzero(always)
     core = core[_reduce_to_hull(vertices[core])] if len(core) else core
-    border = np.flatnonzero(sometimes)
-    keep_idx = np.concatenate([core, border])
-    chunks = [np.broadcast_to(vertices[keep_idx], (n_part, len(keep_idx), 3))]
-    masks = [np.concatenate([np.ones((n_part, len(core)), bool), inside[:, border]], axis=1)]
+    rows_list = [np.repeat(np.arange(n_part), len(core))]
+    pts_list = [np.tile(vertices[core], (n_part, 1))]
+    sometimes = np.flatnonzero(np.all(dmax >= 0.0, axis=0) & ~always)
+    r, c = np.nonzero(inside[:, sometimes])
+    rows_list.append(r)
+    pts_list.append(vertices[sometimes[c]])
 
-    # Edge crossings.
+    # Edge crossings: plane p changes sign along the edge, the point satisfies the other planes.
+    ea, eb = edges[:, 0], edges[:, 1]
     for p in range(n_planes):
-        da, db = dist[:, p, edges[:, 0]], dist[:, p, edges[:, 1]]
-        cross = (da * db) < 0.0
-        cand = np.flatnonzero(cross.any(axis=0))
+        cand = (np.minimum(dmin[p, ea], dmin[p, eb]) < 0.0) & (np.maximum(dmax[p, ea], dmax[p, eb]) > 0.0)
+        for q in range(n_planes):
+            if q != p:
+                cand &= np.maximum(dmax[q, ea], dmax[q, eb]) >= -_INSIDE_EPS
+        cand = np.flatnonzero(cand)
         if not len(cand):
             continue
-        da, db, cross = da[:, cand], db[:, cand], cross[:, cand]
-        t = da / np.where(cross, da - db, 1.0)
-        va, vb = vertices[edges[cand, 0]], vertices[edges[cand, 1]]
-        pts = va[None] + t[..., None] * (vb - va)[None]
-        ok = cross & _inside_others(pts, planes, p)
-        chunks.append(pts)
-        masks.append(ok)
+        da, db = dist[:, p, ea[cand]], dist[:, p, eb[cand]]
+        r, c = np.nonzero(da * db < 0.0)
+        if not len(r):
+            continue
+        da, db = da[r, c], db[r, c]
+        t = (da / (da - db))[:, None]
+        va, vb = vertices[ea[cand[c]]], vertices[eb[cand[c]]]
+        pts = va + t * (vb - va)
+        ok = _inside_others(pts, planes[r], p)
+        rows_list.append(r[ok])
+        pts_list.append(pts[ok])
 
     # Corners: triangle ∩ (plane p = 0) ∩ (plane q = 0).
     for p in range(n_planes):
         for q in range(p + 1, n_planes):
-            pts, ok = _corner_points(vertices, faces, dist[:, p], dist[:, q], planes, (p, q))
-            if pts is not None:
-                chunks.append(pts)
-                masks.append(ok)
-    return np.concatenate(chunks, axis=1), np.concatenate(masks, axis=1)
+            r, pts = _corner_points(vertices, faces, dist, dmin, dmax, planes, (p, q))
+            rows_list.append(r)
+            pts_list.append(pts)
+    rows = np.concatenate(rows_list)
+    pts = np.concatenate(pts_list)
+    order = np.argsort(rows, kind="stable")
+    rows, pts = rows[order], pts[order]
+    counts = np.bincount(rows, minlength=n_part)
+    k = max(int(counts.max(initial=0)), 1)
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    slot = np.arange(len(rows)) - starts[rows]
+    out = np.zeros((n_part, k, 3))
+    out[rows, slot] = pts
+    mask = np.arange(k)[None, :] < counts[:, None]
+    return out, mask
 
 
 def _inside_others(pts: np.ndarray, planes: np.ndarray, *skip: int) -> np.ndarray:
-    """Whether ``pts (N, M, 3)`` satisfy every half-space except those in ``skip``."""
-    ok = np.ones(pts.shape[:2], dtype=bool)
+    """Whether ``pts (B, 3)`` satisfy every half-space of their ``planes (B, P, 4)`` except those in ``skip``."""
+    ok = np.ones(len(pts), dtype=bool)
     for r in range(planes.shape[1]):
         if r in skip:
             continue
-        d = np.einsum("nmk,nk->nm", pts, planes[:, r, :3]) + planes[:, r, 3:4]
+        d = np.einsum("bk,bk->b", pts, planes[:, r, :3]) + planes[:, r, 3]
         ok &= d >= -_INSIDE_EPS
     return ok
 
 
-def _corner_points(vertices, faces, dp, dq, planes, pq):
-    """Points where triangles meet the line {plane p = 0} ∩ {plane q = 0}."""
-    fp = dp[:, faces]  # (N, F, 3)
-    straddle_p = (fp.min(axis=-1) < 0.0) & (fp.max(axis=-1) > 0.0)
-    fq = dq[:, faces]
-    straddle_q = (fq.min(axis=-1) < 0.0) & (fq.max(axis=-1) > 0.0)
-    cand = np.flatnonzero((straddle_p & straddle_q).any(axis=0))
+def _corner_points(vertices, faces, dist, dmin, dmax, planes, pq):
+    """(rows, points) where triangles meet the line {plane p = 0} ∩ {plane q = 0} inside the other planes."""
+    p, q = pq
+    empty = (np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
+    fmin_p, fmax_p = dmin[p, faces].min(axis=1), dmax[p, faces].max(axis=1)
+    fmin_q, fmax_q = dmin[q, faces].min(axis=1), dmax[q, faces].max(axis=1)
+    cand = np.flatnonzero((fmin_p < 0.0) & (fmax_p > 0.0) & (fmin_q < 0.0) & (fmax_q > 0.0))
     if not len(cand):
-        return None, None
-    tri = vertices[faces[cand]]  # (C, 3, 3)
-    fp, fq = fp[:, cand], fq[:, cand]
+        return empty
+    fp = dist[:, p][:, faces[cand]]  # (N, C, 3)
+    fq = dist[:, q][:, faces[cand]]
+    straddle = (fp.min(axis=-1) < 0.0) & (fp.max(axis=-1) > 0.0) & (fq.min(axis=-1) < 0.0) & (fq.max(axis=-1) > 0.0)
+    r, c = np.nonzero(straddle)
+    if not len(r):
+        return empty
+    tri = vertices[faces[cand[c]]]  # (B, 3, 3)
+    fp, fq = fp[r, c], fq[r, c]  # (B, 3)
     ends = []
     # The segment of the triangle on plane p: crossings of its three edges with plane p.
     for a, b in ((0, 1), (1, 2), (2, 0)):
-        da, db = fp[..., a], fp[..., b]
+        da, db = fp[:, a], fp[:, b]
         cross = (da * db) < 0.0
         t = da / np.where(cross, da - db, 1.0)
-        point = tri[None, :, a] + t[..., None] * (tri[None, :, b] - tri[None, :, a])
-        qv = fq[..., a] + t * (fq[..., b] - fq[..., a])
+        point = tri[:, a] + t[:, None] * (tri[:, b] - tri[:, a])
+        qv = fq[:, a] + t * (fq[:, b] - fq[:, a])
         ends.append((cross, point, qv))
     # Take the (at most two) crossing points in edge order.
     first = np.where(ends[0][0], 0, np.where(ends[1][0], 1, 2))
     second = np.where(ends[2][0], 2, np.where(ends[1][0] & (first == 0), 1, 2))
-    stack_pt = np.stack([e[1] for e in ends], axis=2)  # (N, C, 3edges, 3)
-    stack_q = np.stack([e[2] for e in ends], axis=2)
-    stack_c = np.stack([e[0] for e in ends], axis=2)
-    n_cross = stack_c.sum(axis=2)
-    p0 = np.take_along_axis(stack_pt, first[..., None, None], axis=2)[:, :, 0]
-    p1 = np.take_along_axis(stack_pt, second[..., None, None], axis=2)[:, :, 0]
-    q0 = np.take_along_axis(stack_q, first[..., None], axis=2)[..., 0]
-    q1 = np.take_along_axis(stack_q, second[..., None], axis=2)[..., 0]
+    stack_pt = np.stack([e[1] for e in ends], axis=1)  # (B, 3 edges, 3)
+    stack_q = np.stack([e[2] for e in ends], axis=1)
+    n_cross = np.stack([e[0] for e in ends], axis=1).sum(axis=1)
+    b = np.arange(len(r))
+    p0, p1 = stack_pt[b, first], stack_pt[b, second]
+    q0, q1 = stack_q[b, first], stack_q[b, second]
     ok = (n_cross == 2) & (q0 * q1 < 0.0)
     s = q0 / np.where(ok, q0 - q1, 1.0)
-    pts = p0 + s[..., None] * (p1 - p0)
-    ok &= _inside_others(pts, planes, *pq)
-    return pts, ok
+    pts = p0 + s[:, None] * (p1 - p0)
+    ok &= _inside_others(pts, planes[r], p, q)
+    return r[ok], pts[ok]
 
 
 def mesh_edges(faces: np.ndarray) -> np.ndarray:

@@ -40,6 +40,11 @@ class Tolerances:
         Radians. A rotation smaller than this counts as none (a face already on the support).
     accept : float
         Metres. Slack of the grasp/push acceptance test (the reference's LARGE_EPS = 1 mm).
+    balance : float
+        Metres. A lever arm below this counts as zero: the configuration is *balanced* (the CoG exactly above a
+        contact, two pad contacts exactly opposite). Just above float32 mesh noise (~6e-8·size), far below
+        anything physical, so a particle is balanced only when rounding would otherwise decide its fate
+        (ALGORITHMS.md §10.3); a larger band would flag ~1 % of the particles of any noisy belief.
     """
 
     tie: float
@@ -47,6 +52,7 @@ class Tolerances:
     contact: float
     flat_angle: float
     accept: float
+    balance: float
 
     @classmethod
     def for_size(cls, size: float) -> Tolerances:
@@ -54,18 +60,23 @@ class Tolerances:
 
         ``tie`` = 1e-8·size and ``angle`` = 1e-9 rad (rounding noise), ``contact`` = 1e-4·size and
         ``flat_angle`` = 1e-4 rad (CAD coplanarity noise is 1e-7…1e-6 m on 0.05 m parts), ``accept`` =
-        min(1 mm, 2 %·size).
+        min(1 mm, 2 %·size), ``balance`` = 1e-6·size.
         """
         if not np.isfinite(size) or size <= 0.0:
             raise ValueError(f"part size must be positive and finite, got {size}")
         return cls(
-            tie=1e-8 * size, angle=1e-9, contact=1e-4 * size, flat_angle=1e-4, accept=min(1e-3, 0.02 * size)
+            tie=1e-8 * size,
+            angle=1e-9,
+            contact=1e-4 * size,
+            flat_angle=1e-4,
+            accept=min(1e-3, 0.02 * size),
+            balance=1e-6 * size,
         )
 
     @classmethod
     def reference(cls) -> Tolerances:
         """The reference implementation's absolute thresholds (EPS = 1e-9, LARGE_EPS = 1e-3)."""
-        return cls(tie=1e-9, angle=1e-9, contact=1e-9, flat_angle=1e-9, accept=1e-3)
+        return cls(tie=1e-9, angle=1e-9, contact=1e-9, flat_angle=1e-9, accept=1e-3, balance=1e-9)
 
 
 # --- complex-safe scalar helpers ----------------------------------------------------------------
@@ -317,6 +328,9 @@ class PartGeometry:
         Convex-hull vertices, in mesh order. Place and the support contact of Grasp only depend on these.
     size : float
         Bounding-box diagonal, the length scale of :class:`Tolerances`.
+    symmetric_x : bool
+        The part is declared round about its x axis (``Part.symmetric_x``): rotations about that axis lead to
+        equivalent poses (see :meth:`equivalent`).
     """
 
     vertices: np.ndarray
@@ -324,6 +338,7 @@ class PartGeometry:
     cog: np.ndarray
     hull_vertices: np.ndarray
     size: float
+    symmetric_x: bool = False
 
     @classmethod
     def from_arrays(
@@ -332,6 +347,7 @@ class PartGeometry:
         cog: np.ndarray,
         faces: np.ndarray | None = None,
         hull_vertices: np.ndarray | None = None,
+        symmetric_x: bool = False,
     ) -> PartGeometry:
         """Validate arrays; the hull defaults to the extreme vertices in their original order."""
         v = np.asarray(vertices, dtype=float)
@@ -351,7 +367,65 @@ class PartGeometry:
         size = float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
         if not size > 0.0:
             raise ValueError("part vertices span no volume")
-        return cls(v, f, c, h, size)
+        return cls(v, f, c, h, size, bool(symmetric_x))
+
+    @cached_property
+    def _vertex_tree(self):
+        from scipy.spatial import cKDTree
+
+        return cKDTree(self.vertices)
+
+    @cached_property
+    def _symmetry_cache(self) -> dict:
+        return {}
+
+    def is_symmetry(self, D_OO: np.ndarray, tol: float) -> np.ndarray:
+        """Whether the object-frame motions ``D_OO (K, 4, 4)`` map the part onto itself.
+
+        True when (a) every mesh vertex moved by D lies within ``tol`` [m] of a mesh vertex (an exact symmetry
+        of the mesh, e.g. a square box turned by 90°, a tessellated cylinder turned by one facet), or (b) the
+        part is ``symmetric_x`` and D is a rotation about the x axis through the CoG: both ends of that axis
+        (the part's extent along x) move by less than 1 %·size (tessellation: a 24-gon of radius r re-centred after a
+        half-facet turn moves by ~r(1 − cos 7.5°) ≈ 0.9 %·r), the scale of the declared
+        symmetry (set screws, flats and tessellation are ignored, as the ``symmetric_x`` score preset does).
+        Results are cached per motion rounded to 1e-6.
+        """
+        out = np.zeros(len(D_OO), dtype=bool)
+        for k, D in enumerate(D_OO):
+            key = tuple(np.round(D[:3].ravel() / np.array([1, 1, 1, self.size] * 3), 6))
+            hit = self._symmetry_cache.get(key)
+            if hit is None:
+                hit = self._is_symmetry(D, tol)
+                if len(self._symmetry_cache) < 4096:
+                    self._symmetry_cache[key] = hit
+            out[k] = hit
+        return out
+
+    def _is_symmetry(self, D: np.ndarray, tol: float) -> bool:
+        if self.symmetric_x:
+            x = self.vertices[:, 0]
+            ends = np.array([[x.min(), self.cog[1], self.cog[2]], [x.max(), self.cog[1], self.cog[2]]])
+            moved = ends @ D[:3, :3].T + D[:3, 3]
+            if np.max(np.linalg.norm(moved - ends, axis=1)) < 0.01 * self.size:
+                return True
+        moved = self.vertices @ D[:3, :3].T + D[:3, 3]
+        dist, _ = self._vertex_tree.query(moved, distance_upper_bound=tol)
+        return bool(np.all(np.isfinite(dist)))
+
+    def equivalent(self, X_a: np.ndarray, X_b: np.ndarray, tol: float) -> np.ndarray:
+        """Whether object poses ``X_a, X_b (K, 4, 4)`` (same frame) place the part in the same space.
+
+        They do when ``X_a⁻¹ X_b`` is the identity within ``tol`` or a symmetry of the part (:meth:`is_symmetry`).
+        This decides balanced configurations: when both ways out of a balance lead to equivalent poses the choice
+        is immaterial, otherwise the outcome is undetermined and the particle fails.
+        """
+        D = inverse(X_a) @ X_b
+        corners = self.hull_vertices
+        moved = transform_points(D, corners[None])
+        same = np.max(np.linalg.norm(moved - corners[None], axis=-1), axis=-1) < tol
+        if (~same).any():
+            same[~same] = self.is_symmetry(D[~same], tol)
+        return same
 
     @cached_property
     def cut_mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -380,7 +454,11 @@ def part_geometry(part: object) -> PartGeometry:
         return hit[1]
     try:
         geometry = PartGeometry.from_arrays(
-            part.vertices, part.cog, getattr(part, "faces", None), getattr(part, "hull_vertices", None)
+            part.vertices,
+            part.cog,
+            getattr(part, "faces", None),
+            getattr(part, "hull_vertices", None),
+            bool(getattr(part, "symmetric_x", False)),
         )
     except AttributeError as err:
         raise TypeError(f"expected a Part or PartGeometry, got {type(part).__name__}: {err}") from None

@@ -11,15 +11,32 @@ Frames: ``X_WG`` is the gripper pose when the fingers close (y_G, the closing ax
 belief is ``X_GO`` relative to that G, and so is the result (the part is held).
 
 Failures (ALGORITHMS.md §2.6): "The object cannot be grasped" (nothing between the pads, or wider than the
-opening), "Unstable after gripping", "Invalid gripper transform", "Balanced at the first/second rotation".
-Unlike the reference (checks off in particle mode), unstable and balanced particles are flagged, so an action
-that might drop the part is invalid for the planner.
+opening), "Unstable after gripping", "Invalid gripper transform", "Balanced at the first rotation".
+Unlike the reference (checks off in particle mode), unstable and undetermined particles are flagged, so an
+action that might drop the part is invalid for the planner.
 
-The contact walk works on the cut points directly (gift wrapping, :func:`._geometry.wrap_step`), so contacts are
-indices of real points — the reference's hull-to-mesh lookup with no return path (§10.4) is gone; the walk is
-capped at ``max_steps`` edges and one turn; tolerances scale with the part; a balanced start (extreme points at
-equal y) or a balanced fourth contact is resolved towards the side where nothing needs to turn, and flagged
-otherwise (§10.3). The linearised second angle uses the absolute value the reference forgot (§10.4).
+Fixes of the reference (ALGORITHMS.md §10.3–10.4): the projected hull of the cut is built for all particles at
+once (:func:`._hull.hull_2d`) and the walk is evaluated as rotating calipers over its edges (:func:`_walk`), so it
+is bounded by construction (one turn) and contacts are indices of real points (no hull-to-mesh lookup); the pad
+contact sets of phase 5 are reduced to their extreme points; tolerances scale with the part.
+
+Balanced configurations (the reference decides them by rounding noise, §10.3) — a lever arm below
+``Tolerances.balance`` (1e-6·size) is zero:
+
+* *first rotation* (the two extreme points exactly opposite, e.g. a round part or a box held across a diagonal):
+  no torque, so the sense of the turn is undetermined. If one sense needs no turn at all, it is taken. Otherwise
+  both senses are evaluated; if they end in **equivalent poses** (:meth:`._geometry.PartGeometry.equivalent`: equal
+  up to a symmetry of the mesh, or up to a rotation about the axis of a ``symmetric_x`` part — a round part rolling
+  between the pads ends in the same state), the smaller turn is taken. Only genuinely different outcomes fail
+  ("Balanced at the first rotation").
+* *second rotation* (the opposite contact exactly in the plane of the pad edge, e.g. a disc or a cylinder held
+  across its axis): no torque about the edge. The part turns towards a side where a fourth point already touches
+  a pad; if there is none it stays as it is, resting on its support (the premise of the grasp model). It never
+  fails for this reason.
+
+A particle with a lever arm above that band turns in the sense the reference's sign test gives: with a noisy
+belief the particles on both sides of a balance then form a mixture (large covariance), as in the reference.
+The linearised second angle uses the absolute value the reference forgot (§10.4).
 
 ``legacy_x_closing=True`` reproduces the older convention of the reference's grasp test vectors
 (ALGORITHMS.md §8.3): pads normal to gripper **x** and no cut.
@@ -34,6 +51,7 @@ import numpy as np
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_points
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
+from uamp_drake.actions._hull import caliper_chain, hull_2d
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
@@ -41,8 +59,7 @@ from uamp_drake.gripper import GripperModel
 CANNOT_GRASP = "The object cannot be grasped"
 UNSTABLE = "Unstable after gripping"
 BALANCED_FIRST = "Balanced at the first rotation"
-BALANCED_SECOND = "Balanced at the second rotation"
-MAX_STEPS = 64
+BALANCED_SECOND = "Balanced at the second rotation"  # kept for callers; grasp no longer fails with it
 
 
 @dataclass(frozen=True)
@@ -59,45 +76,49 @@ class _GraspContacts:
     sigma2: np.ndarray
 
 
-def _walk(xy, mask, L0, R0, fd, tol, max_steps):
-    """Phases 2–3: walk both pads around the projected hull until an edge lies flat with the opposite contact in
-    its span. Returns (angle, side, t1, t2, t3, ok)."""
-    n = len(xy)
-    rows = np.arange(n)
-    L, R = L0.copy(), R0.copy()
-    aL, aR = np.zeros(n), np.zeros(n)
-    angle, side = np.zeros(n), np.full(n, -1.0)
-    t1, t2, t3 = L0.copy(), L0.copy(), R0.copy()
-    active = np.ones(n, dtype=bool)
-    ok = np.zeros(n, dtype=bool)
-    for _ in range(max_steps):
-        if not active.any():
-            break
-        nl, bl = geo.wrap_step(xy, mask, L, aL, fd, tol)
-        nr, br = geo.wrap_step(-xy, mask, R, aR, fd, tol)
-        alpha_l, alpha_r = aL + bl, aR + br
-        left = alpha_l <= alpha_r
-        alpha = np.where(left, alpha_l, alpha_r)
-        turned = ~np.isfinite(alpha) | (alpha >= 2.0 * np.pi)
-        a = np.where(np.isfinite(alpha), fd * alpha, 0.0)
-        y_l = fd * geo.rotate_y(xy[rows, L], a)
-        y_r = fd * geo.rotate_y(xy[rows, R], a)
-        y_nl = fd * geo.rotate_y(xy[rows, nl], a)
-        y_nr = fd * geo.rotate_y(xy[rows, nr], a)
-        acc_l = (y_l - tol.accept <= y_r) & (y_r <= y_nl + tol.accept) & (y_l + tol.tie < y_nl)
-        acc_r = (y_nr - tol.accept <= y_l) & (y_l <= y_r + tol.accept) & (y_nr + tol.tie < y_r)
-        accept = active & ~turned & np.where(left, acc_l, acc_r)
-        angle = np.where(accept, alpha, angle)
-        side = np.where(accept, np.where(left, -1.0, 1.0), side)
-        t1 = np.where(accept, np.where(left, L, R), t1)
-        t2 = np.where(accept, np.where(left, nl, nr), t2)
-        t3 = np.where(accept, np.where(left, R, L), t3)
-        ok |= accept
-        active &= ~accept & ~turned
-        L = np.where(active & left, nl, L)
-        aL = np.where(active & left, alpha_l, aL)
-        R = np.where(active & ~left, nr, R)
-        aR = np.where(active & ~left, alpha_r, aR)
+def _walk(P, n, pL0, pR0, fd, tol):
+    """Phases 2–3: both pads walk around the projected hull until an edge lies flat on a pad with the opposite
+    contact inside that edge's span (ALGORITHMS.md §4.3 step 5).
+
+    Rotating-calipers form of the reference's walk, without a loop: every edge of each pad's chain is an event at
+    the angle that makes it flat; the opposite contact at that angle is the opposite chain advanced past all its
+    earlier events (ties: the left pad goes first, as in the reference). The first accepted event wins. Bounded
+    by construction (one turn), unlike the reference's open loop (§10.4).
+
+    Returns (angle, side, t1, t2, t3, ok) with t* hull positions.
+    """
+    rows = np.arange(len(P))
+    r2 = rows[:, None]
+    nn = np.maximum(n, 1)[:, None]
+    step = fd.astype(np.int64)[:, None]
+    posL, nxtL, aL, vL = caliper_chain(P, n, pL0, fd, 1.0)
+    posR, nxtR, aR, vR = caliper_chain(P, n, pR0, fd, -1.0)
+    # Opposite contact at each event: the other chain advanced by its number of earlier events.
+    cR = np.sum(aR[:, None, :] < aL[:, :, None], axis=2)
+    cL = np.sum(aL[:, None, :] <= aR[:, :, None], axis=2)
+    oppR = (pR0[:, None] - step * cR) % nn
+    oppL = (pL0[:, None] - step * cL) % nn
+
+    def y_at(pos, alpha):
+        a = fd[:, None] * np.where(np.isfinite(alpha), alpha, 0.0)
+        q = P[r2, pos]
+        return fd[:, None] * (np.sin(a) * q[..., 0] + np.cos(a) * q[..., 1])
+
+    yl, ynl, yr = y_at(posL, aL), y_at(nxtL, aL), y_at(oppR, aL)
+    acc_l = vL & (yl - tol.accept <= yr) & (yr <= ynl + tol.accept) & (yl + tol.tie < ynl)
+    yr2, ynr, yl2 = y_at(posR, aR), y_at(nxtR, aR), y_at(oppL, aR)
+    acc_r = vR & (ynr - tol.accept <= yl2) & (yl2 <= yr2 + tol.accept) & (ynr + tol.tie < yr2)
+    kl, kr = np.argmax(acc_l, axis=1), np.argmax(acc_r, axis=1)
+    has_l, has_r = acc_l[rows, kl], acc_r[rows, kr]
+    al = np.where(has_l, aL[rows, kl], np.inf)
+    ar = np.where(has_r, aR[rows, kr], np.inf)
+    left = has_l & (al <= ar)
+    ok = has_l | has_r
+    angle = np.where(ok, np.where(left, al, ar), 0.0)
+    side = np.where(left | ~ok, -1.0, 1.0)
+    t1 = np.where(left, posL[rows, kl], posR[rows, kr])
+    t2 = np.where(left, nxtL[rows, kl], nxtR[rows, kr])
+    t3 = np.where(left, oppR[rows, kl], oppL[rows, kr])
     return angle, side, t1, t2, t3, ok
 
 
@@ -142,6 +163,86 @@ def _motion(p1, p2, p3, p4, c, low1_z, low2, con: _GraspContacts, x_center):
     return geo.pose(rot, t)
 
 
+def _phase4(ur, mask, p1, p3, a2, side, tol):
+    """Phase 4 on the rotated points ``ur (K, M, 3)``: sign σ₂ of the turn about the pad edge, fourth contact
+    (point index and whether it is on the t1 pad), or -1 when no turn happens."""
+    rows = np.arange(len(ur))
+    s2v = -side * geo.cross(p3 - p1, a2)[:, 0]
+    sigma2 = np.where(s2v > 0.0, 1.0, -1.0)
+    cand_pos = np.where(mask[..., None], _second_angles(ur, p1, p3, a2, side, tol), np.inf)
+    cand_neg = np.where(mask[..., None], _second_angles(ur, p1, p3, -a2, side, tol), np.inf)
+    # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
+    # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
+    # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
+    bal2 = np.abs(s2v) < tol.balance
+    flat_pos = cand_pos.min(axis=(1, 2)) < tol.flat_angle
+    flat_neg = cand_neg.min(axis=(1, 2)) < tol.flat_angle
+    sigma2 = np.where(bal2, np.where(flat_pos | ~flat_neg, 1.0, -1.0), sigma2)
+    cand = np.where(sigma2[:, None, None] > 0.0, cand_pos, cand_neg).reshape(len(ur), -1)
+    best = geo.robust_argmin(cand, tol.angle)
+    none = ~np.isfinite(cand[rows, best]) | (bal2 & ~flat_pos & ~flat_neg)
+    return sigma2, np.where(none, -1, best // 2), best % 2 == 0
+
+
+def _branch(ctx: dict, sel: np.ndarray, fd: np.ndarray, tol: geo.Tolerances) -> dict:
+    """Phases 2–5 and the motion for the particles ``sel`` with rotation sense ``fd``."""
+    k = len(sel)
+    rows = np.arange(k)
+    u, mask, hidx = ctx["u"][sel], ctx["mask"][sel], ctx["hidx"][sel]
+    angle, side, h1, h2, h3, ok = _walk(ctx["P"][sel], ctx["hn"][sel], ctx["L0"][sel], ctx["R0"][sel], fd, tol)
+    t1, t2, t3 = hidx[rows, h1], hidx[rows, h2], hidx[rows, h3]
+    rot1 = geo.rot_z(fd * angle)
+    ur = u @ np.swapaxes(rot1, -1, -2)
+    p1, p2, p3 = ur[rows, t1], ur[rows, t2], ur[rows, t3]
+    sigma2, t4, same = _phase4(ur, mask, p1, p3, geo.normalize(p2 - p1), side, tol)
+    con = _GraspContacts(t1, t2, t3, t4, same, side, fd, sigma2)
+    c_w, low1, support = ctx["c_w"][sel], ctx["low1"][sel], ctx["support"][sel]
+    p4 = u[rows, np.maximum(t4, 0)]
+    # The rotation does not depend on the height term: find the lowest hull point after it first.
+    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, support[:, 0], con, ctx["x_center"])
+    low_idx = np.argmin(support @ np.swapaxes(motion[:, :3, :3], -1, -2)[..., 2:3], axis=1)[:, 0]
+    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, support[rows, low_idx], con,
+                     ctx["x_center"])
+    # Phase 5: the hulls of the points on the two pads must intersect. Each pad's contact set is reduced to the
+    # extreme points of its (y, z) projection first (the test only depends on those).
+    uf = geo.transform_points(motion, u)
+    xl = np.where(side < 0, uf[rows, t1, 0], uf[rows, t3, 0])
+    xr = np.where(side < 0, uf[rows, t3, 0], uf[rows, t1, 0])
+    pads = []
+    for on in (mask & (uf[..., 0] <= xl[:, None] + tol.accept), mask & (uf[..., 0] >= xr[:, None] - tol.accept)):
+        idx, cnt = hull_2d(uf[..., 1:], on, tol.tie)
+        pads.append((uf[rows[:, None], idx, 1:], np.arange(idx.shape[1])[None, :] < cnt[:, None]))
+    stable = geo.hulls_intersect(*pads[0], *pads[1], tol.angle, tol.tie)
+    reason = np.where(ok & stable, "", UNSTABLE).astype(object)
+    return {"motion": motion, "reason": reason, "con": con, "low_idx": low_idx, "angle": angle, "ok": ok}
+
+
+def _take(branch: dict, use: np.ndarray, other: dict) -> dict:
+    """Rows of ``other`` where ``use`` (over the rows of ``branch``), else ``branch``."""
+
+    def pick(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        return np.where(use.reshape((-1,) + (1,) * (a.ndim - 1)), b, a)
+
+    con = _GraspContacts(*(pick(a, b) for a, b in zip(vars(branch["con"]).values(), vars(other["con"]).values(),
+                                                       strict=True)))
+    out = {key: pick(branch[key], other[key]) for key in ("motion", "reason", "low_idx", "angle", "ok")}
+    out["con"] = con
+    return out
+
+
+def _subset(branch: dict, sel: np.ndarray) -> dict:
+    out = {key: branch[key][sel] for key in ("motion", "reason", "low_idx", "angle", "ok")}
+    out["con"] = _GraspContacts(*(v[sel] for v in vars(branch["con"]).values()))
+    return out
+
+
+def _scatter(branch: dict, sel: np.ndarray, part: dict) -> None:
+    for key in ("motion", "reason", "low_idx", "angle", "ok"):
+        branch[key][sel] = part[key]
+    for name, value in vars(part["con"]).items():
+        getattr(branch["con"], name)[sel] = value
+
+
 def grasp_poses(
     geom: geo.PartGeometry,
     X_WG: np.ndarray,
@@ -150,7 +251,6 @@ def grasp_poses(
     tol: geo.Tolerances,
     *,
     legacy_x_closing: bool = False,
-    max_steps: int = MAX_STEPS,
 ):
     """Grasp a batch of object poses ``X_GO (N, 4, 4)``.
 
@@ -181,79 +281,65 @@ def grasp_poses(
     u = geo.transform_points(C, pts)
     xy = u[..., :2]
     support = geo.transform_points(C, geom.hull_vertices[None])
-    low1 = support[..., 2].min(axis=-1)
-    c_w = geo.transform_points(C, geom.cog[None, None])[:, 0]
     x = np.where(mask, xy[..., 0], np.inf)
     x_neg = np.where(mask, -xy[..., 0], np.inf)
     if not legacy_x_closing:
         wide = (-x_neg.min(axis=1) - x.min(axis=1)) > gripper.max_opening
         reasons[wide & (reasons == "")] = CANNOT_GRASP
-    y = np.where(mask, xy[..., 1], np.inf)
-    L0 = np.argmin(np.where(x <= x.min(axis=1, keepdims=True) + tol.tie, y, np.inf), axis=1)
-    R0 = np.argmin(np.where(x_neg <= x_neg.min(axis=1, keepdims=True) + tol.tie, y, np.inf), axis=1)
-    delta = xy[rows, R0, 1] - xy[rows, L0, 1]
+
+    # Projected hull (CCW); the pads start at its extreme points (ties: lowest y, as the reference's CGAL order).
+    hidx, hn = hull_2d(xy, mask, tol.tie)
+    P = xy[rows[:, None], hidx]
+    hvalid = np.arange(hidx.shape[1])[None, :] < hn[:, None]
+    hx = np.where(hvalid, P[..., 0], np.inf)
+    hxn = np.where(hvalid, -P[..., 0], np.inf)
+    hy = np.where(hvalid, P[..., 1], np.inf)
+    L0 = np.argmin(np.where(hx <= hx.min(axis=1, keepdims=True) + tol.tie, hy, np.inf), axis=1)
+    R0 = np.argmin(np.where(hxn <= hxn.min(axis=1, keepdims=True) + tol.tie, hy, np.inf), axis=1)
+    delta = P[rows, R0, 1] - P[rows, L0, 1]
     fd = np.where(delta > 0.0, 1.0, -1.0)
-    angle, side, t1, t2, t3, ok = _walk(xy, mask, L0, R0, fd, tol, max_steps)
-    balanced = np.abs(delta) < tol.contact
-    if balanced.any():
-        other = _walk(xy, mask, L0, R0, -fd, tol, max_steps)
-        use_other = balanced & other[5] & (other[0] < tol.flat_angle) & ~(ok & (angle < tol.flat_angle))
-        fd = np.where(use_other, -fd, fd)
-        mine = (angle, side, t1, t2, t3, ok)
-        angle, side, t1, t2, t3, ok = (np.where(use_other, o, s) for o, s in zip(other, mine, strict=True))
-        bad = balanced & ~(ok & (angle < tol.flat_angle))
-        reasons[bad & (reasons == "")] = BALANCED_FIRST
-    reasons[~ok & (reasons == "")] = UNSTABLE
+    ctx = {
+        "u": u, "mask": mask, "hidx": hidx, "hn": hn, "P": P, "L0": L0, "R0": R0,
+        "c_w": geo.transform_points(C, geom.cog[None, None])[:, 0], "low1": support[..., 2].min(axis=-1),
+        "support": support, "x_center": G_W[0, 3],
+    }  # fmt: skip
+    res = _branch(ctx, rows, fd, tol)
 
-    # Phase 4: turn about the edge on one pad until a fourth point touches a pad.
-    rot1 = geo.rot_z(fd * angle)
-    ur = u @ np.swapaxes(rot1, -1, -2)
-    p1, p2, p3 = ur[rows, t1], ur[rows, t2], ur[rows, t3]
-    a2 = geo.normalize(p2 - p1)
-    s2v = -side * geo.cross(p3 - p1, a2)[:, 0]
-    sigma2 = np.where(s2v > 0.0, 1.0, -1.0)
-    cand_pos = _second_angles(ur, p1, p3, a2, side, tol)
-    cand_neg = _second_angles(ur, p1, p3, -a2, side, tol)
-    cand_pos = np.where(mask[..., None], cand_pos, np.inf)
-    cand_neg = np.where(mask[..., None], cand_neg, np.inf)
-    bal2 = np.abs(s2v) < tol.contact
-    flat_pos = cand_pos.min(axis=(1, 2)) < tol.flat_angle
-    flat_neg = cand_neg.min(axis=(1, 2)) < tol.flat_angle
-    sigma2 = np.where(bal2, np.where(flat_pos | ~flat_neg, 1.0, -1.0), sigma2)
-    reasons[bal2 & ~flat_pos & ~flat_neg & (reasons == "")] = BALANCED_SECOND
-    cand = np.where(sigma2[:, None, None] > 0.0, cand_pos, cand_neg).reshape(n, -1)
-    best = geo.robust_argmin(cand, tol.angle)
-    no_fourth = ~np.isfinite(cand[rows, best])
-    t4 = np.where(no_fourth, -1, best // 2)
-    same = best % 2 == 0
-    con = _GraspContacts(t1, t2, t3, t4, same, side, fd, sigma2)
+    # Balanced start (extreme points exactly opposite): no torque, the outcome is undetermined. Keep a branch in
+    # which nothing needs to turn; else, if both senses lead to equivalent poses (a round or symmetric part), the
+    # choice is immaterial: take the smaller turn. Otherwise the particle fails.
+    bal = np.flatnonzero((np.abs(delta) < tol.balance) & (reasons == ""))
+    if len(bal):
+        cur = _subset(res, bal)
+        alt = _branch(ctx, bal, -fd[bal], tol)
+        flat_cur = cur["ok"] & (cur["angle"] < tol.flat_angle)
+        flat_alt = alt["ok"] & (alt["angle"] < tol.flat_angle)
+        use_alt = ~flat_cur & flat_alt
+        open_ = ~flat_cur & ~flat_alt
+        if open_.any():
+            both = open_ & (cur["reason"] == "") & (alt["reason"] == "")
+            same = np.zeros(len(bal), dtype=bool)
+            if both.any():
+                out_c = geo.inverse(G_W) @ cur["motion"][both] @ C[bal[both]]
+                out_a = geo.inverse(G_W) @ alt["motion"][both] @ C[bal[both]]
+                same[both] = geom.equivalent(out_c, out_a, 10.0 * tol.contact)
+            use_alt |= same & (alt["angle"] < cur["angle"] - tol.angle)
+            fail = open_ & ~same
+            alt["reason"][fail] = BALANCED_FIRST
+            use_alt |= fail
+        _scatter(res, bal, _take(cur, use_alt, alt))
+        fd[bal] = res["con"].fd[bal]
 
-    x_center = G_W[0, 3]
-    p4 = u[rows, np.maximum(t4, 0)]
-    # The rotation does not depend on the height term: find the lowest hull point after it first.
-    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, support[:, 0], con, x_center)
-    low_idx = np.argmin(np.einsum("nj,nkj->nk", motion[:, 2, :3], support), axis=1)
-    low2 = support[rows, low_idx]
-    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, low2, con, x_center)
-
-    # Phase 5: the hulls of the points on the two pads must intersect.
-    uf = geo.transform_points(motion, u)
-    xl = np.where(side < 0, uf[rows, t1, 0], uf[rows, t3, 0])
-    xr = np.where(side < 0, uf[rows, t3, 0], uf[rows, t1, 0])
-    on_left = mask & (uf[..., 0] <= xl[:, None] + tol.accept)
-    on_right = mask & (uf[..., 0] >= xr[:, None] - tol.accept)
-    a, am = geo.compact(on_left, uf[..., 1:])
-    b, bm = geo.compact(on_right, uf[..., 1:])
-    stable = geo.hulls_intersect(a, am, b, bm, tol.angle, tol.tie)
-    reasons[~stable & (reasons == "")] = UNSTABLE
-
+    reasons[reasons == ""] = res["reason"][reasons == ""]
+    motion, con = res["motion"], res["con"]
     out = geo.inverse(G_W) @ motion @ C
     failed = reasons != ""
     out[failed] = X_GO[failed]
+    t4 = np.maximum(con.t4, 0)
     fixed = {
-        "points": np.stack([pts[rows, t1], pts[rows, t2], pts[rows, t3], pts[rows, np.maximum(t4, 0)]], 1),
+        "points": np.stack([pts[rows, con.t1], pts[rows, con.t2], pts[rows, con.t3], pts[rows, t4]], 1),
         "low1": geom.hull_vertices[np.argmin(support[..., 2], axis=1)],
-        "low2": geom.hull_vertices[low_idx],
+        "low2": geom.hull_vertices[res["low_idx"]],
         "contacts": con,
         "G_W": G_W,
     }

@@ -15,10 +15,14 @@ width or nothing in the region), "center of gravity is out of the convex hull" (
 CoG between its ends), "gripper does not reach the object" (the contact edge lies beyond the face's final
 position), "Invalid gripper transform" (z_G not horizontal, all particles), "Balanced at the first rotation".
 
-Fixes of the reference (ALGORITHMS.md §10.3–10.4): the walk is capped (``max_steps`` hull edges, and one full
-turn); tolerances scale with the part; a CoG exactly in front of the first contact (|δ| below the contact
-tolerance) is resolved deterministically — towards the side where an edge already lies flat on the face — and
-otherwise flagged as balanced instead of being decided by rounding noise.
+Fixes of the reference (ALGORITHMS.md §10.3–10.4): the projected hull of the cut is built for all particles at
+once (:func:`._hull.hull_2d`) and the walk is evaluated over all its edges at once (rotating calipers), bounded by
+one turn; tolerances scale with the part. A CoG exactly in front of the first contact (lever arm below
+``Tolerances.balance`` = 1e-6·size; the reference decides it by rounding noise) has no torque, so the sense of the
+turn is undetermined: a sense in which an edge already lies flat on the face is taken; else, if both senses end
+in equivalent poses (:meth:`._geometry.PartGeometry.equivalent`: a round part pushed at a vertex of its
+tessellated outline turns by half a facet either way, into the same state), the smaller turn is taken; only
+genuinely different outcomes fail ("Balanced at the first rotation").
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ import numpy as np
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_points
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
+from uamp_drake.actions._hull import caliper_chain, hull_2d
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
 
@@ -37,7 +42,6 @@ INVALID_TRANSFORM = "Invalid gripper transform"
 COG_OUTSIDE = "center of gravity is out of the convex hull"
 NOT_REACHED = "gripper does not reach the object"
 BALANCED = "Balanced at the first rotation"
-MAX_STEPS = 64
 
 
 def cannot_push(center_y: float) -> str:
@@ -86,17 +90,47 @@ def _motion(u1, u2, c2, fd, x_face):
     return geo.pose(rot, t)
 
 
+def _walk(P, n, L0, c2, fd, tol):
+    """Phases 2–3 on the CCW hulls ``P (N, H, 2)``: the first edge from the first contact (in the sense ``fd``)
+    that lies on the face with the CoG's projection between its ends (ALGORITHMS.md §5.3 step 4), evaluated for
+    all edges at once (rotating calipers; one turn at most). Returns (alpha, L, nl, ok) with hull positions."""
+    rows = np.arange(len(P))
+    pos, nxt, alpha, valid = caliper_chain(P, n, L0, fd, 1.0)
+    a = fd[:, None] * np.where(np.isfinite(alpha), alpha, 0.0)
+    sin, cos = np.sin(a), np.cos(a)
+
+    def y_of(q):
+        return fd[:, None] * (sin * q[..., 0] + cos * q[..., 1])
+
+    yl, yn = y_of(P[rows[:, None], pos]), y_of(P[rows[:, None], nxt])
+    yc = y_of(c2[:, None, :2])
+    acc = valid & (yl - tol.accept <= yc) & (yc <= yn + tol.accept) & (yl + tol.tie < yn)
+    k = np.argmax(acc, axis=1)
+    ok = acc[rows, k]
+    return np.where(ok, alpha[rows, k], 0.0), pos[rows, k], nxt[rows, k], ok
+
+
+def _branch(P, n, hidx, L0, u, c2, fd, x_face, tol):
+    """Outcome for rotation sense ``fd``: motion (K, 4, 4), reason codes, contact point indices and the angle."""
+    rows = np.arange(len(P))
+    alpha, L, nl, ok = _walk(P, n, L0, c2, fd, tol)
+    t1, t2 = hidx[rows, np.where(ok, L, L0)], hidx[rows, np.where(ok, nl, L0)]
+    reason = np.where(ok, "", COG_OUTSIDE).astype(object)
+    reason[ok & (u[rows, t2, 0] > x_face)] = NOT_REACHED
+    motion = _motion(u[rows, t1], u[rows, t2], c2, fd, x_face)
+    return motion, reason, t1, t2, alpha
+
+
 def push_poses(
     geom: geo.PartGeometry,
     X_WG: np.ndarray,
     X_GO: np.ndarray,
     gripper: GripperModel,
     tol: geo.Tolerances,
-    *,
-    max_steps: int = MAX_STEPS,
 ) -> tuple[np.ndarray, np.ndarray, _PushContacts]:
     """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and contacts."""
     n = len(X_GO)
+    rows = np.arange(n)
     reasons = np.full(n, "", dtype=object)
     dummy = _PushContacts(np.zeros((n, 3)), np.zeros((n, 3)), np.ones(n))
     G_W = horizontal_frame(X_WG, 2)
@@ -106,57 +140,51 @@ def push_poses(
     vertices, edges, faces = geom.cut_mesh
     bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
     pts, mask = cut_points(vertices, edges, faces, region_planes(X_GO, bounds))
-    center_y = np.einsum("nj,j->n", X_GO[:, 1, :3], geom.cog) + X_GO[:, 1, 3]
+    center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
     for i in np.flatnonzero(bad):
         reasons[i] = cannot_push(float(center_y[i]))
 
     C = G_W @ X_GO
     u = geo.transform_points(C, pts)
-    xy = u[..., :2]
-    c2 = geo.transform_points(C, geom.cog[None, None])[:, 0]
-    rows = np.arange(n)
-    L0 = geo.robust_argmin(np.where(mask, xy[..., 0], np.inf), tol.tie)
-    delta = c2[:, 1] - xy[rows, L0, 1]
+    c2 = C[:, :3, :3] @ geom.cog + C[:, :3, 3]
+    hidx, hn = hull_2d(u[..., :2], mask, tol.tie)
+    P = u[rows[:, None], hidx, :2]
+    hvalid = np.arange(hidx.shape[1])[None, :] < hn[:, None]
+    L0 = geo.robust_argmin(np.where(hvalid, P[..., 0], np.inf), tol.tie)
+    delta = c2[:, 1] - P[rows, L0, 1]
     fd = np.where(delta > 0.0, 1.0, -1.0)
-    balanced = np.abs(delta) < tol.contact
-    if balanced.any():
-        zero = np.zeros(n)
-        _, b_pos = geo.wrap_step(xy, mask, L0, zero, np.ones(n), tol)
-        _, b_neg = geo.wrap_step(xy, mask, L0, zero, -np.ones(n), tol)
-        fd = np.where(balanced & (b_pos < tol.flat_angle), 1.0, fd)
-        fd = np.where(balanced & (b_pos >= tol.flat_angle) & (b_neg < tol.flat_angle), -1.0, fd)
-        flat = (b_pos < tol.flat_angle) | (b_neg < tol.flat_angle)
-        reasons[balanced & ~flat & (reasons == "")] = BALANCED
-
-    L, alpha = L0.copy(), np.zeros(n)
-    nl_done = L0.copy()
-    active = reasons == ""
-    done = np.zeros(n, dtype=bool)
-    for _ in range(max_steps):
-        if not active.any():
-            break
-        nl, beta = geo.wrap_step(xy, mask, L, alpha, fd, tol)
-        a_new = alpha + beta
-        turned = ~np.isfinite(beta) | (a_new >= 2.0 * np.pi)
-        yl = fd * geo.rotate_y(xy[rows, L], fd * a_new)
-        yn = fd * geo.rotate_y(xy[rows, nl], fd * a_new)
-        yc = fd * geo.rotate_y(c2[:, :2], fd * a_new)
-        ok = active & ~turned & (yl - tol.accept <= yc) & (yc <= yn + tol.accept) & (yl + tol.tie < yn)
-        nl_done = np.where(ok, nl, nl_done)
-        done |= ok
-        fail = active & ~ok & turned
-        reasons[fail] = COG_OUTSIDE
-        active &= ~ok & ~fail
-        L = np.where(active, nl, L)
-        alpha = np.where(active, a_new, alpha)
-    reasons[active] = COG_OUTSIDE
-
     x_face = G_W[0, 3] + gripper.half_width
-    L_fin = np.where(done, L, L0)
-    reasons[done & (xy[rows, nl_done, 0] > x_face)] = NOT_REACHED
-    contacts = _PushContacts(pts[rows, L_fin], pts[rows, nl_done], fd)
-    motion = _motion(u[rows, L_fin], u[rows, nl_done], c2, fd, x_face)
+    motion, reason, t1, t2, alpha = _branch(P, hn, hidx, L0, u, c2, fd, x_face, tol)
+
+    # CoG exactly in front of the first contact: no torque, the sense of the turn is undetermined. Keep a sense in
+    # which an edge already lies flat on the face; else, if both senses end in equivalent poses (a round part),
+    # take the smaller turn; otherwise the particle fails.
+    bal = np.flatnonzero((np.abs(delta) < tol.balance) & ~bad)
+    if len(bal):
+        sub = (P[bal], hn[bal], hidx[bal], L0[bal], u[bal], c2[bal])
+        m_a, r_a, t1_a, t2_a, al_a = _branch(*sub, -fd[bal], x_face, tol)
+        flat_c = (reason[bal] == "") & (alpha[bal] < tol.flat_angle)
+        flat_a = (r_a == "") & (al_a < tol.flat_angle)
+        use_alt = ~flat_c & flat_a
+        open_ = ~flat_c & ~flat_a
+        both = open_ & (reason[bal] == "") & (r_a == "")
+        same = np.zeros(len(bal), dtype=bool)
+        if both.any():
+            G_inv = geo.inverse(G_W)
+            C_b = C[bal[both]]
+            same[both] = geom.equivalent(G_inv @ motion[bal[both]] @ C_b, G_inv @ m_a[both] @ C_b,
+                                         10.0 * tol.contact)
+        use_alt |= same & (al_a < alpha[bal] - tol.angle)
+        r_a = r_a.copy()
+        r_a[open_ & ~same] = BALANCED
+        use_alt |= open_ & ~same
+        b = bal[use_alt]
+        motion[b], reason[b], t1[b], t2[b], fd[b] = m_a[use_alt], r_a[use_alt], t1_a[use_alt], t2_a[use_alt], -fd[b]
+    ok = reasons == ""
+    reasons[ok] = reason[ok]
+
+    contacts = _PushContacts(pts[rows, t1], pts[rows, t2], fd)
     out = geo.inverse(G_W) @ motion @ C
     failed = reasons != ""
     out[failed] = X_GO[failed]

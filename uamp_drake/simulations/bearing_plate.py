@@ -1,0 +1,49 @@
+"""``uamp simulate bearing-plate``: paper §V, planned grasp → place → push vs the control grasp → place."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+
+
+def register(subparsers: argparse._SubParsersAction) -> None:
+    parser = subparsers.add_parser(
+        "bearing-plate", help="paper §V: bearing plate, planned grasp → place → push vs control grasp → place",
+        description="Sample start poses of the bearing plate from Σ = diag(1e-4, 1e-4, 0, 0, 0, 1e-4) (x, y, yaw "
+                    "about its CoG), execute the planned sequence and the control closed loop in Drake, and count "
+                    "trials with both bottom screw holes within 2 mm of the predicted position.")
+    add_campaign_arguments(parser, trials=100)
+    parser.add_argument("--sequence", choices=("planner", "paper"), default="planner",
+                        help="planned sequence from the planner's search (default) or built the paper's way "
+                             "(default grasp → place on the same face → best push; faster to plan)")
+    parser.add_argument("--plot", metavar="FILE.png", help="write the Fig. 6-style scatter of hole positions")
+    parser.set_defaults(func=run)
+
+
+def add_campaign_arguments(parser: argparse.ArgumentParser, *, trials: int) -> None:
+    """``--trials``, ``--seed``, ``--workers``, ``--json``, ``--time-step``, ``--no-progress``."""
+    parser.add_argument("--trials", type=int, default=trials, help=f"number of start poses (default {trials})")
+    parser.add_argument("--seed", type=int, default=0, help="campaign seed: trial i draws from rng([seed, i])")
+    parser.add_argument("--workers", type=int, default=2, help="worker processes, one pinned per core (default 2)")
+    parser.add_argument("--json", metavar="FILE", help="write the full result as JSON")
+    parser.add_argument("--time-step", type=float, default=0.002, help="plant time step in s (default 0.002)")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+
+
+def run(args: argparse.Namespace) -> int:
+    from uamp_drake.experiments import bearing_plate
+    from uamp_drake.experiments._trials import SimOptions
+
+    if args.trials < 1 or args.workers < 1:
+        print("error: --trials and --workers must be >= 1", file=sys.stderr)
+        return 2
+    result = bearing_plate.run(trials=args.trials, seed=args.seed, workers=args.workers, method=args.sequence,
+                               options=SimOptions(time_step=args.time_step), progress=not args.no_progress)
+    print(bearing_plate.format_report(result))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=1)
+    if args.plot:
+        bearing_plate.plot(result, args.plot)
+    return 0

@@ -48,6 +48,61 @@ def _along_gripper(X: RigidTransform, dp_G: np.ndarray) -> RigidTransform:
     return X @ RigidTransform(np.asarray(dp_G, dtype=float))
 
 
+@dataclass(frozen=True, eq=False)
+class ExecutableAction:
+    """A planner action with execution options: ``kind``, ``X_WG`` (4,4, world, m), ``label``.
+
+    ``travel`` (m, push only): stroke length back along −z_G from the end pose; None: the system's default.
+    """
+
+    kind: str
+    X_WG: np.ndarray
+    label: str = ""
+    travel: float | None = None
+
+    def __post_init__(self) -> None:
+        as_transform(self.X_WG)
+        if self.travel is not None and not (np.isfinite(self.travel) and self.travel > 0):
+            raise ValueError(f"travel must be a positive length (m), got {self.travel}")
+
+    @classmethod
+    def from_action(cls, action, travel: float | None = None) -> ExecutableAction:
+        """Wrap a planner `Action` (anything with ``kind``, ``X_WG`` and optionally ``label``)."""
+        return cls(action.kind, np.asarray(action.X_WG, dtype=float), getattr(action, "label", ""), travel)
+
+
+def push_travel(part, belief_W, X_WG: np.ndarray, *, pusher_half_width: float = 0.0085, n_sigma: float = 4.0,
+                clearance: float = 0.01, minimum: float = 0.02) -> float:
+    """Stroke length (m) of a push ending at ``X_WG`` so that it starts clear of the part under ``belief_W``.
+
+    The pushing face (``pusher_half_width`` ahead of G along the push direction z_G) must start behind the
+    part's rearmost hull vertex (along z_G) at the belief mean, minus ``n_sigma`` standard deviations of that
+    vertex's position along z_G (world-frame left perturbation, lever arm about the world origin), minus
+    ``clearance``. At least ``minimum``.
+
+    Parameters
+    ----------
+    belief_W
+        `PoseBelief` of ``X_WO`` (frame "W") before the push.
+    X_WG
+        Planned end-of-push gripper pose (4,4, world).
+    """
+    if getattr(belief_W, "frame", "W") != "W":
+        raise ValueError(f"push_travel needs a world belief (frame 'W'), got frame {belief_W.frame!r}")
+    X_WG = as_transform(X_WG).GetAsMatrix4()
+    d = X_WG[:3, 2]
+    if abs(d[2]) > 1e-3:
+        raise ValueError("a push direction z_G must be horizontal")
+    X = np.asarray(belief_W.mean, dtype=float)
+    p_W = np.asarray(part.hull_vertices, dtype=float) @ X[:3, :3].T + X[:3, 3]
+    s = p_W @ d
+    J = np.concatenate([np.broadcast_to(d, p_W.shape), np.cross(p_W, d)], axis=1)  # d(d·p) = d·ρ + (p×d)·φ
+    sigma = np.sqrt(np.clip(np.einsum("ni,ij,nj->n", J, np.asarray(belief_W.cov, dtype=float), J), 0.0, None))
+    rear = float(np.min(s - n_sigma * sigma))
+    face_end = float(X_WG[:3, 3] @ d) + pusher_half_width
+    return max(face_end - rear + clearance, minimum)
+
+
 @dataclass(frozen=True)
 class Segment:
     """One motion segment: ``free`` or ``line`` arm motion to ``X_WG``, or ``fingers`` / ``hold`` for ``duration``."""
@@ -184,6 +239,10 @@ class ActionSystem(LeafSystem):
         """Motion segments for an action at gripper pose ``X_WG``; subclasses define them."""
         raise NotImplementedError
 
+    def action_segments(self, action) -> list[Segment]:
+        """Motion segments for ``action`` (``X_WG`` and any execution options it carries)."""
+        return self.segments(as_transform(action.X_WG))
+
     # --------------------------------------------------------------------------------------------- events
     def _update(self, context: Context, state: State) -> None:
         record: ActionRecord = context.get_abstract_state(int(self._record)).get_value()
@@ -191,7 +250,7 @@ class ActionSystem(LeafSystem):
         if record.pending:
             q = self._arm_state.Eval(context)[:6]
             try:
-                plan = self.plan(q, as_transform(record.action.X_WG), t)
+                plan = self._plan_segments(q, self.action_segments(record.action), t)
             except PlanningError as err:
                 record = replace(record, pending=False, t_start=t, t_end=t, error=str(err))
                 state.get_mutable_abstract_state(int(self._record)).set_value(record)
@@ -354,24 +413,50 @@ class PlaceSystem(ActionSystem):
 
 
 class PushSystem(ActionSystem):
-    """Push with closed fingers along +z_G over ``distance``, ending at ``X_WG``; then up."""
+    """Push with closed fingers along +z_G, ending at the planned end pose; then up.
+
+    The planner's push pose ``X_WG`` is the gripper at the **end** of the push (what
+    `uamp_drake.actions.push.push_update` expects), with the pad tips on the support (z_W = support). Executed:
+    the tip is raised to ``pad_clearance`` above the table (the pads never touch it; the part's side is hit above
+    that height), the stroke starts ``travel`` metres back along −z_G (`ExecutableAction.travel`, computed from
+    the belief by `push_travel`; default ``distance``) and runs at ``push_speed`` to the end pose.
+    """
 
     kind = "push"
     key_phase = "up"
 
-    def __init__(self, *args, distance: float = 0.05, above: float = 0.08, **kwargs) -> None:
+    def __init__(self, *args, distance: float = 0.05, above: float = 0.08, pad_clearance: float = 0.002,
+                 push_speed: float = 0.04, **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        self.distance, self.above = distance, above
+        self.distance, self.above, self.pad_clearance, self.push_speed = distance, above, pad_clearance, push_speed
 
-    def segments(self, X_WG: RigidTransform) -> list[Segment]:
-        start = _along_gripper(X_WG, [0, 0, -self.distance])
+    def end_pose(self, X_WG: RigidTransform) -> RigidTransform:
+        """The executed end pose: ``X_WG`` with the tip at least ``pad_clearance`` above the table top."""
+        z_min = float(self.planner.scenario.table_xyzrpy[2]) + self.pad_clearance
+        p = X_WG.translation().copy()
+        p[2] = max(p[2], z_min)
+        return RigidTransform(X_WG.rotation(), p)
+
+    def stroke(self, X_WG: RigidTransform, travel: float | None = None) -> tuple[RigidTransform, RigidTransform]:
+        """(start, end) poses of the stroke for a planned end pose ``X_WG`` and ``travel`` (m)."""
+        travel = self.distance if travel is None else float(travel)
+        if not np.isfinite(travel) or travel <= 0:
+            raise ValueError(f"push travel must be a positive length, got {travel}")
+        end = self.end_pose(X_WG)
+        return _along_gripper(end, [0, 0, -travel]), end
+
+    def segments(self, X_WG: RigidTransform, travel: float | None = None) -> list[Segment]:
+        start, end = self.stroke(X_WG, travel)
         return [
             Segment("fingers", finger=FINGER_CLOSED, duration=0.3, label="close"),
             Segment("free", _translate_world(start, [0, 0, self.above]), FINGER_CLOSED, label="move above start"),
-            Segment("line", start, FINGER_CLOSED, label="lower"),
-            Segment("line", X_WG, FINGER_CLOSED, label="contact", speed=0.05),
-            Segment("line", _translate_world(X_WG, [0, 0, self.above]), FINGER_CLOSED, label="up"),
+            Segment("line", start, FINGER_CLOSED, label="lower", speed=0.08),
+            Segment("line", end, FINGER_CLOSED, label="contact", speed=self.push_speed),
+            Segment("line", _translate_world(end, [0, 0, self.above]), FINGER_CLOSED, label="up"),
         ]
+
+    def action_segments(self, action) -> list[Segment]:
+        return self.segments(as_transform(action.X_WG), getattr(action, "travel", None))
 
 
 class LookSystem(ActionSystem):

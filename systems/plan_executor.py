@@ -40,7 +40,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import Mesh, Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem
-from uamp_drake.systems.actions import FINGER_CLOSED
+from uamp_drake.systems.actions import FINGER_CLOSED, ExecutableAction, push_travel
 from uamp_drake.systems.estimator import KINDS, BeliefEstimator, BeliefUpdate, EstimatorState, SensingSetup
 from uamp_drake.systems.executor import ExecutionDiagram, build_execution_diagram, run_action
 from uamp_drake.systems.models import ARM_JOINTS, FINGER_JOINTS
@@ -248,6 +248,7 @@ class PlanExecutor:
         self.scenario = scenario
         self.meshcat = meshcat
         self.estimator_period = estimator_period
+        self.pusher_half_width = PAD_HALF_WIDTH
         self.visualizer: BeliefVisualizer | None = None
         holder: dict[str, Any] = {}
 
@@ -375,12 +376,21 @@ class PlanExecutor:
         return PlanExecution(X_WO0, ex.X_WO(), initial_belief, estimate.belief, final_W, estimate.grasped,
                              tuple(steps), len(actions), sim_total, wall_total, html)
 
+    def executable(self, action) -> ExecutableAction:
+        """``action`` with its execution options; a push gets the stroke `push_travel` computes from the belief."""
+        travel = getattr(action, "travel", None)
+        if action.kind == "push" and travel is None:
+            estimate = self.estimator.estimate(self.estimator.GetMyContextFromRoot(self.execution.context))
+            if not estimate.grasped:  # a push while holding the part fails in the estimator with its reason
+                travel = push_travel(self.part, estimate.belief, action.X_WG, pusher_half_width=self.pusher_half_width)
+        return ExecutableAction.from_action(action, travel)
+
     def _run_step(self, index: int, action, timeout: float) -> StepLog:
         ex = self.execution
         est_context = self.estimator.GetMyContextFromRoot(ex.context)
         n_before = len(self.estimator.estimate(est_context).updates)
         w0, t0 = time.perf_counter(), ex.context.get_time()
-        run = run_action(ex, action, timeout=timeout)
+        run = run_action(ex, self.executable(action), timeout=timeout)
         deadline = ex.context.get_time() + 10 * self.estimator_period
         while len(self.estimator.estimate(est_context).updates) == n_before:
             if ex.context.get_time() > deadline:

@@ -1,0 +1,92 @@
+"""``uamp demo``: a fast variant (one sensing action, one simulated trial) writes a sensible report folder."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+
+from uamp_drake.cli import main
+from uamp_drake.commands import demo
+from uamp_drake.parts import get_part
+
+
+def test_demo_fast_variant_writes_the_report(tmp_path, capsys) -> None:
+    out = tmp_path / "report"
+    rc = main(["demo", "--trials", "1", "--actions", "static", "--depth", "1", "--out", str(out), "--seed", "0"])
+    assert rc == 0
+    captured = capsys.readouterr()
+    line = captured.out.strip().splitlines()
+    assert len(line) == 1 and line[0].startswith("uamp demo: panel_bearing: plan ")
+    assert "/1 simulated trials succeeded" in line[0]
+    assert "demo" in captured.err  # the tqdm bar goes to stderr
+
+    for name in ("plan.json", "belief_plan.png", "belief_executed.png", "uncertainty.png", "recording.html",
+                 "trials.json", "summary.md"):
+        assert (out / name).is_file(), name
+    plan = json.loads((out / "plan.json").read_text())
+    assert plan["part"] == "panel_bearing" and plan["action_set"] == "static"
+    steps = plan["plan"]["steps"]
+    assert len(steps) == 1 and steps[0]["action"] in ("touch", "look")
+    assert plan["plan"]["score"] < plan["initial_score"]  # the sensing action reduces the predicted uncertainty
+    trials = json.loads((out / "trials.json").read_text())
+    assert trials["n_trials"] == 1 and len(trials["trials"]) == 1
+    t = trials["trials"][0]
+    assert t["steps"][0]["action"] == steps[0]["action"]
+    assert np.isfinite(t["final_position_error_mm"]) and t["real_time_factor"] > 0
+    assert trials["n_success"] == int(t["success"])
+    for png in ("belief_plan.png", "belief_executed.png", "uncertainty.png"):
+        assert (out / png).read_bytes()[:4] == b"\x89PNG"
+    html = (out / "recording.html").read_text()
+    assert html.lstrip().lower().startswith("<!doctype html") or "<html" in html[:500].lower()
+    assert len(html) > 100_000  # the recording carries the meshes and the animation
+    summary = (out / "summary.md").read_text()
+    assert "# uamp demo: panel_bearing" in summary and "| 1 | " in summary
+
+
+def test_demo_rejects_bad_arguments(capsys) -> None:
+    assert main(["demo", "--trials", "-1"]) == 2
+    assert main(["demo", "--part", "no_such_part"]) == 2
+    assert "unknown part" in capsys.readouterr().err
+
+
+def test_tipping_angle_prefers_the_flat_rest() -> None:
+    from uamp_drake import candidates
+
+    part = get_part("panel_bearing")
+    angles = []
+    for face in candidates.stable_faces(part):
+        X = np.eye(4)
+        X[:3, :3] = candidates.rotation_to_down(face.normal)
+        X[2, 3] = -(X[:3, :3] @ face.point)[2]
+        angles.append(demo.tipping_angle(part, X))
+    assert max(angles) > np.radians(45)  # lying on the plate
+    assert min(angles) < np.radians(10)  # standing on a 5 mm edge
+    cost = demo.stability_cost(part)
+    assert cost(None, type("A", (), {"kind": "push"})()) == 1.0
+
+
+def test_approach_pose_backs_off_along_the_approach_axis() -> None:
+    X = np.eye(4)
+    X[:3, 3] = [0.4, 0.0, 0.1]
+    np.testing.assert_allclose(demo.approach_pose("grasp", X)[:3, 3], [0.4 - demo.APPROACH_BACK, 0.0, 0.1])
+    np.testing.assert_allclose(demo.approach_pose("place", X)[:3, 3], [0.4, 0.0, 0.1 + demo.APPROACH_ABOVE])
+    np.testing.assert_allclose(demo.approach_pose("look", X), X)
+
+
+def test_surface_points_lie_on_the_surface() -> None:
+    part = get_part("panel_bearing")
+    pts = demo.surface_points(part, 300, np.random.default_rng(0))
+    assert pts.shape == (300, 3)
+    tri = part.vertices[part.faces]  # (F, 3, 3)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(e1, e2)
+    d = pts[:, None, :] - tri[None, :, 0]  # (P, F, 3)
+    on_plane = np.abs(np.einsum("pfi,fi->pf", d, n)) <= 1e-9 * np.linalg.norm(n, axis=1)
+    # barycentric coordinates of each point in each triangle's plane
+    g = np.stack([np.einsum("fi,fi->f", e1, e1), np.einsum("fi,fi->f", e1, e2), np.einsum("fi,fi->f", e2, e2)])
+    a, b = np.einsum("pfi,fi->pf", d, e1), np.einsum("pfi,fi->pf", d, e2)
+    det = g[0] * g[2] - g[1] ** 2
+    u, v = (g[2] * a - g[1] * b) / det, (g[0] * b - g[1] * a) / det
+    inside = (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+    assert np.all(np.any(on_plane & inside, axis=1))

@@ -1,10 +1,10 @@
 """Paper §VI: pick-and-place of four parts after an uncertainty-removing sequence, in simulation.
 
-Setup per part. The set pose P rests the part on its most stable hull face (lowest CoG) with the CoG above
-``SET_XY``. A trial starts at P moved by a uniform offset of ±10 mm in x and y and rotated by a uniform ±15° about
-the vertical through the CoG (``trial_rng(seed, i)``). The planner sees a Gaussian with the same variances
-(σ² = a²/3 per axis, in a frame with world axes at the CoG) — the uniform start is *not* Gaussian, which the
-calibration table then shows.
+Setup per part. The set pose P rests the part on its most stable hull face (lowest CoG) on which one of its
+grasps closes horizontally, with the CoG above ``SET_XY``. A trial starts at P moved by a uniform offset of ±10 mm
+in x and y and rotated by a uniform ±15° about the vertical through the CoG (``trial_rng(seed, i)``). The planner
+sees a Gaussian with the same variances (σ² = a²/3 per axis, world axes at the CoG) — the uniform start is *not*
+Gaussian, which the calibration table then shows.
 
 Sequence. The planner's uniform-cost search (grasp/place/push, ``depth`` actions) for the first state whose score is
 below ``THRESHOLD`` (held or released, released in the start orientation). Then, open loop from the predicted
@@ -47,17 +47,18 @@ PAPER_RESULT = {"panel_motor": 106 / 120, "panel_bearing": 114 / 117, "bearing":
 
 
 def set_pose(part, xy: tuple[float, float] = SET_XY) -> np.ndarray:
-    """P = X_WO on the most stable face (lowest CoG above it), CoG above ``xy``, resting on z = 0."""
-    faces = cand.stable_faces(part)
-    if not faces:
-        raise ExperimentError(f"part {part.name!r} has no stable face")
-    face = min(faces, key=lambda f: float(np.dot(f.point - part.cog, -f.normal)))
-    R = cand.rotation_to_down(face.normal)
-    X = np.eye(4)
-    X[:3, :3] = R
-    X[:2, 3] = np.asarray(xy, dtype=float) - (R @ part.cog)[:2]
-    X[2, 3] = -float(np.min(part.vertices @ R.T, axis=0)[2])
-    return X
+    """P = X_WO resting on z = 0 with the CoG above ``xy``, on the stable face with the lowest CoG among those
+    where at least one of the part's grasps closes horizontally (else the planner has no grasp candidate)."""
+    faces = sorted(cand.stable_faces(part), key=lambda f: float(np.dot(f.point - part.cog, f.normal)))
+    for face in faces:
+        R = cand.rotation_to_down(face.normal)
+        X = np.eye(4)
+        X[:3, :3] = R
+        X[:2, 3] = np.asarray(xy, dtype=float) - (R @ part.cog)[:2]
+        X[2, 3] = -float(np.min(part.vertices @ R.T, axis=0)[2])
+        if cand.grasp_poses(part, X):
+            return X
+    raise ExperimentError(f"part {part.name!r} has no stable face on which one of its grasps closes horizontally")
 
 
 def _about_cog(part, X_WO: np.ndarray, dx: float, dy: float, yaw: float) -> np.ndarray:
@@ -79,30 +80,54 @@ def sample_starts(part, P: np.ndarray, n: int, seed: int) -> list[np.ndarray]:
 
 
 def planning_prior(part, P: np.ndarray) -> PoseBelief:
-    """Gaussian with the uniform start's variances (x, y, yaw about the CoG, world axes)."""
+    """Gaussian with the uniform start's variances (x, y, yaw about the CoG, world axes).
+
+    For a rotationally symmetric part (``symmetric_x``) standing on its axis (x_O vertical) the yaw is a rotation
+    about the symmetry axis: it changes nothing the task measures and is left out of the prior.
+    """
     from uamp_drake.experiments.bearing_plate import prior_belief
 
-    return prior_belief(part, P, np.diag([OFFSET_XY**2 / 3, OFFSET_XY**2 / 3, 0, 0, 0, OFFSET_YAW**2 / 3]))
+    yaw_var = OFFSET_YAW**2 / 3
+    if getattr(part, "symmetric_x", False) and abs(P[2, 0]) > 1 - 1e-9:
+        yaw_var = 0.0
+    return prior_belief(part, P, np.diag([OFFSET_XY**2 / 3, OFFSET_XY**2 / 3, 0, 0, 0, yaw_var]))
 
 
-def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int = 3,
-                    seed: int = 0) -> tuple[PlannedSequence, int]:
-    """Planned sequence + pick + place at ``target``; returns it and the number of actions of the planned part."""
+def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int = 3, seed: int = 0,
+                    method: str = "planner") -> tuple[PlannedSequence, int]:
+    """Planned sequence + pick + place at ``target``; returns it and the number of actions of the planned part.
+
+    ``method="paper"`` (plates only) builds default grasp → place → best push as `bearing_plate.plan_sequence`.
+    """
     t0 = time.perf_counter()
     planner = extrinsic_planner(part, seed)
     root = PlannerState(prior, np.eye(4), False)
-    same = pose_goal(prior.mean, np.inf, 0.2, grasped=False)
+    if method == "paper":
+        from uamp_drake.experiments.bearing_plate import plan_sequence
 
-    def goal(state: PlannerState, score: float) -> bool:
-        return state.grasped or same(state, score)
+        seq = plan_sequence(part, prior, method="paper", seed=seed)
+        actions, state = list(seq.actions), root
+        states = []
+        for a in actions:
+            tr = planner.apply(state, a)
+            states.append(tr.state)
+            state = tr.state
+    elif method == "planner":
+        same = pose_goal(prior.mean, np.inf, 0.2, grasped=False)
 
-    plan = planner.search(root, action_set="extrinsic", max_depth=depth, threshold=THRESHOLD, goal=goal)
-    if plan is None:
-        raise ExperimentError(f"{part.name}: no sequence of <= {depth} actions brings the score below {THRESHOLD}")
-    actions = list(plan.actions)
-    states = [s.state for s in plan.steps]
+        def goal(state: PlannerState, score: float) -> bool:
+            return state.grasped or same(state, score)
+
+        plan = planner.search(root, action_set="extrinsic", max_depth=depth, threshold=THRESHOLD, goal=goal)
+        if plan is None:
+            raise ExperimentError(f"{part.name}: no sequence of <= {depth} actions brings the score below "
+                                  f"{THRESHOLD}")
+        actions = list(plan.actions)
+        states = [s.state for s in plan.steps]
+        state = plan.final_state
+    else:
+        raise ValueError(f"method must be 'planner' or 'paper', got {method!r}")
     n_planned = len(actions)
-    state = plan.final_state
     if not state.grasped:
         grasp_labels = [a.label for a in actions if a.kind == "grasp"]
         grasps = planner.candidates(state, ["grasp"])
@@ -126,7 +151,7 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
     actions.append(place)
     states.append(tr.state)
     predicted = tuple(s.belief for s in states)
-    return PlannedSequence(tuple(actions), predicted, "planner", time.perf_counter() - t0), n_planned
+    return PlannedSequence(tuple(actions), predicted, method, time.perf_counter() - t0), n_planned
 
 
 _WORKER: dict = {}
@@ -152,7 +177,8 @@ class PartCampaign:
 
 
 def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, depth: int = 3,
-             options: _trials.SimOptions | None = None, progress: bool = True) -> PartCampaign:
+             options: _trials.SimOptions | None = None, progress: bool = True,
+             method: str = "planner") -> PartCampaign:
     """The §VI campaign of one part."""
     from uamp_drake.parts import get_part
 
@@ -166,7 +192,7 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
     target[:3, 3] = TARGET_OFFSET
     target = target @ P
     prior = planning_prior(part, P)
-    sequence, n_planned = plan_pick_place(part, prior, target, depth=depth, seed=seed)
+    sequence, n_planned = plan_pick_place(part, prior, target, depth=depth, seed=seed, method=method)
     starts = sample_starts(part, P, trials, seed)
     _trials.prepare_part_assets(part_name)
     actions = tuple((a.kind, a.X_WG.tolist(), a.label) for a in sequence.actions)
@@ -205,6 +231,7 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
         "sequence": [{"kind": a.kind, "label": a.label, "X_WG_xyzrpy": se3.matrix_to_xyzrpy(a.X_WG).tolist()}
                      for a in sequence.actions],
         "planned_actions": n_planned,
+        "method": method,
         "success_rate": float(np.mean(ok <= TOLERANCES[0])),
         "within_3mm_rate": float(np.mean(ok <= TOLERANCES[1])),
         "paper_success_rate": PAPER_RESULT[part_name],
@@ -223,13 +250,13 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
 
 
 def run(parts: tuple[str, ...] = PARTS, *, trials: int = 100, seed: int = 0, workers: int = 2, depth: int = 3,
-        options: _trials.SimOptions | None = None, progress: bool = True) -> dict:
+        options: _trials.SimOptions | None = None, progress: bool = True, method: str = "planner") -> dict:
     """The §VI campaign over ``parts``; JSON-ready result."""
     t0 = time.perf_counter()
     per_part, outcomes = {}, []
     for name in parts:
         c = run_part(name, trials=trials, seed=seed, workers=workers, depth=depth, options=options,
-                     progress=progress)
+                     progress=progress, method=method)
         per_part[name] = c.summary
         outcomes += c.outcomes
     total = sum(p["trials"] for p in per_part.values())

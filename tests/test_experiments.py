@@ -1,0 +1,172 @@
+"""Experiments: calibration statistics on synthetic data with known answers, the trial pool, and smoke runs of
+``uamp simulate bearing-plate`` and ``uamp simulate pick-place`` (one or two trials each)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+
+import numpy as np
+import pytest
+
+from uamp_drake import se3
+from uamp_drake.belief import PoseBelief
+from uamp_drake.experiments import _trials
+from uamp_drake.experiments.calibration import (
+    TWO_SIGMA_GAUSSIAN,
+    Outcome,
+    axis_coverage,
+    body_errors,
+    calibration_table,
+    format_table,
+    nees,
+)
+
+
+def _mean_pose() -> np.ndarray:
+    return se3.xyzrpy_to_matrix(np.array([0.4, -0.1, 0.02, 0.3, -0.2, 1.0]))
+
+
+def _outcomes(cov_pred: np.ndarray, cov_true: np.ndarray, n: int, seed: int, kind: str = "grasp") -> list[Outcome]:
+    """Truths drawn (right perturbation, body frame) from ``cov_true``; predictions claim ``cov_pred`` (body)."""
+    rng = np.random.default_rng(seed)
+    X = _mean_pose()
+    A = se3.adjoint(X)
+    predicted = PoseBelief(X, A @ cov_pred @ A.T, "W")  # world cov whose body_cov is cov_pred
+    L = np.linalg.cholesky(cov_true + 1e-30 * np.eye(6))
+    xi = rng.standard_normal((n, 6)) @ L.T
+    truths = X @ se3.exp(xi)
+    return [Outcome(kind, predicted, T) for T in truths]
+
+
+FULL = np.diag([1e-6, 4e-6, 2.5e-7, 1e-4, 4e-4, 9e-4])  # 1, 2, 0.5 mm; 10, 20, 30 mrad
+
+
+def test_honest_gaussian_is_calibrated() -> None:
+    table = calibration_table(_outcomes(FULL, FULL, 4000, 0))
+    row = table["kinds"]["grasp"]
+    for axis, frac in row["within_2sigma"].items():
+        assert abs(frac - TWO_SIGMA_GAUSSIAN) < 0.015, (axis, frac)
+    assert row["nees_n"] == 4000
+    assert row["nees_mean"] == pytest.approx(6.0, abs=0.25)
+    np.testing.assert_allclose(list(row["predicted_sigma"].values()), np.sqrt(np.diag(FULL)) * 1e3, rtol=1e-6)
+
+
+def test_overconfident_belief_is_detected() -> None:
+    row = calibration_table(_outcomes(FULL, 4 * FULL, 4000, 1))["kinds"]["grasp"]  # true σ twice the claim
+    expected = math.erf(1 / math.sqrt(2))  # P(|z| <= 1)
+    for frac in row["within_2sigma"].values():
+        assert abs(frac - expected) < 0.03  # 4 standard errors at n = 4000
+    assert row["nees_mean"] == pytest.approx(24.0, rel=0.06)
+
+
+def test_collapsed_axes_use_the_floor_and_skip_nees() -> None:
+    pred = np.diag([1e-6, 0.0, 0.0, 1e-4, 0.0, 0.0])
+    true = np.diag([1e-6, (0.05e-3) ** 2, (0.5e-3) ** 2, 1e-4, (0.05e-3) ** 2, 0.0])
+    row = calibration_table(_outcomes(pred, true, 3000, 2))["kinds"]["grasp"]
+    w = row["within_2sigma"]
+    assert w["y"] > 0.999 and w["pitch"] > 0.999  # 0.05 mm / mrad errors: inside the 2 × 0.1 floor
+    assert w["z"] == pytest.approx(math.erf(0.4 / math.sqrt(2)), abs=0.03)  # 0.5 mm errors vs a 0.2 mm bound
+    assert w["yaw"] == 1.0
+    assert row["nees_mean"] is None and row["nees_n"] == 0
+    assert row["collapsed"]["y"] == 1.0 and row["collapsed"]["x"] == 0.0
+
+
+def test_body_errors_and_helpers() -> None:
+    X = _mean_pose()
+    xi = np.array([1e-3, -2.5e-3, 3e-3, 0.01, -0.025, 0.03])
+    np.testing.assert_allclose(body_errors(X[None], (X @ se3.exp(xi))[None])[0], xi, atol=1e-12)
+    with pytest.raises(ValueError, match="both be"):
+        body_errors(X[None], np.stack([X, X]))
+    cov = np.diag([1e-6] * 3 + [1e-4] * 3)
+    assert axis_coverage(xi[None], cov[None]).tolist() == [[True, False, False, True, False, False]]
+    assert nees(xi[None], cov[None])[0] == pytest.approx(float(xi @ np.linalg.solve(cov, xi)))
+    with pytest.raises(ValueError, match="floors"):
+        calibration_table([], floors=np.zeros(6))
+    text = format_table(calibration_table(_outcomes(FULL, FULL, 50, 3, "push")))
+    assert "push" in text and "NEES" in text
+
+
+# ---------------------------------------------------------------------------------------------------- pool
+def _fail_on_odd(x: int) -> int:
+    if x % 2:
+        raise RuntimeError(f"odd {x}")
+    return x * x
+
+
+def test_trial_rng_is_reproducible_and_independent() -> None:
+    a = _trials.trial_rng(3, 5).standard_normal(4)
+    np.testing.assert_array_equal(a, _trials.trial_rng(3, 5).standard_normal(4))
+    assert not np.allclose(a, _trials.trial_rng(3, 6).standard_normal(4))
+    with pytest.raises(ValueError):
+        _trials.trial_rng(0, -1)
+
+
+@pytest.mark.parametrize("workers", [1, 2])
+def test_run_trials_reports_every_failure(workers: int) -> None:
+    if workers > 1 and len(os.sched_getaffinity(0)) < 2:
+        pytest.skip("needs two cores")
+    results, info = _trials.run_trials(_fail_on_odd, [(i, i) for i in range(6)], workers=workers, progress=False)
+    assert [r.trial for r in results] == list(range(6))
+    assert [r.value for r in results if r.ok] == [0, 4, 16]
+    failures = _trials.failure_records(results)
+    assert [f["trial"] for f in failures] == [1, 3, 5]
+    assert all("RuntimeError: odd" in f["reason"] for f in failures)
+    assert info.workers == workers
+    if workers > 1:
+        assert {r.core for r in results} <= set(info.cores)  # each worker pinned to one core
+        assert all(r.core is not None for r in results)
+    with pytest.raises(ValueError):
+        _trials.run_trials(_fail_on_odd, [], workers=0)
+
+
+# ------------------------------------------------------------------------------------------- smoke runs
+def test_bearing_plate_prior_and_sequence() -> None:
+    from uamp_drake.experiments import bearing_plate as bp
+    from uamp_drake.parts import get_part
+
+    part = get_part(bp.PART)
+    X = bp.nominal_pose(part)
+    lo, hi = part.mesh.bounds
+    assert np.allclose((X[:3, :3] @ lo + X[:3, 3])[2], 0.0)
+    prior = bp.prior_belief(part, X)
+    np.testing.assert_allclose(prior.transformed(np.eye(4), "W").cov[:3, :3].diagonal()[2], 0.0, atol=1e-15)
+    seq = bp.plan_sequence(part, prior, method="paper")
+    assert seq.kinds == ["grasp", "place", "push"]
+    assert seq.predicted[-1].score() < 1e-3 < seq.predicted[1].score()  # only the push removes x
+    with pytest.raises(ValueError, match="method"):
+        bp.plan_sequence(part, prior, method="guess")
+
+
+def test_simulate_bearing_plate_smoke(tmp_path) -> None:
+    from uamp_drake.cli import main
+
+    out, png = tmp_path / "bp.json", tmp_path / "bp.png"
+    code = main(["simulate", "bearing-plate", "--trials", "2", "--workers", "2", "--sequence", "paper",
+                 "--json", str(out), "--plot", str(png), "--no-progress"])
+    assert code == 0
+    r = json.loads(out.read_text())
+    assert r["trials"] == 2 and 0.0 <= r["success_rate"] <= 1.0 and 0.0 <= r["control_success_rate"] <= 1.0
+    n_fail = round((1 - r["success_rate"]) * 2)
+    assert len(r["failures"]) == n_fail and all(f["reason"] for f in r["failures"])
+    assert set(r["calibration"]["kinds"]) <= {"grasp", "place", "push"}
+    assert r["wall_time_s"] > 0 and r["trials_per_minute"] > 0 and r["real_time_factor"] > 0
+    assert png.stat().st_size > 1000
+
+
+@pytest.mark.xfail(strict=True, raises=RuntimeError,
+                   reason="no valid pick-place plan yet for ±15° starts: panel_motor's default grasp → place leaves no "
+                          "valid push; bearing/shaft grasps are all 'Balanced at the first rotation' (issue 7 report)")
+def test_simulate_pick_place_smoke(tmp_path) -> None:
+    from uamp_drake.cli import main
+
+    out = tmp_path / "pp.json"
+    code = main(["simulate", "pick-place", "--part", "panel_motor", "--trials", "1", "--workers", "1",
+                 "--sequence", "paper", "--json", str(out), "--no-progress"])
+    assert code == 0
+    r = json.loads(out.read_text())
+    p = r["per_part"]["panel_motor"]
+    assert p["trials"] == 1 and p["sequence"][-1]["kind"] == "place"
+    assert len(p["failures"]) == round((1 - p["success_rate"]) * 1)
+    assert r["trials"] == 1 and "calibration" in r and r["wall_time_s"] > 0

@@ -6,7 +6,7 @@ import trimesh
 
 from uamp_drake import se3
 from uamp_drake.actions._geometry import PartGeometry
-from uamp_drake.actions.place import BALANCED_FIRST, UNSTABLE, place_poses, place_update
+from uamp_drake.actions.place import BALANCED_FIRST, BALANCED_SECOND, UNSTABLE, place_poses, place_update
 from uamp_drake.belief import PoseBelief
 
 R_TOP_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -103,3 +103,41 @@ def test_linear_matches_particles_for_small_noise():
     par = place_update(cube(), to_gripper(X_WO, cov_w), X_WG, n_particles=400, rng=np.random.default_rng(3))
     assert np.allclose(lin.belief.mean, par.belief.mean, atol=2e-4)
     assert np.allclose(lin.belief.cov, par.belief.cov, atol=3e-7)
+
+
+def lying_cylinder(sections=16):
+    """A tessellated cylinder (r = 10 mm, 60 mm long) along x, a line of vertices at the bottom (z = -r)."""
+    m = trimesh.creation.cylinder(radius=0.01, height=0.06, sections=sections)
+    m.apply_transform(se3.make_pose(se3.rot_y(np.pi / 2), np.zeros(3)))
+    return PartGeometry.from_arrays(m.vertices, m.center_mass, m.faces)
+
+
+@pytest.mark.parametrize("mode", ["particles", "linear"])
+def test_round_part_on_a_vertex_line_rolls_onto_a_facet(mode):
+    # The CoG exactly above the bottom line of vertices: no torque, but rolling either way by half a facet gives
+    # the same state (16-fold symmetric mesh). The reference flagged "Balanced at the second rotation".
+    X_WO = se3.make_pose(se3.rot_y(0.05), np.array([0.0, 0.0, 0.1]))
+    cov_w = np.diag([1e-6, 1e-6, 1e-6, 0.0, 1e-4, 0.0])  # pitch only: no roll about the axis, not even 2nd-order
+    result = place_update(lying_cylinder(), to_gripper(X_WO, cov_w), X_WG, mode=mode, rng=np.random.default_rng(0))
+    assert result.valid, result.reasons
+    world = result.belief.transformed(X_WG, "W")
+    lowest = (lying_cylinder().hull_vertices @ world.mean[:3, :3].T + world.mean[:3, 3])[:, 2]
+    assert np.sum(lowest < lowest.min() + 1e-9) == 4  # a facet (4 vertices) on the support
+
+
+def test_balanced_on_an_edge_of_an_asymmetric_part_fails():
+    # A prism resting on an edge with the CoG exactly above it and different faces on the two sides.
+    outline = np.array([[0.0, 0.0], [0.012, 0.01], [0.004, 0.02], [-0.01, 0.012]])  # (y, z); edge along x at 0
+    cog_y = np.mean(outline[:, 0])
+    outline[:, 0] -= cog_y  # not exactly the CoG: recentre below on the real CoG
+    pts = np.concatenate([np.c_[np.zeros(4), outline], np.c_[np.full(4, 0.03), outline]])
+    hull = trimesh.convex.convex_hull(pts)
+    geom = PartGeometry.from_arrays(hull.vertices, hull.center_mass, hull.faces)
+    R = se3.rotation_about_axis(np.array([1.0, 0.0, 0.0]), np.asarray(np.arctan2(geom.cog[1] - outline[0, 0],
+                                                                                  geom.cog[2])))
+    X_WO = se3.make_pose(R, np.array([0.0, 0.0, 0.1]))
+    g = R @ geom.cog
+    edge = R @ np.array([0.0, outline[0, 0], 0.0])
+    assert abs(g[1] - edge[1]) < 1e-15
+    result = place_update(geom, to_gripper(X_WO, np.diag([1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0])), X_WG, mode="linear")
+    assert result.belief is None and result.reasons == (BALANCED_SECOND,)

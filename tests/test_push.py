@@ -8,7 +8,7 @@ from uamp_drake import se3
 from uamp_drake.actions._geometry import PartGeometry
 from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
-from uamp_drake.actions.push import COG_OUTSIDE, NOT_REACHED, push_update
+from uamp_drake.actions.push import BALANCED, COG_OUTSIDE, NOT_REACHED, push_update
 from uamp_drake.belief import PoseBelief
 
 R_TOP_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # z_G = +x_W: push along +x
@@ -88,3 +88,39 @@ def test_l_plate_grasp_place_push_leaves_sub_mm_uncertainty():
     assert push.valid
     final = push.belief.transformed(X_push, "W")
     assert np.all(final.sigma_t_mm < 1.0) and np.all(final.sigma_r_mrad < 1.0)
+
+
+@pytest.mark.parametrize("mode", ["particles", "linear"])
+def test_round_part_pushed_at_a_vertex_is_valid(mode):
+    # A standing 16-gon cylinder with a vertex exactly in front of the pusher, CoG right behind it: no torque, but
+    # both senses roll it by half a facet into the same state (16-fold symmetric mesh), so the push is fine.
+    part = geometry(trimesh.creation.cylinder(radius=0.01, height=0.02, sections=16))
+    X_WO = se3.make_pose(se3.rot_z(np.pi), np.array([0.0, 0.0, 0.01]))  # vertex at (-r, 0)
+    X_WG = se3.make_pose(R_TOP_DOWN, np.array([-0.01 + 0.005 - 0.0085, 0.0, 0.005]))
+    belief = in_gripper(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.0]), X_WG)
+    result = push_update(part, belief, X_WG, mode=mode, rng=np.random.default_rng(0))
+    assert result.valid, result.reasons
+    world = result.belief.transformed(X_WG, "W")
+    assert abs(abs(np.arctan2(world.mean[1, 0], world.mean[0, 0])) - (np.pi - np.pi / 16)) < 1e-9
+
+
+def test_balanced_push_of_an_asymmetric_part_fails():
+    # The CoG exactly behind the first contact vertex, whose two neighbouring edges differ: the two senses end in
+    # different poses, so the outcome is undetermined.
+    outline = np.array([[-0.012, 0.0], [-0.004, -0.01], [0.01, -0.008], [0.01, 0.009], [-0.002, 0.012]])
+    pts = np.concatenate([np.c_[outline, np.zeros(5)], np.c_[outline, np.full(5, 0.02)]])
+    hull = trimesh.convex.convex_hull(pts)
+    part = PartGeometry.from_arrays(hull.vertices, hull.center_mass, hull.faces)
+    # Turn the part about z so that the vertex (-12 mm, 0) lies on the line through the CoG along the push (x).
+    d = part.cog[:2] - np.array([-0.012, 0.0])
+    R = se3.rot_z(-np.arctan2(d[1], d[0]))
+    c = R @ part.cog
+    X_WO = se3.make_pose(R, np.array([-c[0], -c[1], 0.0]))
+    vertex = X_WO[:3, :3] @ np.array([-0.012, 0.0, 0.0]) + X_WO[:3, 3]
+    assert abs(vertex[1]) < 1e-15
+    X_WG = se3.make_pose(R_TOP_DOWN, np.array([vertex[0] + 0.012 - 0.0085, 0.0, 0.005]))
+    belief = in_gripper(X_WO, np.diag([1e-6, 0.0, 0.0, 0.0, 0.0, 0.0]), X_WG)
+    lin = push_update(part, belief, X_WG, mode="linear")
+    assert lin.belief is None and lin.reasons == (BALANCED,)
+    par = push_update(part, belief, X_WG, rng=np.random.default_rng(0))
+    assert par.failure_fraction == 1.0 and par.reasons == (BALANCED,)

@@ -154,6 +154,11 @@ def pose(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
     return out
 
 
+def so3_angle(rot: np.ndarray) -> np.ndarray:
+    """Rotation angles [rad] of ``rot (..., 3, 3)`` (real)."""
+    return np.arccos(np.clip((np.trace(rot, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
+
+
 def transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     """``X (..., 4, 4)`` applied to points ``p (..., K, 3)`` -> ``(..., K, 3)``."""
     return p @ np.swapaxes(X[..., :3, :3], -1, -2) + X[..., None, :3, 3]

@@ -324,7 +324,9 @@ def grasp_poses(
                 out_a = geo.inverse(G_W) @ alt["motion"][both] @ C[bal[both]]
                 same[both] = geom.equivalent(out_c, out_a, 10.0 * tol.contact)
             use_alt |= same & (alt["angle"] < cur["angle"] - tol.angle)
-            fail = open_ & ~same
+            # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
+            # determined failure and keeps its reason.)
+            fail = open_ & ~same & ((cur["reason"] == "") | (alt["reason"] == ""))
             alt["reason"][fail] = BALANCED_FIRST
             use_alt |= fail
         _scatter(res, bal, _take(cur, use_alt, alt))

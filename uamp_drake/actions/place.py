@@ -34,7 +34,7 @@ Fixes of the reference's weaknesses (ALGORITHMS.md §10.3–10.4)
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -60,6 +60,7 @@ class _Contacts:
     flip: np.ndarray
     skip1: np.ndarray
     code: np.ndarray  # 0 ok, 1 balanced at the first rotation, 2 balanced at the second rotation
+    i3_alt: np.ndarray  # third contact for the opposite phase-3 sense (used to resolve code 2)
 
 
 def _select(w: np.ndarray, g: np.ndarray, tol: geo.Tolerances) -> _Contacts:
@@ -74,17 +75,18 @@ def _select(w: np.ndarray, g: np.ndarray, tol: geo.Tolerances) -> _Contacts:
     coincident = np.einsum("nkd,nkd->nk", d, d) < tol.tie**2
     coincident[rows, i1] = True
 
-    # Phase 2: axis a1 ⊥ (contact − CoG), horizontal; angle to bring the next vertex down.
-    skip1 = r_h < tol.contact
+    # Phase 2: axis a1 ⊥ (contact − CoG), horizontal; angle to bring the next vertex down. Skipped when the CoG is
+    # above the contact and a face already lies on the support; a CoG exactly above a lone vertex is balanced.
+    level = np.where(coincident, np.inf, np.abs(d[..., 2]))
+    i2_level = np.argmin(level, axis=-1)
+    has_level = level[rows, i2_level] < tol.contact
+    skip1 = ((r_h < tol.contact) & has_level) | (r_h < tol.balance)
     a1 = np.zeros_like(r)
     a1[:, 0] = np.where(skip1, 1.0, r[:, 1] / np.where(skip1, 1.0, r_h))
     a1[:, 1] = np.where(skip1, 0.0, -r[:, 0] / np.where(skip1, 1.0, r_h))
     toward = a1[:, None, 1] * d[..., 0] - a1[:, None, 0] * d[..., 1]
     theta = np.where(coincident, np.inf, np.arctan2(np.abs(d[..., 2]), toward))
     i2 = geo.robust_argmin(theta, tol.angle)
-    level = np.where(coincident, np.inf, np.abs(d[..., 2]))
-    i2_level = np.argmin(level, axis=-1)
-    has_level = level[rows, i2_level] < tol.contact
     i2 = np.where(skip1, i2_level, i2)
     code = np.where(skip1 & ~has_level, 1, 0)
 
@@ -106,15 +108,19 @@ def _select(w: np.ndarray, g: np.ndarray, tol: geo.Tolerances) -> _Contacts:
     dz2 = np.abs(d2[..., 2])
     theta_pos = np.where(on_line, np.inf, np.arctan2(dz2, toward2))
     theta_neg = np.where(on_line, np.inf, np.arctan2(dz2, -toward2))
-    balanced2 = np.abs(direction) < tol.contact
+    # CoG (nearly) above the contact line: take a side on which a face already lies on the support. Exactly above
+    # it with no such side (code 2): the sense is undetermined; place_poses resolves it by equivalence.
+    near2 = np.abs(direction) < tol.contact
+    balanced2 = np.abs(direction) < tol.balance
     flat_pos = theta_pos.min(axis=-1) < tol.flat_angle
     flat_neg = theta_neg.min(axis=-1) < tol.flat_angle
     flip = np.where(direction < 0.0, -1.0, 1.0)
-    flip = np.where(balanced2, np.where(flat_pos | ~flat_neg, 1.0, -1.0), flip)
+    flip = np.where(near2 & (flat_pos | flat_neg), np.where(flat_pos, 1.0, -1.0), flip)
+    flip = np.where(balanced2 & ~flat_pos & ~flat_neg, 1.0, flip)
     code = np.where((code == 0) & balanced2 & ~flat_pos & ~flat_neg, 2, code)
-    theta2 = np.where(flip[:, None] > 0.0, theta_pos, theta_neg)
-    i3 = geo.robust_argmin(theta2, tol.angle)
-    return _Contacts(i1, i2, i3, flip, skip1, code)
+    i3 = geo.robust_argmin(np.where(flip[:, None] > 0.0, theta_pos, theta_neg), tol.angle)
+    i3_alt = geo.robust_argmin(np.where(flip[:, None] > 0.0, theta_neg, theta_pos), tol.angle)
+    return _Contacts(i1, i2, i3, flip, skip1, code, i3_alt)
 
 
 def _motion(
@@ -168,6 +174,8 @@ def place_poses(
     *,
     support_z: float = 0.0,
     tolerances: geo.Tolerances,
+    geometry: geo.PartGeometry | None = None,
+    return_contacts: bool = False,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Place a batch of object poses.
 
@@ -184,6 +192,10 @@ def place_poses(
     support_z : float
         Height of the support plane in the world [m].
     tolerances : Tolerances
+    geometry : PartGeometry, optional
+        The part (its symmetries decide balanced placements); built from ``vertices`` when needed otherwise.
+    return_contacts : bool
+        Also return the chosen contacts (internal, for the linearised mode).
 
     Returns
     -------
@@ -194,30 +206,45 @@ def place_poses(
     """
     C = X_WG @ X_GO
     w = geo.transform_points(C, vertices[None])
-    g = geo.transform_points(C, cog[None, None])[:, 0]
+    g = C[:, :3, :3] @ cog + C[:, :3, 3]
     contacts = _select(w, g, tolerances)
-    motion = _motion(
-        geo.take(w, contacts.i1),
-        geo.take(w, contacts.i2),
-        geo.take(w, contacts.i3),
-        g,
-        contacts.flip,
-        contacts.skip1,
-        support_z,
-    )
+    w1, w2 = geo.take(w, contacts.i1), geo.take(w, contacts.i2)
+    motion = _motion(w1, w2, geo.take(w, contacts.i3), g, contacts.flip, contacts.skip1, support_z)
     code = contacts.code.copy()
     stable = _stable(w, g, motion, contacts.i1, tolerances)
     code[(code == 0) & ~stable] = 3
-    return geo.inverse(X_WG) @ motion @ C, _REASONS[code]
+    G_inv = geo.inverse(X_WG)
+    out = G_inv @ motion @ C
+    # CoG exactly above the contact line (code 2): both senses are evaluated; if both are stable and end in
+    # equivalent poses (a round part lying on its side rolls by half a facet either way), the choice is immaterial
+    # and the smaller turn is kept; otherwise the particle is balanced (fails).
+    undecided = np.flatnonzero(code == 2)
+    if len(undecided):
+        u = undecided
+        alt = _motion(w1[u], w2[u], geo.take(w[u], contacts.i3_alt[u]), g[u], -contacts.flip[u],
+                      contacts.skip1[u], support_z)
+        stable_a = _stable(w[u], g[u], alt, contacts.i1[u], tolerances)
+        stable_c = _stable(w[u], g[u], motion[u], contacts.i1[u], tolerances)
+        if geometry is None:
+            geometry = geo.PartGeometry.from_arrays(vertices, cog, hull_vertices=vertices)
+        out_a = G_inv @ alt @ C[u]
+        same = stable_a & stable_c & geometry.equivalent(out[u], out_a, 10.0 * tolerances.contact)
+        turn = np.abs(geo.so3_angle(alt[:, :3, :3])) < np.abs(geo.so3_angle(motion[u, :3, :3])) - tolerances.angle
+        take_alt = same & turn
+        out[u[take_alt]] = out_a[take_alt]
+        code[u[same]] = 0
+        i3, flip = contacts.i3.copy(), contacts.flip.copy()
+        i3[u[take_alt]], flip[u[take_alt]] = contacts.i3_alt[u[take_alt]], -flip[u[take_alt]]
+        contacts = replace(contacts, i3=i3, flip=flip)
+    if return_contacts:
+        return out, _REASONS[code], contacts
+    return out, _REASONS[code]
 
 
-def _linear_map(vertices, cog, X_WG, X_GO, support_z, tol):
+def _linear_map(vertices, cog, X_WG, X_GO, support_z, tol, geometry=None):
     """Fixed-contact place map at the mean; returns (mean_out, reason, function of complex poses)."""
-    mean_out, reason = place_poses(vertices, cog, X_WG, X_GO[None], support_z=support_z, tolerances=tol)
-    C = X_WG @ X_GO
-    w = geo.transform_points(C[None], vertices[None])
-    g = geo.transform_points(C[None], cog[None, None])[:, 0]
-    c = _select(w, g, tol)
+    mean_out, reason, c = place_poses(vertices, cog, X_WG, X_GO[None], support_z=support_z, tolerances=tol,
+                                      geometry=geometry, return_contacts=True)
     fixed = vertices[[c.i1[0], c.i2[0], c.i3[0]]]
     G_inv = geo.inverse(X_WG)
 
@@ -279,14 +306,14 @@ def place_update(
     X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
     vertices = geom.hull_vertices
     if mode == "linear":
-        mean_out, reason, apply = _linear_map(vertices, geom.cog, X_WG, belief_GO.mean, support_z, tol)
+        mean_out, reason, apply = _linear_map(vertices, geom.cog, X_WG, belief_GO.mean, support_z, tol, geom)
         if reason:
             return linear_result(None, None, reason)
         jac = geo.lie_jacobian(apply(geo.lie_perturbations(belief_GO.mean)), mean_out)
         return linear_result(mean_out, jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
     placed, reasons = place_poses(
-        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol
+        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom
     )
     return fit_result(placed, reasons, belief_GO.mean)
 
@@ -323,7 +350,7 @@ def place_linear_rpy(
     p_GO = np.asarray(p_GO, dtype=float)
     X_GO = geo.rpy_matrix(p_GO)
     mean_out, reason, apply = _linear_map(
-        geom.hull_vertices, geom.cog, np.asarray(X_WG, dtype=float), X_GO, support_z, tol
+        geom.hull_vertices, geom.cog, np.asarray(X_WG, dtype=float), X_GO, support_z, tol, geom
     )
     if reason:
         raise geo.ActionFailed(reason)

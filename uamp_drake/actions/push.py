@@ -176,9 +176,12 @@ def push_poses(
             same[both] = geom.equivalent(G_inv @ motion[bal[both]] @ C_b, G_inv @ m_a[both] @ C_b,
                                          10.0 * tol.contact)
         use_alt |= same & (al_a < alpha[bal] - tol.angle)
+        # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
+        # determined failure and keeps its reason.)
+        undetermined = open_ & ~same & ((reason[bal] == "") | (r_a == ""))
         r_a = r_a.copy()
-        r_a[open_ & ~same] = BALANCED
-        use_alt |= open_ & ~same
+        r_a[undetermined] = BALANCED
+        use_alt |= undetermined
         b = bal[use_alt]
         motion[b], reason[b], t1[b], t2[b], fd[b] = m_a[use_alt], r_a[use_alt], t1_a[use_alt], t2_a[use_alt], -fd[b]
     ok = reasons == ""

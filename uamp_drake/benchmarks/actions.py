@@ -1,11 +1,22 @@
 """``uamp bench actions``: time Place / Grasp / Push belief updates per part (issue 3, evidence 4).
 
-For each part the scene is fixed and simple: the part rests on its largest convex-hull face on the table
-(z = 0), the gripper is top-down (x_G down). Place releases it 2 cm above the table tilted by 0.1 rad; Grasp
-closes along world y at the CoG, tip at half the part height; Push moves along world +x and ends 5 mm into the
-part. Beliefs: σ = 1 mm in x, y and 0.05 rad in yaw (world). Reported: median wall time over ``--repeats`` of one
-update with 100 particles and in linearised mode, plus the failing particle fraction (a failing action is still
-timed: the planner pays for it too).
+For each part the scene is fixed, valid and representative of what the planner asks:
+
+* the part rests on its **most stable** hull face (largest tipping angle atan(margin / CoG height)) on the table
+  (z = 0), the CoG above the world origin; the gripper is top-down (x_G down);
+* Place releases it 2 cm above the table, tilted about world x by min(0.1 rad, half its tipping angle) — a tall
+  part on a narrow face (the motor) would otherwise topple onto another face, which the model rightly flags as
+  "Unstable after placing";
+* Grasp closes along world y at the CoG, tip at half the part's height;
+* Push is the planner's push candidate (:func:`uamp_drake.candidates.push_poses`: an edge of the projected hull
+  that the CoG projects onto, ending 4σ inside it) on the longest such edge. A fixed push depth (e.g. 5 mm past
+  the nearest point) cannot square a long edge turned by the yaw noise, and a short edge far from the CoG (the
+  base's 12 mm end) lets particles turned by more than ~0.08 rad swing round to a long side; the model rightly
+  flags both as "gripper does not reach the object".
+
+Beliefs: σ = 1 mm in x, y and 0.05 rad in yaw (world); place adds 1 mm in z and 0.02 rad in roll/pitch. Reported:
+median wall time over ``--repeats`` of one update with 100 particles and in linearised mode, plus the failing
+particle fraction (a failing action is still timed: the planner pays for it too).
 """
 
 from __future__ import annotations
@@ -22,42 +33,78 @@ from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
 from uamp_drake.actions.push import push_update
 from uamp_drake.belief import PoseBelief
+from uamp_drake.gripper import GripperModel
 
 #: Top-down gripper: x_G = −z_W (approach), y_G = +y_W (closing), z_G = +x_W (pad width / push direction).
 R_TOP_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
 
 
-def resting_pose(part) -> np.ndarray:
-    """``X_WO`` of the part lying on its largest hull face, CoG above the world origin."""
-    face = max(part.hull_faces, key=lambda f: f.area)
-    n = np.asarray(face.normal, dtype=float)
+def _down_rotation(normal: np.ndarray) -> np.ndarray:
+    """Rotation taking the object-frame direction ``normal`` to −z_W."""
+    n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
     axis = np.cross(n, [0.0, 0.0, -1.0])
     s, c = np.linalg.norm(axis), float(np.dot(n, [0.0, 0.0, -1.0]))
-    rot = np.eye(3) if s < 1e-12 else se3.so3_exp(axis / s * np.arctan2(s, c))
-    if s < 1e-12 and c < 0:
-        rot = se3.rot_x(np.pi)
+    if s < 1e-12:
+        return np.eye(3) if c > 0 else se3.rot_x(np.pi)
+    return se3.so3_exp(axis / s * np.arctan2(s, c))
+
+
+def tipping_angle(part, normal: np.ndarray) -> float:
+    """Tilt [rad] at which the part resting on the hull face of outward ``normal`` topples over its nearest edge."""
+    from scipy.spatial import ConvexHull
+
+    rot = _down_rotation(normal)
+    p = part.hull_vertices @ rot.T
+    c = rot @ part.cog
+    on = p[p[:, 2] <= p[:, 2].min() + 1e-6 * np.ptp(p)]
+    if len(on) < 3:
+        return 0.0
+    try:
+        eq = ConvexHull(on[:, :2]).equations
+    except Exception:  # degenerate face
+        return 0.0
+    margin = float(np.min(-(eq[:, :2] @ c[:2] + eq[:, 2])))
+    return float(np.arctan2(max(margin, 0.0), c[2] - p[:, 2].min()))
+
+
+def resting_pose(part) -> tuple[np.ndarray, float]:
+    """``X_WO`` of the part on its most stable hull face, CoG above the world origin, and that face's tipping
+    angle [rad]."""
+    from uamp_drake.candidates import stable_faces
+
+    normals = [f.normal for f in stable_faces(part)] or [max(part.hull_faces, key=lambda f: f.area).normal]
+    angles = [tipping_angle(part, n) for n in normals]
+    best = int(np.argmax(angles))
+    rot = _down_rotation(normals[best])
     p = part.hull_vertices @ rot.T
     cog = rot @ part.cog
-    return se3.make_pose(rot, np.array([-cog[0], -cog[1], -p[:, 2].min()]))
+    return se3.make_pose(rot, np.array([-cog[0], -cog[1], -p[:, 2].min()])), angles[best]
 
 
 def scenes(part) -> dict[str, tuple]:
     """``{action: (update, belief_GO, X_WG, kwargs)}`` for one part."""
-    X_WO = resting_pose(part)
-    world = se3.make_pose(None, np.zeros(3))
-    height = float((part.hull_vertices @ X_WO[:3, :3].T)[:, 2].max() + X_WO[2, 3])
-    xmin = float((part.hull_vertices @ X_WO[:3, :3].T)[:, 0].min() + X_WO[0, 3])
+    from uamp_drake.candidates import convex_hull_2d, push_poses
+
+    X_WO, tip = resting_pose(part)
+    p_W = part.hull_vertices @ X_WO[:3, :3].T + X_WO[:3, 3]
+    height = float(p_W[:, 2].max())
     cov_w = np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.05**2])
     out = {}
     X_WG = se3.make_pose(R_TOP_DOWN, np.array([0.0, 0.0, 0.5 * height]))
     out["grasp"] = (grasp_update, PoseBelief(X_WO, cov_w, "W"), X_WG, {})
-    X_WG = se3.make_pose(R_TOP_DOWN, np.array([xmin + 0.005 - 0.0085, 0.0, min(0.5 * height, 0.002)]))
+    pushes = push_poses(part, X_WO, cov_w, np.random.default_rng(0), pusher_half_width=GripperModel().half_width,
+                        n_candidates=64)
+    if pushes:  # the candidate on the longest edge: a short edge far from the CoG turns away under yaw noise
+        hull = p_W[convex_hull_2d(p_W[:, :2]), :2]
+        lengths = [np.linalg.norm(hull[(i + 1) % len(hull)] - hull[i]) for i, _ in pushes]
+        X_WG = pushes[int(np.argmax(lengths))][1]
+    else:  # no edge with the CoG over it: push 5 mm past the nearest point
+        X_WG = se3.make_pose(R_TOP_DOWN, np.array([float(p_W[:, 0].min()) + 0.005 - 0.0085, 0.0, 0.0]))
     out["push"] = (push_update, PoseBelief(X_WO, cov_w, "W"), X_WG, {})
-    tilt = se3.make_pose(se3.rot_x(0.1), np.array([0.0, 0.0, 0.02]))
+    tilt = se3.make_pose(se3.rot_x(min(0.1, 0.5 * tip)), np.array([0.0, 0.0, 0.02]))
     X_WG = se3.make_pose(R_TOP_DOWN, np.array([0.0, 0.0, height + 0.02]))
     cov_place = np.diag([1e-6, 1e-6, 1e-6, 0.02**2, 0.02**2, 0.05**2])
     out["place"] = (place_update, PoseBelief(tilt @ X_WO, cov_place, "W"), X_WG, {"support_z": 0.0})
-    del world
     return {
         k: (f, b.transformed(se3.inverse(g), "G"), g, kw) for k, (f, b, g, kw) in out.items()
     }

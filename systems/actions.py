@@ -28,7 +28,7 @@ from pydrake.math import RigidTransform
 from pydrake.multibody.plant import ContactResults
 from pydrake.systems.framework import Context, LeafSystem, State
 from pydrake.trajectories import PiecewisePolynomial
-from uamp_drake.systems.ik import ArmPlanner, PlanningError, as_transform, joint_trajectory
+from uamp_drake.systems.ik import FLIP_X, ArmPlanner, PlanningError, as_transform, joint_trajectory
 
 try:  # the planner's action type; the systems only need ``kind`` and ``X_WG``
     from uamp_drake.planner import Action
@@ -53,12 +53,16 @@ class ExecutableAction:
     """A planner action with execution options: ``kind``, ``X_WG`` (4,4, world, m), ``label``.
 
     ``travel`` (m, push only): stroke length back along −z_G from the end pose; None: the system's default.
+    ``flip``: execute with the gripper rolled 180° about x_G (`FLIP_X`, the same grasp for the symmetric
+    pads): True / False forces it (a held part must keep the flip of its grasp), None lets the system fall back
+    to the flipped pose when the planned one cannot be planned.
     """
 
     kind: str
     X_WG: np.ndarray
     label: str = ""
     travel: float | None = None
+    flip: bool | None = None
 
     def __post_init__(self) -> None:
         as_transform(self.X_WG)
@@ -66,9 +70,9 @@ class ExecutableAction:
             raise ValueError(f"travel must be a positive length (m), got {self.travel}")
 
     @classmethod
-    def from_action(cls, action, travel: float | None = None) -> ExecutableAction:
+    def from_action(cls, action, travel: float | None = None, flip: bool | None = None) -> ExecutableAction:
         """Wrap a planner `Action` (anything with ``kind``, ``X_WG`` and optionally ``label``)."""
-        return cls(action.kind, np.asarray(action.X_WG, dtype=float), getattr(action, "label", ""), travel)
+        return cls(action.kind, np.asarray(action.X_WG, dtype=float), getattr(action, "label", ""), travel, flip)
 
 
 def push_travel(part, belief_W, X_WG: np.ndarray, *, pusher_half_width: float = 0.0085, n_sigma: float = 4.0,
@@ -140,6 +144,7 @@ class ActionRecord:
     contact_time: float = np.nan
     X_WG_contact: np.ndarray | None = None  # measured gripper pose at the detected contact (Touch)
     X_WG_measured: np.ndarray | None = None  # measured gripper pose (4,4) when the key phase starts
+    flipped: bool = False  # executed rolled 180° about x_G; measured poses are given in the planned (unrolled) G
 
     @property
     def done(self) -> bool:
@@ -250,19 +255,20 @@ class ActionSystem(LeafSystem):
         if record.pending:
             q = self._arm_state.Eval(context)[:6]
             try:
-                plan = self._plan_segments(q, self.action_segments(record.action), t)
+                plan, flipped = self._plan_action(q, record.action, t)
             except PlanningError as err:
                 record = replace(record, pending=False, t_start=t, t_end=t, error=str(err))
                 state.get_mutable_abstract_state(int(self._record)).set_value(record)
                 state.get_mutable_discrete_state(int(self._status)).set_value(np.array([0.0, 1.0, 1.0]))
                 return
-            record = replace(record, pending=False, plan=plan, t_start=t, phases=plan.phases)
+            record = replace(record, pending=False, plan=plan, t_start=t, phases=plan.phases, flipped=flipped)
             state.get_mutable_abstract_state(int(self._record)).set_value(record)
         plan = record.plan
         if plan is None or not np.isnan(record.t_end):
             return
         if record.X_WG_measured is None and self._key_time(plan) <= t:
             X = self.planner.fk(self._arm_state.Eval(context)[:6], self._gripper_state.Eval(context)[0])
+            X = X @ FLIP_X if record.flipped else X
             record = replace(record, X_WG_measured=X.GetAsMatrix4())
             state.get_mutable_abstract_state(int(self._record)).set_value(record)
         if plan.guarded_window is not None and np.isnan(record.contact_time):
@@ -295,12 +301,27 @@ class ActionSystem(LeafSystem):
 
     # ------------------------------------------------------------------------------------------- planning
     def plan(self, q_start: np.ndarray, X_WG: RigidTransform, t_start: float,
-             finger_start: float | None = None) -> Plan:
+             finger_start: float | None = None, flip: bool = False) -> Plan:
         """Time the segments of this action from arm joints ``q_start`` at time ``t_start``."""
-        return self._plan_segments(q_start, self.segments(X_WG), t_start, finger_start)
+        return self._plan_segments(q_start, self.segments(X_WG), t_start, finger_start, flip)
+
+    def _plan_action(self, q_start: np.ndarray, action, t_start: float) -> tuple[Plan, bool]:
+        """The plan of ``action`` and whether it is executed rolled by `FLIP_X` (see `ExecutableAction.flip`)."""
+        flip = getattr(action, "flip", None)
+        segments = self.action_segments(action)
+        if flip is not None:
+            return self._plan_segments(q_start, segments, t_start, flip=bool(flip)), bool(flip)
+        try:
+            return self._plan_segments(q_start, segments, t_start), False
+        except PlanningError as err:
+            try:
+                return self._plan_segments(q_start, segments, t_start, flip=True), True
+            except PlanningError as err_flipped:
+                raise PlanningError(f"{err} (rolled 180° about x_G: {err_flipped})") from err
 
     def _plan_segments(self, q_start: np.ndarray, segments: list[Segment], t_start: float,
-                       finger_start: float | None = None) -> Plan:
+                       finger_start: float | None = None, flip: bool = False) -> Plan:
+        """Time ``segments`` from ``q_start``; with ``flip`` every target pose is rolled by `FLIP_X`."""
         planner = self.planner
         q = np.asarray(q_start, dtype=float)
         t = t_start
@@ -312,10 +333,11 @@ class ActionSystem(LeafSystem):
         for seg in segments:
             phases.append((t, seg.label or seg.kind))
             if seg.kind in ("free", "line"):
+                target = as_transform(seg.X_WG) @ FLIP_X if flip else seg.X_WG
                 if seg.kind == "free":
-                    Q, poses = planner.free_space_waypoints(q, seg.X_WG, finger=seg.finger)
+                    Q, poses = planner.free_space_waypoints(q, target, finger=seg.finger)
                 else:
-                    Q, poses = planner.cartesian_waypoints(q, [seg.X_WG], finger=seg.finger)
+                    Q, poses = planner.cartesian_waypoints(q, [target], finger=seg.finger)
                 if len(Q) < 2:
                     continue
                 saved = planner.speed
@@ -517,10 +539,11 @@ class TouchSystem(ActionSystem):
     def _on_contact(self, context: Context, record: ActionRecord, t: float) -> ActionRecord:
         q = self._arm_state.Eval(context)[:6]
         X_WG_contact = self.planner.fk(q, FINGER_CLOSED)
+        X_WG_contact = X_WG_contact @ FLIP_X if record.flipped else X_WG_contact
         X_up = _translate_world(as_transform(record.action.X_WG), [0, 0, self.above])
         retreat = self._plan_segments(q, [Segment("hold", duration=0.1, finger=FINGER_CLOSED, label="contact"),
                                           Segment("line", X_up, FINGER_CLOSED, label="retreat")], t,
-                                      finger_start=FINGER_CLOSED)
+                                      finger_start=FINGER_CLOSED, flip=record.flipped)
         phases = tuple(p for p in record.phases if p[0] < t) + retreat.phases
         plan = replace(retreat, phases=phases, guarded_window=None)
         X = X_WG_contact.GetAsMatrix4()

@@ -243,22 +243,118 @@ class ArmPlanner:
 
     def free_space_waypoints(self, q_start: np.ndarray, X_goal: RigidTransform | np.ndarray,
                              finger: float = 0.04, z_safe: float = 0.22) -> tuple[np.ndarray, list[RigidTransform]]:
-        """A collision-free move to ``X_goal`` through raised waypoints at height ``z_safe`` (m).
+        """A collision-free move to ``X_goal`` through raised waypoints.
 
-        Path: up from the current pose to ``z_safe``, across at ``z_safe`` (turning to the goal orientation),
-        down to the goal. Every waypoint keeps ``table_clearance`` from the table, else `PlanningError`.
+        Tried in order, the first that works is returned:
+
+        1. Cartesian: up from the current pose to a height ``z_top``, across at ``z_top`` (turning to the goal
+           orientation), down to the goal, for ``z_top`` = ``z_safe`` and lower heights (never below either end);
+        2. joint space: IK at a pose above the goal with the goal orientation (seeded along the way), then a
+           joint-space interpolation up → above the goal → goal.
+
+        Every waypoint keeps ``table_clearance`` from the table, else `PlanningError`.
         """
         X_goal = as_transform(X_goal)
         X_now = self.fk(q_start, finger)
-        z_top = max(z_safe, X_now.translation()[2], X_goal.translation()[2])
-        up = RigidTransform(X_now.rotation(), np.r_[X_now.translation()[:2], z_top])
-        over = RigidTransform(X_goal.rotation(), np.r_[X_goal.translation()[:2], z_top])
-        Q, poses = self.cartesian_waypoints(q_start, [up, over, X_goal], finger=finger, step=0.04)
+        z_low = max(X_now.translation()[2], X_goal.translation()[2])
+        errors = []
+        for z in sorted({max(z_safe, z_low), max(0.15, z_low), max(0.10, z_low)}, reverse=True):
+            up = RigidTransform(X_now.rotation(), np.r_[X_now.translation()[:2], z])
+            over = RigidTransform(X_goal.rotation(), np.r_[X_goal.translation()[:2], z])
+            try:
+                Q, poses = self.cartesian_waypoints(q_start, [up, over, X_goal], finger=finger, step=0.04)
+                self._check_clearance(Q, finger)
+                return Q, poses
+            except PlanningError as err:
+                errors.append(str(err))
+        try:
+            return self._joint_space_move(q_start, X_now, X_goal, finger, max(0.10, z_low))
+        except PlanningError as err:
+            errors.append(str(err))
+        raise PlanningError(f"no free-space move to p_WG = {np.round(X_goal.translation(), 4)}: {errors[-1]} "
+                            f"(tried {len(errors)} paths)")
+
+    def _check_clearance(self, Q: np.ndarray, finger: float) -> None:
         distances = np.array([self.table_distance(q, finger) for q in Q])
         if distances.min() < self.table_clearance:
             i = int(np.argmin(distances))
             raise PlanningError(f"free-space move hits the table at waypoint {i} (distance {distances[i]:.4f} m)")
-        return Q, poses
+
+    def _joint_space_move(self, q_start: np.ndarray, X_now: RigidTransform, X_goal: RigidTransform, finger: float,
+                          z_over: float, max_step: float = 0.1) -> tuple[np.ndarray, list[RigidTransform]]:
+        """Joint-space interpolation q_start → up → above the goal → goal; waypoints every ``max_step`` rad."""
+        up = RigidTransform(X_now.rotation(), np.r_[X_now.translation()[:2], z_over])
+        over = RigidTransform(X_goal.rotation(), np.r_[X_goal.translation()[:2], z_over])
+        q_up = self.solve(up, q_seed=q_start)
+        q_over = self.solve(over, q_seed=q_up)
+        Q_goal, _ = self.cartesian_waypoints(q_over, [X_goal], finger=finger)
+        keys = [np.asarray(q_start, float), q_up, q_over]
+        Q = [keys[0]]
+        for a, b in zip(keys[:-1], keys[1:], strict=True):
+            n = max(1, int(np.ceil(np.abs(b - a).max() / max_step)))
+            Q.extend(a + (b - a) * s for s in np.linspace(0, 1, n + 1)[1:])
+        Q = np.vstack([np.asarray(Q), Q_goal[1:]])
+        self._check_clearance(Q, finger)
+        return Q, [self.fk(q, finger) for q in Q]
+
+    # ----------------------------------------------------------------------------------------- reachability
+    def reachable(self, X_WG: RigidTransform | np.ndarray, finger: float = 0.04, *, approach: float = 0.0,
+                  flip_ok: bool = True) -> bool:
+        """Whether IK reaches ``X_WG`` (and ``approach`` m back along x_G) with the robot clear of the table.
+
+        With ``flip_ok`` the gripper's 180° roll about x_G counts as the same pose (symmetric parallel gripper).
+        A necessary check for an action (a few ms): the free-space move itself is planned at execution.
+        """
+        X_WG = as_transform(X_WG)
+        for X in (X_WG, X_WG @ FLIP_X) if flip_ok else (X_WG,):
+            try:
+                q = self.solve(X, finger=finger)
+                if self.table_distance(q, finger) < 0.0:
+                    continue
+                if approach > 0:
+                    q = self.solve(X @ RigidTransform([-approach, 0.0, 0.0]), q_seed=q, finger=finger)
+                    if self.table_distance(q, finger) < self.table_clearance:
+                        continue
+                return True
+            except PlanningError:
+                continue
+        return False
+
+
+#: The gripper's roll symmetry: 180° about x_G (swaps the fingers and flips y_G, z_G).
+FLIP_X = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
+
+
+def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenario: Scenario | None = None,
+                               push_travel: float = 0.05):
+    """Planner validity ``validity(state, action) -> bool``: the UR5e can execute the action's key poses.
+
+    Checks (`ArmPlanner.reachable`, 180° roll about x_G allowed): grasp — the grasp pose with open fingers and
+    the pre-grasp 8 cm back along x_G; place — the release pose with closed fingers and 8 cm above it; push — the
+    end pose and the stroke start ``push_travel`` back along −z_G, closed fingers, pads 2 mm above the table;
+    touch, look — the action pose. Plug into ``uamp_drake.planner.Planner(..., validity=...)``.
+    """
+    planner = arm_planner if arm_planner is not None else ArmPlanner(scenario or Scenario())
+    z_table = float(planner.scenario.table_xyzrpy[2])
+
+    def above(X: RigidTransform, dz: float) -> RigidTransform:
+        return RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, dz])
+
+    def valid(state, action) -> bool:
+        X = as_transform(np.asarray(action.X_WG, dtype=float))
+        if action.kind == "grasp":
+            return planner.reachable(X, 0.04, approach=0.08)
+        if action.kind == "place":
+            return planner.reachable(X, 0.0) and planner.reachable(above(X, 0.08), 0.0)
+        if action.kind == "push":
+            p = X.translation().copy()
+            p[2] = max(p[2], z_table + 0.002)
+            end = RigidTransform(X.rotation(), p)
+            start = end @ RigidTransform([0.0, 0.0, -push_travel])
+            return planner.reachable(end, 0.0) and planner.reachable(start, 0.0)
+        return planner.reachable(X, 0.0)
+
+    return valid
 
 
 def joint_trajectory(times: np.ndarray, Q: np.ndarray) -> PiecewisePolynomial:

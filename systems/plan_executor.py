@@ -41,8 +41,16 @@ from pydrake.geometry import Mesh, Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem
 from uamp_drake.systems.actions import FINGER_CLOSED, ExecutableAction, push_travel
-from uamp_drake.systems.estimator import KINDS, BeliefEstimator, BeliefUpdate, EstimatorState, SensingSetup
+from uamp_drake.systems.estimator import (
+    KINDS,
+    NEEDS_HELD,
+    BeliefEstimator,
+    BeliefUpdate,
+    EstimatorState,
+    SensingSetup,
+)
 from uamp_drake.systems.executor import ExecutionDiagram, build_execution_diagram, run_action
+from uamp_drake.systems.ik import FLIP_X
 from uamp_drake.systems.models import ARM_JOINTS, FINGER_JOINTS
 from uamp_drake.systems.scenario import PartSpec, Scenario
 from uamp_drake.systems.station import Station
@@ -53,6 +61,9 @@ from uamp_drake.belief import PoseBelief
 #: Pad extent in the gripper frame (m): x_G in [-PAD_LENGTH, 0], |z_G| <= PAD_HALF_WIDTH (models/gripper).
 PAD_LENGTH = 0.03
 PAD_HALF_WIDTH = 0.0085
+
+
+_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 
 
 class ExecutionError(RuntimeError):
@@ -186,6 +197,7 @@ class BeliefVisualizer(LeafSystem):
             meshcat.SetObject(f"{prefix}/ghosts/{i}/part", shape, Rgba(1.0, 0.55, 0.0, 0.12))
         self._cache: tuple[int, np.ndarray] | None = None  # (id of the estimate, (n_ghosts, 4,4) relative poses)
         self._recording = False
+        self.flip = False  # the held part's grasp was executed rolled 180° about x_G (set by the executor)
         self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
         self.DeclareForcedPublishEvent(self._publish)
 
@@ -200,7 +212,7 @@ class BeliefVisualizer(LeafSystem):
         X_frame = np.eye(4)
         if estimate.grasped:
             X_WB = self._body_poses.Eval(context)[self._gripper_body_index].GetAsMatrix4()
-            X_frame = X_WB @ self._X_BG
+            X_frame = X_WB @ self._X_BG @ (_FLIP if self.flip else np.eye(4))
         when = context.get_time() if self._recording else None
         self.meshcat.SetTransform(f"{self.prefix}/mean", RigidTransform(X_frame @ estimate.belief.mean), when)
         for i, X in enumerate(samples):
@@ -249,6 +261,7 @@ class PlanExecutor:
         self.meshcat = meshcat
         self.estimator_period = estimator_period
         self.pusher_half_width = PAD_HALF_WIDTH
+        self._flip = False  # the held part's grasp was executed rolled by FLIP_X
         self.visualizer: BeliefVisualizer | None = None
         holder: dict[str, Any] = {}
 
@@ -293,6 +306,7 @@ class PlanExecutor:
         plant_context = plant.GetMyMutableContextFromRoot(context)
         plant.SetFreeBodyPose(plant_context, station.part_body, RigidTransform(X_WO_true))
         ex.select(ex._kinds[0])
+        self._flip = False
         if initially_grasped:
             if X_WG_initial is None:
                 raise ExecutionError("initially_grasped=True needs X_WG_initial (the gripper pose holding the part)")
@@ -302,7 +316,12 @@ class PlanExecutor:
             try:
                 q = ex.planner.solve(X_WG_initial, q_seed=np.asarray(self.scenario.q0), finger=FINGER_CLOSED)
             except PlanningError as err:
-                raise ExecutionError(f"initial gripper pose unreachable: {err}") from err
+                try:  # the same grasp rolled 180° about x_G
+                    q = ex.planner.solve(RigidTransform(X_WG_initial) @ FLIP_X, q_seed=np.asarray(self.scenario.q0),
+                                         finger=FINGER_CLOSED)
+                    self._flip = True
+                except PlanningError:
+                    raise ExecutionError(f"initial gripper pose unreachable: {err}") from err
             finger = self._finger_contact(X_WG_initial, X_WO_true)
             for name, value in zip(ARM_JOINTS, q, strict=True):
                 plant.GetJointByName(name, station.arm).set_angle(plant_context, float(value))
@@ -314,6 +333,8 @@ class PlanExecutor:
             X_WG_initial = station.tip_frame.CalcPoseInWorld(plant_context).GetAsMatrix4()
         self.estimator.reset(self.estimator.GetMyMutableContextFromRoot(context), initial_belief, X_WG_initial,
                              initially_grasped, seed)
+        if self.visualizer is not None:
+            self.visualizer.flip = self._flip
         ex.simulator.Initialize()
 
     def _finger_contact(self, X_WG: np.ndarray, X_WO: np.ndarray) -> float:
@@ -372,18 +393,24 @@ class PlanExecutor:
                 if html_path is not None:
                     Path(html_path).write_text(html)
         estimate = self.estimator.estimate(self.estimator.GetMyContextFromRoot(ex.context))
-        final_W = estimate.belief.transformed(ex.X_WG(), "W") if estimate.grasped else estimate.belief
+        final_W = estimate.belief.transformed(self.X_WG(), "W") if estimate.grasped else estimate.belief
         return PlanExecution(X_WO0, ex.X_WO(), initial_belief, estimate.belief, final_W, estimate.grasped,
                              tuple(steps), len(actions), sim_total, wall_total, html)
+
+    def X_WG(self) -> np.ndarray:
+        """Gripper pose (4,4, world) in the planner's convention: the tip frame, un-rolled if the grasp was flipped."""
+        X = self.execution.X_WG()
+        return X @ FLIP_X.GetAsMatrix4() if self._flip else X
 
     def executable(self, action) -> ExecutableAction:
         """``action`` with its execution options; a push gets the stroke `push_travel` computes from the belief."""
         travel = getattr(action, "travel", None)
+        flip = self._flip if NEEDS_HELD[action.kind] else getattr(action, "flip", None)
         if action.kind == "push" and travel is None:
             estimate = self.estimator.estimate(self.estimator.GetMyContextFromRoot(self.execution.context))
             if not estimate.grasped:  # a push while holding the part fails in the estimator with its reason
                 travel = push_travel(self.part, estimate.belief, action.X_WG, pusher_half_width=self.pusher_half_width)
-        return ExecutableAction.from_action(action, travel)
+        return ExecutableAction.from_action(action, travel, flip)
 
     def _run_step(self, index: int, action, timeout: float) -> StepLog:
         ex = self.execution
@@ -397,8 +424,12 @@ class PlanExecutor:
                 raise RuntimeError("the belief estimator did not process the finished action")
             ex.simulator.AdvanceTo(ex.context.get_time() + self.estimator_period)
         update: BeliefUpdate = self.estimator.estimate(est_context).updates[-1]
+        if action.kind == "grasp" and not run.failed:
+            self._flip = bool(run.record.flipped)
+        if self.visualizer is not None:
+            self.visualizer.flip = self._flip
         # A held belief X_GO is carried by the gripper's pose now (the part moved with it since the key moment).
-        belief_W = update.belief.transformed(ex.X_WG(), "W") if update.grasped else update.belief
+        belief_W = update.belief.transformed(self.X_WG(), "W") if update.grasped else update.belief
         if run.failed:
             status, reason = "action failed", run.record.error
         elif update.error:
@@ -406,7 +437,7 @@ class PlanExecutor:
         else:
             status, reason = "ok", ""
         return StepLog(index, action.kind, getattr(action, "label", ""), np.asarray(action.X_WG, float),
-                       update.X_WG_measured, update.belief, belief_W, update.grasped, ex.X_WO(), ex.X_WG(), status,
+                       update.X_WG_measured, update.belief, belief_W, update.grasped, ex.X_WO(), self.X_WG(), status,
                        reason, update.failure_fraction, ex.context.get_time() - t0, time.perf_counter() - w0)
 
 

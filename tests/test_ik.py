@@ -73,3 +73,43 @@ def test_free_space_move_clears_the_table(planner: ArmPlanner) -> None:
     assert min(planner.table_distance(q) for q in Q) >= planner.table_clearance
     assert max(X.translation()[2] for X in poses) >= 0.22 - 1e-9
     assert planner.fk(Q[-1]).IsNearlyEqualTo(X_goal, 1e-4)
+
+
+def test_reachable_and_the_roll_symmetry(planner: ArmPlanner) -> None:
+    from uamp_drake.systems.ik import FLIP_X
+
+    X = RigidTransform(RotationMatrix.MakeZRotation(0.4) @ R_DOWN, [0.45, 0.02, 0.01])
+    assert planner.reachable(X, approach=0.08)
+    assert planner.reachable(X @ FLIP_X, flip_ok=False)
+    assert not planner.reachable(RigidTransform(R_DOWN, [1.5, 0.0, 0.05]))
+    # tip 1 cm below the table top: IK reaches it, the table check refuses it
+    assert not planner.reachable(RigidTransform(R_DOWN, [0.45, 0.0, -0.01]))
+
+
+def test_reachability_validity_for_the_planner(planner: ArmPlanner) -> None:
+    from uamp_drake.systems.ik import make_reachability_validity
+
+    from uamp_drake.planner import Action
+
+    valid = make_reachability_validity(planner)
+    down = np.eye(4)
+    down[:3, :3] = R_DOWN.matrix()
+    near, far = down.copy(), down.copy()
+    near[:3, 3], far[:3, 3] = [0.45, 0.0, 0.01], [1.3, 0.0, 0.01]
+    push_end = down.copy()
+    push_end[:3, 3] = [0.45, 0.0, 0.0]  # planner convention: pad tips on the table (executed 2 mm above)
+    assert valid(None, Action("grasp", near)) and valid(None, Action("place", near))
+    assert valid(None, Action("push", push_end))
+    assert not valid(None, Action("grasp", far)) and not valid(None, Action("push", far))
+
+
+def test_free_space_move_falls_back_to_lower_raised_waypoints(planner: ArmPlanner) -> None:
+    # At 0.9 m the arm cannot hold a top-down gripper 22 cm (or 15 cm) above the goal; 10 cm works.
+    q0 = planner.solve(RigidTransform(R_DOWN, [0.45, 0.0, 0.10]), q_seed=Q_HOME)
+    X_goal = RigidTransform(R_DOWN, [0.90, 0.0, 0.03])
+    with pytest.raises(PlanningError):
+        planner.solve(RigidTransform(R_DOWN, [0.90, 0.0, 0.22]), q_seed=Q_HOME)
+    Q, poses = planner.free_space_waypoints(q0, X_goal)
+    assert planner.fk(Q[-1]).IsNearlyEqualTo(X_goal, 1e-4)
+    assert max(X.translation()[2] for X in poses) < 0.15
+    assert min(planner.table_distance(q) for q in Q) >= planner.table_clearance

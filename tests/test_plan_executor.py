@@ -147,3 +147,18 @@ def test_recording_writes_a_self_contained_html(part, tmp_path) -> None:
     assert len(html) > 100_000  # the scene and the animation are embedded (no server needed)
     for path in ("belief/mean/part", "belief/mean/triad/x", "belief/ghosts/3/part", "station"):
         assert meshcat.HasPath(path), path
+
+
+def test_grasp_rolled_by_pi_places_the_part_as_planned(executor) -> None:
+    """A grasp executed rolled 180° about x_G (the symmetric pads' same grasp) keeps the held part's frame: the
+    following place is executed rolled too and puts the part where the unrolled plan predicts."""
+    from uamp_drake.systems.actions import ExecutableAction
+
+    plan = [ExecutableAction("grasp", X_GRASP, flip=True), Action("place", X_PLACE)]
+    result = executor.run(plan, PoseBelief(X_WO0, COV0, "W"), X_WO0, initially_grasped=False, seed=5)
+    assert result.completed, [(s.kind, s.status, s.reason) for s in result.steps]
+    grasp = result.steps[0]
+    # the real tip is rolled: its y_G points the other way than the planned one
+    assert np.dot(executor.execution.X_WG()[:3, 1], X_PLACE[:3, 1]) < -0.99
+    assert grasp.position_error < 3e-3
+    assert result.within(), (result.X_WO_final_true, result.belief_final_W.mean)

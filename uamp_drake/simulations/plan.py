@@ -34,7 +34,7 @@ def resting_pose(part, xy: np.ndarray = REST_XY, rank: int = 0, support_z: float
     faces = cand.stable_faces(part)
     if not faces:
         raise ValueError(f"part {part.name!r} has no stable face")
-    heights = [float(np.dot(f.point - part.cog, -f.normal)) for f in faces]  # CoG height above the face
+    heights = [float(np.dot(f.point - part.cog, f.normal)) for f in faces]  # CoG height above the face (> 0)
     face = faces[int(np.argsort(heights)[min(rank, len(faces) - 1)])]
     R = cand.rotation_to_down(face.normal)
     X = np.eye(4)
@@ -44,9 +44,18 @@ def resting_pose(part, xy: np.ndarray = REST_XY, rank: int = 0, support_z: float
     return X
 
 
-def initial_belief(X_WO: np.ndarray) -> PoseBelief:
-    """World belief at ``X_WO`` with σ ``SIGMA_XY`` in x, y and ``SIGMA_YAW`` about z (world axes)."""
-    return PoseBelief(X_WO, np.diag([SIGMA_XY**2, SIGMA_XY**2, 1e-10, 1e-10, 1e-10, SIGMA_YAW**2]), "W")
+def initial_belief(X_WO: np.ndarray, cog: np.ndarray | None = None) -> PoseBelief:
+    """World belief at ``X_WO``: σ ``SIGMA_XY`` in x, y and ``SIGMA_YAW`` about the vertical through ``cog``.
+
+    ``cog`` (3,) is the part's centre of gravity in its frame O (default: the origin of O). The covariance is
+    given in the frame C (world axes at the CoG) and re-expressed as a world-frame left perturbation.
+    """
+    cog = np.zeros(3) if cog is None else np.asarray(cog, dtype=float)
+    X_WC = np.eye(4)
+    X_WC[:3, 3] = X_WO[:3, 3] + X_WO[:3, :3] @ cog
+    A = se3.adjoint(X_WC)
+    cov_C = np.diag([SIGMA_XY**2, SIGMA_XY**2, 1e-10, 1e-10, 1e-10, SIGMA_YAW**2])
+    return PoseBelief(X_WO, A @ cov_C @ A.T, "W")
 
 
 def reachability_check(arm_planner):
@@ -129,7 +138,7 @@ def run(args: argparse.Namespace) -> int:
         X_WO_mean = resting_pose(part, rank=rank)
         if not any(reachable(None, Action("grasp", X)) for _, X in cand.grasp_poses(part, X_WO_mean)):
             continue
-        belief = initial_belief(X_WO_mean)
+        belief = initial_belief(X_WO_mean, part.cog)
         root = PlannerState(belief, X_WG_home.GetAsMatrix4(), False)
         planner = make_planner(part, executor.execution.planner, seed=args.seed)
         plan = best_plan(planner, root, args.depth, args.actions)

@@ -173,6 +173,8 @@ class ActionSystem(LeafSystem):
         Period (s) of the event that plans and writes the desired state.
     settle_time
         Hold (s) at the end of the plan before reporting done.
+    free_speed
+        Cartesian speed limit (m/s) of G in free-space moves (Cartesian segments use the planner's ``speed``).
     """
 
     kind: str = ""
@@ -181,12 +183,13 @@ class ActionSystem(LeafSystem):
     key_phase: str = "contact"
 
     def __init__(self, planner: ArmPlanner, q0: np.ndarray, finger0: float = FINGER_OPEN, *,
-                 control_period: float = 0.005, settle_time: float = 0.2) -> None:
+                 control_period: float = 0.005, settle_time: float = 0.2, free_speed: float = 0.3) -> None:
         super().__init__()
         self.set_name(f"{self.kind}_action")
         self.planner = planner
         self.control_period = control_period
         self.settle_time = settle_time
+        self.free_speed = free_speed
         self._arm_state = self.DeclareVectorInputPort("arm_state", 12)
         self._gripper_state = self.DeclareVectorInputPort("gripper_state", 4)
         self._arm_cmd = self.DeclareDiscreteState(np.r_[np.asarray(q0, float), np.zeros(6)])
@@ -286,8 +289,13 @@ class ActionSystem(LeafSystem):
         state.get_mutable_discrete_state(int(self._arm_cmd)).set_value(arm)
         state.get_mutable_discrete_state(int(self._finger_cmd)).set_value(np.array([f, f, fv, fv]))
         if t >= plan.t_end + self.settle_time:
-            state.get_mutable_abstract_state(int(self._record)).set_value(replace(record, t_end=t))
-            state.get_mutable_discrete_state(int(self._status)).set_value(np.array([0.0, 1.0, 0.0]))
+            error = self._final_error(context)
+            state.get_mutable_abstract_state(int(self._record)).set_value(replace(record, t_end=t, error=error))
+            state.get_mutable_discrete_state(int(self._status)).set_value(np.array([0.0, 1.0, float(bool(error))]))
+
+    def _final_error(self, context: Context) -> str:
+        """Why the finished motion failed as an action (empty: it did not); checked once at the end."""
+        return ""
 
     def _key_time(self, plan: Plan) -> float:
         times = [t for t, name in plan.phases if name == self.key_phase]
@@ -343,6 +351,8 @@ class ActionSystem(LeafSystem):
                 saved = planner.speed
                 if seg.speed is not None:
                     planner.speed = seg.speed
+                elif seg.kind == "free":
+                    planner.speed = self.free_speed
                 try:
                     times = planner.time_waypoints(Q, poses, t)
                 finally:
@@ -382,15 +392,26 @@ class ActionSystem(LeafSystem):
 
 
 class GraspSystem(ActionSystem):
-    """Grasp: open, free move to a pre-grasp ``retreat`` back along x_G, approach, close, lift ``lift`` up."""
+    """Grasp: open, free move to a pre-grasp ``retreat`` back along x_G, approach, close, lift ``lift`` up.
+
+    Fails ("grasp missed") when after the lift the fingers are closed to less than ``min_opening`` (m per finger).
+    """
 
     kind = "grasp"
     key_phase = "close"
 
     def __init__(self, *args, pre_distance: float = 0.08, lift: float = 0.10, close_time: float = 0.6,
-                 **kwargs) -> None:
+                 min_opening: float = 5e-4, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.pre_distance, self.lift, self.close_time = pre_distance, lift, close_time
+        self.min_opening = min_opening
+
+    def _final_error(self, context: Context) -> str:
+        opening = float(self._gripper_state.Eval(context)[0])
+        if opening < self.min_opening:
+            return (f"grasp missed: the fingers closed on nothing (opening {1e3 * opening:.2f} mm per finger after "
+                    f"the lift)")
+        return ""
 
     def segments(self, X_WG: RigidTransform) -> list[Segment]:
         pre = _along_gripper(X_WG, [-self.pre_distance, 0, 0])

@@ -76,3 +76,8 @@ def test_segment_kinds_are_checked(execution) -> None:
         system._plan_segments(np.asarray(execution.station.scenario.q0), [Segment("jump")], 0.0)
     with pytest.raises(ValueError, match="runs 'grasp'"):
         system.start(system.GetMyMutableContextFromRoot(execution.context), Action("place", pose([0.5, 0, 0.1])))
+
+
+def test_grasp_on_nothing_fails(execution) -> None:
+    run = run_action(execution, Action("grasp", pose([0.38, -0.15, 0.005])))
+    assert run.failed and "grasp missed" in run.record.error

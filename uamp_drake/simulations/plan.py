@@ -59,17 +59,44 @@ def initial_belief(X_WO: np.ndarray, cog: np.ndarray | None = None) -> PoseBelie
 
 
 def reachability_check(arm_planner):
-    """``validity(state, action)``: IK reaches ``action.X_WG`` with the robot clear of the table (a few ms)."""
-    from uamp_drake.systems.actions import FINGER_CLOSED, FINGER_OPEN
-    from uamp_drake.systems.ik import PlanningError
+    """``validity(state, action)``: the UR5e reaches the action's key poses, clear of the table (a few ms).
+
+    See `uamp_drake.systems.ik.make_reachability_validity`.
+    """
+    from uamp_drake.systems.ik import make_reachability_validity
+
+    return make_reachability_validity(arm_planner)
+
+
+def push_tips_part(part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 3, pad_length: float = 0.03,
+                   support_z: float = 0.0) -> bool:
+    """Whether a push ending at ``X_WG`` (push direction z_G) would tip the part resting at ``X_WO`` over.
+
+    Quasi-static: the sliding part resists with friction ``mu · m g`` at the support (Drake's combined μ of the
+    part's 0.5 and the table's 1.0); the pusher acts at most ``min(part height, pad_length)`` above the support.
+    The part tips about the leading edge of its support polygon when ``mu · h`` exceeds the horizontal distance
+    from the CoG to that edge along the push. (The push model of the planner assumes the part slides.)
+    """
+    d = np.asarray(X_WG, float)[:3, 2]
+    p_W = np.asarray(part.hull_vertices, float) @ X_WO[:3, :3].T + X_WO[:3, 3]
+    c_W = X_WO[:3, :3] @ np.asarray(part.cog, float) + X_WO[:3, 3]
+    base = p_W[p_W[:, 2] <= support_z + 1e-3]
+    if len(base) == 0:
+        return True
+    lead = float(np.max((base - c_W) @ d))
+    height = min(float(p_W[:, 2].max()) - support_z, pad_length)
+    return mu * height >= lead
+
+
+def make_validity(part, arm_planner):
+    """Reachability (`reachability_check`) and, for pushes, no tipping (`push_tips_part` at the belief mean)."""
+    reachable = reachability_check(arm_planner)
 
     def valid(state: PlannerState, action: Action) -> bool:
-        finger = FINGER_OPEN if action.kind in ("grasp", "place") else FINGER_CLOSED
-        try:
-            q = arm_planner.solve(action.X_WG, finger=finger)
-        except PlanningError:
-            return False
-        return arm_planner.table_distance(q, finger) >= 0.0
+        if action.kind == "push" and state is not None and not state.grasped:
+            if push_tips_part(part, state.belief.mean, action.X_WG):
+                return False
+        return reachable(state, action)
 
     return valid
 
@@ -84,13 +111,22 @@ def make_planner(part, arm_planner, *, seed: int = 0) -> Planner:
     models = default_action_models(part, gripper=gripper, support_z=0.0, environment=Environment.table(0.0),
                                    camera=default_camera().scaled(0.25), touch_options={"backend": "numpy"})
     return Planner(part, models, seed=seed, looked_point=DEFAULT_LOOK_TARGET_W,
-                   validity=reachability_check(arm_planner), pusher_half_width=float(gripper.half_width))
+                   validity=make_validity(part, arm_planner), pusher_half_width=float(gripper.half_width))
 
 
 def best_plan(planner: Planner, root: PlannerState, depth: int, action_set: str) -> Plan | None:
     """The lowest-score plan of 1..``depth`` actions ending with the part held (``None`` if there is none)."""
     plans = [p for p in planner.best_per_depth(root, depth, action_set)[1:] if p is not None]
     return min(plans, key=lambda p: p.score) if plans else None
+
+
+def place_at(X_GO: np.ndarray, X_WO_target: np.ndarray) -> Action:
+    """The place action putting a part held at ``X_GO`` (belief mean, gripper frame) at ``X_WO_target``.
+
+    ``X_WG = X_WO_target · X_GO⁻¹``: the gripper at release (the part rests on the face ``X_WO_target`` puts
+    down; a target from `resting_pose` of the face the part was grasped from keeps the closing axis horizontal).
+    """
+    return Action("place", np.asarray(X_WO_target, float) @ se3.inverse(np.asarray(X_GO, float)), "target")
 
 
 def _fmt_pose(X: np.ndarray) -> str:
@@ -107,6 +143,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0, help="seed of the true pose, planner and estimator")
     parser.add_argument("--depth", type=int, default=2, help="maximum number of actions (default 2)")
     parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="extrinsic", help="action set")
+    parser.add_argument("--place-at", nargs=3, type=float, default=None, metavar=("X", "Y", "YAW"),
+                        help="after the plan, place the held part at (X, Y) m with yaw YAW rad on the face it "
+                             "started on, and report the error to that target (paper §VI)")
     parser.set_defaults(func=run)
 
 
@@ -152,7 +191,13 @@ def run(args: argparse.Namespace) -> int:
     X_WO_true[2, 3] = X_WO_mean[2, 3]  # resting on the table
     print(f"{part.name}: plan {' → '.join(f'{a.kind}({a.label})' for a in plan.actions)}, "
           f"predicted score {plan.score:.4f} (planning {t_plan:.1f} s)")
-    result = executor.run(plan.actions, belief, X_WO_true, initially_grasped=False, seed=args.seed,
+    actions = list(plan.actions)
+    X_target = None
+    if args.place_at is not None:
+        x, y, yaw = args.place_at
+        X_target = se3.make_pose(se3.rot_z(yaw), np.array([x, y, 0.0])) @ resting_pose(part, np.zeros(2), rank)
+        actions.append(place_at(plan.final_state.belief.mean, X_target))
+    result = executor.run(actions, belief, X_WO_true, initially_grasped=False, seed=args.seed,
                           record=bool(args.record), html_path=args.record)
     print(f"  start   true {_fmt_pose(result.X_WO_initial_true)}")
     print(f"          mean {_fmt_pose(belief.mean)}")
@@ -166,6 +211,17 @@ def run(args: argparse.Namespace) -> int:
               f"σ_r {np.round(b.sigma_r_mrad, 1).tolist()} mrad")
         print(f"     simulated  {_fmt_pose(step.X_WO_true)}  error {1e3 * step.position_error:.2f} mm, "
               f"{1e3 * step.angle_error:.1f} mrad")
+    if X_target is not None:
+        place = result.steps[-1] if len(result.steps) == len(actions) else None
+        print(f"  {len(actions)}. place at target: {place.status if place else 'not reached'}")
+        if place is not None:
+            X = result.X_WO_final_true
+            c_true, c_target = X[:3, :3] @ part.cog + X[:3, 3], X_target[:3, :3] @ part.cog + X_target[:3, 3]
+            err = float(np.linalg.norm(c_true - c_target))
+            angle = float(np.linalg.norm(se3.so3_log(X_target[:3, :3].T @ X[:3, :3])))
+            print(f"     target     {_fmt_pose(X_target)}")
+            print(f"     simulated  {_fmt_pose(X)}  CoG error {1e3 * err:.2f} mm, {1e3 * angle:.1f} mrad "
+                  f"(within 1 mm: {err <= 1e-3}, within 3 mm: {err <= 3e-3})")
     print(f"  completed {result.completed}, final pose within belief {result.within()}, "
           f"real-time factor {result.real_time_factor:.2f} ({result.sim_time:.1f} s simulated)")
     if args.record:

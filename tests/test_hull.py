@@ -59,3 +59,21 @@ def test_caliper_chain_angles_turn_once_around_a_square():
     pos, nxt, alpha, valid = caliper_chain(square, np.array([4]), np.array([0]), np.array([1.0]), 1.0)
     assert valid.all() and pos[0].tolist() == [0, 3, 2, 1] and nxt[0].tolist() == [3, 2, 1, 0]
     assert np.allclose(alpha[0], [0.0, np.pi / 2, np.pi, 3 * np.pi / 2])
+
+
+def test_degenerate_rows_among_large_sets():
+    # Rows of a wide batch (the coarse pre-pruning path) with one point, two points, or all points coincident.
+    rng = np.random.default_rng(1)
+    xy = rng.normal(size=(4, 300, 2))
+    mask = np.ones((4, 300), dtype=bool)
+    mask[0] = False
+    mask[0, 17] = True
+    mask[1] = False
+    mask[1, [3, 250]] = True
+    xy[2] = 0.5
+    idx, count = hull_2d(xy, mask, 1e-12)
+    assert count[0] == 1 and idx[0, 0] == 17
+    assert count[1] == 2 and set(idx[1, :2]) == {3, 250}
+    assert count[2] == 1
+    pts = np.arange(300)
+    assert _same_ccw(idx[3, : count[3]], pts[ConvexHull(xy[3]).vertices])

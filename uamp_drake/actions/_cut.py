@@ -18,7 +18,10 @@ Cost control: the planes are fixed in the gripper frame and particles differ by 
 triangles that straddle a plane for *some* particle (by the per-vertex range of the signed distances over the
 particles) are examined, only the (particle, edge) pairs that really cross are evaluated (sparse), and vertices
 inside the region for *every* particle are replaced by their convex-hull vertices (exact: it does not change the
-hull of the union). The output is gathered per particle (ragged rows padded to the longest).
+hull of the union). Mesh vertices strictly inside the hull of that common core are inside the cut's hull for
+every particle; they, and the edges and triangles made only of them, are skipped (only the hull of the cut
+matters downstream, see the grasp and push models). The output is gathered per particle (ragged rows padded to
+the longest).
 """
 
 from __future__ import annotations
@@ -28,16 +31,26 @@ import numpy as np
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 
 
-def _reduce_to_hull(points: np.ndarray) -> np.ndarray:
-    """Indices of the convex-hull vertices of ``points (M, 3)`` (all indices if degenerate)."""
-    if len(points) < 5:
-        return np.arange(len(points))
+def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Reduce the vertices inside the region for every particle to their convex-hull vertices.
+
+    Returns the kept core indices and a (V,) mask of the mesh vertices strictly inside that hull (by more than
+    1e-9 of the part size): such a vertex — and a crossing on an edge, or a corner on a triangle, all of whose
+    vertices are — is inside the cut's hull for every particle, so it can never matter and is not evaluated.
+    """
+    deep = np.zeros(len(vertices), dtype=bool)
+    if len(core) < 5:
+        return core, deep
     from scipy.spatial import ConvexHull, QhullError
 
     try:
-        return np.sort(ConvexHull(points).vertices)
+        hull = ConvexHull(vertices[core])
     except (QhullError, ValueError):
-        return np.arange(len(points))
+        return core, deep
+    margin = 1e-9 * float(np.ptp(vertices, axis=0).max())
+    eq = hull.equations
+    deep = np.all(vertices @ eq[:, :3].T + eq[:, 3] < -margin, axis=1)
+    return core[np.sort(hull.vertices)], deep
 
 
 def cut_points(
@@ -72,18 +85,20 @@ def cut_points(
     inside = np.all(dist >= 0.0, axis=1)  # (N, V)
     always = np.all(dmin >= 0.0, axis=0)
     core = np.flatnonzero(always)
-    core = core[_reduce_to_hull(vertices[core])] if len(core) else core
+    core, deep = _core_hull(vertices, core)
     rows_list = [np.repeat(np.arange(n_part), len(core))]
     pts_list = [np.tile(vertices[core], (n_part, 1))]
-    sometimes = np.flatnonzero(np.all(dmax >= 0.0, axis=0) & ~always)
+    sometimes = np.flatnonzero(np.all(dmax >= 0.0, axis=0) & ~always & ~deep)
     r, c = np.nonzero(inside[:, sometimes])
     rows_list.append(r)
     pts_list.append(vertices[sometimes[c]])
 
     # Edge crossings: plane p changes sign along the edge, the point satisfies the other planes.
     ea, eb = edges[:, 0], edges[:, 1]
+    shallow_edge = ~(deep[ea] & deep[eb])
     for p in range(n_planes):
         cand = (np.minimum(dmin[p, ea], dmin[p, eb]) < 0.0) & (np.maximum(dmax[p, ea], dmax[p, eb]) > 0.0)
+        cand &= shallow_edge
         for q in range(n_planes):
             if q != p:
                 cand &= np.maximum(dmax[q, ea], dmax[q, eb]) >= -_INSIDE_EPS
@@ -105,7 +120,7 @@ def cut_points(
     # Corners: triangle ∩ (plane p = 0) ∩ (plane q = 0).
     for p in range(n_planes):
         for q in range(p + 1, n_planes):
-            r, pts = _corner_points(vertices, faces, dist, dmin, dmax, planes, (p, q))
+            r, pts = _corner_points(vertices, faces, dist, dmin, dmax, planes, (p, q), deep)
             rows_list.append(r)
             pts_list.append(pts)
     rows = np.concatenate(rows_list)
@@ -133,13 +148,14 @@ def _inside_others(pts: np.ndarray, planes: np.ndarray, *skip: int) -> np.ndarra
     return ok
 
 
-def _corner_points(vertices, faces, dist, dmin, dmax, planes, pq):
+def _corner_points(vertices, faces, dist, dmin, dmax, planes, pq, deep):
     """(rows, points) where triangles meet the line {plane p = 0} ∩ {plane q = 0} inside the other planes."""
     p, q = pq
     empty = (np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
     fmin_p, fmax_p = dmin[p, faces].min(axis=1), dmax[p, faces].max(axis=1)
     fmin_q, fmax_q = dmin[q, faces].min(axis=1), dmax[q, faces].max(axis=1)
-    cand = np.flatnonzero((fmin_p < 0.0) & (fmax_p > 0.0) & (fmin_q < 0.0) & (fmax_q > 0.0))
+    shallow = ~deep[faces].all(axis=1)
+    cand = np.flatnonzero((fmin_p < 0.0) & (fmax_p > 0.0) & (fmin_q < 0.0) & (fmax_q > 0.0) & shallow)
     if not len(cand):
         return empty
     fp = dist[:, p][:, faces[cand]]  # (N, C, 3)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.belief import BeliefError, PoseBelief, fit_belief, validate_pose
+from uamp_drake.belief import BeliefError, MeanNotFoundError, PoseBelief, fit_belief, validate_pose
 
 MODES = ("particles", "linear")
 
@@ -35,15 +35,35 @@ def validate_inputs(
     return validate_pose(X_WG, "X_WG")
 
 
+def chordal_mean(poses: np.ndarray) -> np.ndarray:
+    """Mean translation and the rotation nearest (Frobenius) to the mean rotation matrix of ``poses (N, 4, 4)``."""
+    u, _, vt = np.linalg.svd(poses[:, :3, :3].mean(axis=0))
+    rot = u @ vt
+    if np.linalg.det(rot) < 0.0:
+        rot = u @ np.diag([1.0, 1.0, -1.0]) @ vt
+    out = np.eye(4)
+    out[:3, :3] = rot
+    out[:3, 3] = poses[:, :3, 3].mean(axis=0)
+    return out
+
+
 def fit_result(poses_GO: np.ndarray, reasons: np.ndarray, initial_mean: np.ndarray) -> ActionResult:
-    """Fit the belief to the particles whose reason is "" (ALGORITHMS.md §1.4–1.5, §2.3)."""
+    """Fit the belief to the particles whose reason is "" (ALGORITHMS.md §1.4–1.5, §2.3).
+
+    The Newton iteration of the Lie mean starts at the chordal mean of the particles rather than at the belief
+    mean before the action (the reference's start, ``initial_mean``, used if the chordal start does not
+    converge): it is the same fixed point, reached in fewer iterations (a place moves the part by centimetres).
+    """
     reasons = np.asarray(reasons, dtype=object)
     failed = reasons != ""
     ok = ~failed
     belief = None
     if ok.sum() >= 2:
         try:
-            belief = fit_belief(poses_GO[ok], initial_mean=initial_mean, frame="G")
+            try:
+                belief = fit_belief(poses_GO[ok], initial_mean=chordal_mean(poses_GO[ok]), frame="G")
+            except MeanNotFoundError:
+                belief = fit_belief(poses_GO[ok], initial_mean=initial_mean, frame="G")
         except BeliefError as err:
             result = ActionResult.from_failures(None, failed, reasons)
             return ActionResult(None, failed, result.reasons + (str(err),))

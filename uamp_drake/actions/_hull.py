@@ -62,6 +62,25 @@ def _neighbours(alive: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.maximum(prv, 0), np.minimum(nxt, k - 1)  # rows without an alive point: any valid index
 
 
+def _prune(pts: np.ndarray, ok: np.ndarray, directions: np.ndarray, tie: float):
+    """Akl–Toussaint: drop the points strictly inside the polygon of the extreme points in ``directions`` (CCW).
+
+    Returns the kept mask and (extreme points (N, D, 2), their indices (N, D)).
+    """
+    rows = np.arange(len(pts))
+    pts_t = np.ascontiguousarray(np.swapaxes(pts, 1, 2))  # (N, 2, K)
+    ext = np.argmax(directions @ pts_t, axis=2)  # (N, D); padding repeats a real point
+    e = pts[rows[:, None], ext]  # (N, D, 2)
+    edge = np.roll(e, -1, axis=1) - e
+    length = np.hypot(edge[..., 0], edge[..., 1])
+    offset = edge[..., 0] * e[..., 1] - edge[..., 1] * e[..., 0]
+    # edge_k × (p − e_k) > 0 for every (non-degenerate) edge k: strictly inside the polygon of extreme points.
+    crs = np.stack([-edge[..., 1], edge[..., 0]], axis=-1) @ pts_t - offset[..., None]  # (N, D, K)
+    inside = np.all((crs > tie * length[..., None]) | (length[..., None] <= tie), axis=1)
+    inside &= np.any(length > tie, axis=1)[:, None]  # a single point contains nothing
+    return ok & ~inside, (e, ext)
+
+
 def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, np.ndarray]:
     """Counter-clockwise convex hulls of the masked 2-D points of each batch row.
 
@@ -83,17 +102,15 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
     n = len(xy)
     rows = np.arange(n)
     sel, ok = compact(mask)  # existing points first; padding repeats a row's first point
+    if sel.shape[1] > 96:  # large sets: a cheap 4-direction pass first drops most interior points
+        coarse, _ = _prune(xy[rows[:, None], sel], ok, _DIRECTIONS[::4], tie)
+        pos, ok = compact(coarse)
+        sel = np.take_along_axis(sel, pos, axis=1)
     pts = xy[rows[:, None], sel]  # (N, K0, 2)
-    pts_t = np.ascontiguousarray(np.swapaxes(pts, 1, 2))  # (N, 2, K0)
-    ext = np.argmax(_DIRECTIONS @ pts_t, axis=2)  # (N, D) extreme points
-    e = pts[rows[:, None], ext]  # (N, D, 2)
-    edge = np.roll(e, -1, axis=1) - e
-    length = np.hypot(edge[..., 0], edge[..., 1])
-    offset = edge[..., 0] * e[..., 1] - edge[..., 1] * e[..., 0]
-    # edge_k × (p − e_k) > 0 for every (non-degenerate) edge k: strictly inside the polygon of extreme points.
-    crs = np.stack([-edge[..., 1], edge[..., 0]], axis=-1) @ pts_t - offset[..., None]  # (N, D, K0)
-    inside = np.all((crs > tie * length[..., None]) | (length[..., None] <= tie), axis=1)
-    idx, valid = compact(ok & ~inside)  # (N, K) positions into pts
+    keep, e = _prune(pts, ok, _DIRECTIONS, tie)
+    ext = e[1]
+    e = e[0]
+    idx, valid = compact(keep)  # (N, K) positions into pts
 
     centre = e.mean(axis=1)
     p = pts[rows[:, None], idx] - centre[:, None, :]

@@ -44,6 +44,39 @@ def resting_pose(part, xy: np.ndarray = REST_XY, rank: int = 0, support_z: float
     return X
 
 
+def roll_aligned_grasps(part, X_WO: np.ndarray, max_roll: float = np.pi / 12):
+    """A copy of ``part`` whose grasps include, for an x-symmetric part, each grasp rolled about x_O so that its
+    closing axis is horizontal at ``X_WO`` (named ``"<grasp>@roll"``; rolls up to ``max_roll`` rad).
+
+    A polygonal cylinder (the shaft: 48 facets) resting on a facet is rolled 3.75° from every one of its grasps
+    (sampled every 30° about its axis), so no grasp would have the horizontal closing axis the planner requires;
+    for a part symmetric about x_O any roll of a grasp about that axis is as good a grasp. Other parts: ``part``.
+    """
+    import copy
+
+    if not part.symmetric_x:
+        return part
+    a = X_WO[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up in O
+    extra = {}
+    for name, X_OG in part.grasps.items():
+        v = np.asarray(X_OG, float)[:3, 1]  # closing axis y_G in O; want a · Rx(δ) v = 0
+        A, B, C = a[1] * v[1] + a[2] * v[2], a[2] * v[1] - a[1] * v[2], a[0] * v[0]
+        r = float(np.hypot(A, B))
+        if r < 1e-9 or abs(C) > r:
+            continue
+        base = float(np.arctan2(B, A))
+        roots = [base + sgn * float(np.arccos(-C / r)) for sgn in (1.0, -1.0)]
+        delta = min((float(np.angle(np.exp(1j * d))) for d in roots), key=abs)
+        if 1e-6 < abs(delta) <= max_roll:
+            R = se3.rot_x(delta)
+            extra[f"{name}@roll"] = se3.make_pose(R, np.zeros(3)) @ np.asarray(X_OG, float)
+    if not extra:
+        return part
+    rolled = copy.copy(part)
+    rolled.grasps = {**part.grasps, **extra}
+    return rolled
+
+
 def initial_belief(X_WO: np.ndarray, cog: np.ndarray | None = None) -> PoseBelief:
     """World belief at ``X_WO``: σ ``SIGMA_XY`` in x, y and ``SIGMA_YAW`` about the vertical through ``cog``.
 
@@ -175,11 +208,12 @@ def run(args: argparse.Namespace) -> int:
     reachable = reachability_check(executor.execution.planner)
     for rank in range(len(cand.stable_faces(part))):  # the most stable face first whose grasps the robot reaches
         X_WO_mean = resting_pose(part, rank=rank)
-        if not any(reachable(None, Action("grasp", X)) for _, X in cand.grasp_poses(part, X_WO_mean)):
+        planning_part = roll_aligned_grasps(part, X_WO_mean)
+        if not any(reachable(None, Action("grasp", X)) for _, X in cand.grasp_poses(planning_part, X_WO_mean)):
             continue
         belief = initial_belief(X_WO_mean, part.cog)
         root = PlannerState(belief, X_WG_home.GetAsMatrix4(), False)
-        planner = make_planner(part, executor.execution.planner, seed=args.seed)
+        planner = make_planner(planning_part, executor.execution.planner, seed=args.seed)
         plan = best_plan(planner, root, args.depth, args.actions)
         if plan is not None:
             break

@@ -53,8 +53,63 @@ def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.n
     return core[np.sort(hull.vertices)], deep
 
 
+def edge_faces(faces: np.ndarray, edges: np.ndarray) -> np.ndarray:
+    """``(E, 2)`` indices of the two triangles at each edge of ``mesh_edges(faces)``; -1 where an edge has only one
+    (a boundary) and (-1, -1) where it has more than two (non-manifold)."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    owner = np.tile(np.arange(len(faces)), 3)
+    key = e[:, 0].astype(np.int64) * (int(edges.max(initial=0)) + 1) + e[:, 1]
+    ekey = edges[:, 0].astype(np.int64) * (int(edges.max(initial=0)) + 1) + edges[:, 1]
+    idx = np.searchsorted(ekey, key)
+    order = np.argsort(idx, kind="stable")
+    idx, owner = idx[order], owner[order]
+    count = np.bincount(idx, minlength=len(edges))
+    start = np.concatenate([[0], np.cumsum(count)[:-1]])
+    out = np.full((len(edges), 2), -1, dtype=np.int64)
+    slot = np.arange(len(idx)) - start[idx]
+    two = slot < 2
+    out[idx[two], slot[two]] = owner[two]
+    out[count > 2] = -1
+    return out
+
+
+def silhouette_candidates(
+    vertices: np.ndarray, edges: np.ndarray, faces: np.ndarray, adjacency: np.ndarray, view_O: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Vertices and edges that can be on the outline of the mesh seen along the directions ``view_O (N, 3)``.
+
+    For a projection along d (the vertical, for push), an edge whose two triangles face the same way (sign of
+    n·d) for every direction projects inside the silhouette, and so does a crossing of it with a plane parallel to
+    d; a vertex all of whose edges are such is inside too. Neither can be a vertex of the projected hull.
+    Boundary and non-manifold edges are always kept. The triangles must be consistently oriented.
+
+    Returns (vertex_keep (V,), edge_keep (E,)) bool masks.
+    """
+    d = view_O / np.linalg.norm(view_O, axis=1, keepdims=True)
+    mean = d.mean(axis=0)
+    mean /= np.linalg.norm(mean)
+    spread = float(np.sqrt(max(0.0, 1.0 - np.min(d @ mean) ** 2)))  # sin of the largest deviation
+    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
+    norm = np.linalg.norm(n, axis=1)
+    s = (n @ mean) / np.where(norm > 0.0, norm, 1.0)
+    sign = np.where(s > spread + 1e-9, 1, np.where(s < -spread - 1e-9, -1, 0))
+    sign[norm <= 0.0] = 0
+    f0, f1 = adjacency[:, 0], adjacency[:, 1]
+    same = (f0 >= 0) & (f1 >= 0) & (sign[np.maximum(f0, 0)] == sign[np.maximum(f1, 0)]) & (
+        sign[np.maximum(f0, 0)] != 0
+    )
+    edge_keep = ~same
+    vertex_keep = np.zeros(len(vertices), dtype=bool)
+    vertex_keep[edges[edge_keep].ravel()] = True
+    return vertex_keep, edge_keep
+
+
 def cut_points(
-    vertices: np.ndarray, edges: np.ndarray, faces: np.ndarray, planes: np.ndarray
+    vertices: np.ndarray,
+    edges: np.ndarray,
+    faces: np.ndarray,
+    planes: np.ndarray,
+    outline: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle.
 
@@ -68,6 +123,10 @@ def cut_points(
         Mesh triangles.
     planes : (N, P, 4) array
         Per particle, P half-spaces ``n·v + d >= 0`` in the object frame (``n`` unit).
+    outline : (vertex_keep (V,), edge_keep (E,), parallel (P,)), optional
+        When only the hull of the cut's projection along some direction matters (push): the vertices and edges
+        that can be on the outline (:func:`silhouette_candidates`) and which planes are parallel to the
+        direction; other vertices, and crossings of other edges with those planes, are skipped.
 
     Returns
     -------
@@ -84,11 +143,12 @@ def cut_points(
     dmin, dmax = dist.min(axis=0), dist.max(axis=0)  # (P, V)
     inside = np.all(dist >= 0.0, axis=1)  # (N, V)
     always = np.all(dmin >= 0.0, axis=0)
-    core = np.flatnonzero(always)
+    vertex_keep = np.ones(len(vertices), dtype=bool) if outline is None else outline[0]
+    core = np.flatnonzero(always & vertex_keep)
     core, deep = _core_hull(vertices, core)
     rows_list = [np.repeat(np.arange(n_part), len(core))]
     pts_list = [np.tile(vertices[core], (n_part, 1))]
-    sometimes = np.flatnonzero(np.all(dmax >= 0.0, axis=0) & ~always & ~deep)
+    sometimes = np.flatnonzero(np.all(dmax >= 0.0, axis=0) & ~always & ~deep & vertex_keep)
     r, c = np.nonzero(inside[:, sometimes])
     rows_list.append(r)
     pts_list.append(vertices[sometimes[c]])
@@ -99,6 +159,8 @@ def cut_points(
     for p in range(n_planes):
         cand = (np.minimum(dmin[p, ea], dmin[p, eb]) < 0.0) & (np.maximum(dmax[p, ea], dmax[p, eb]) > 0.0)
         cand &= shallow_edge
+        if outline is not None and outline[2][p]:
+            cand &= outline[1]
         for q in range(n_planes):
             if q != p:
                 cand &= np.maximum(dmax[q, ea], dmax[q, eb]) >= -_INSIDE_EPS

@@ -447,6 +447,17 @@ class PartGeometry:
         return self.hull_vertices, mesh_edges(hull.simplices), hull.simplices
 
 
+    @cached_property
+    def edge_faces(self) -> np.ndarray | None:
+        """``(E, 2)`` triangles at each edge of :attr:`cut_mesh` (None without consistently oriented faces)."""
+        if self.faces is None:
+            return None
+        from uamp_drake.actions._cut import edge_faces
+
+        _, edges, faces = self.cut_mesh
+        return edge_faces(faces, edges)
+
+
 _GEOMETRY_CACHE: dict[int, tuple[object, PartGeometry]] = {}
 
 

@@ -32,7 +32,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
-from uamp_drake.actions._cut import cut_points
+from uamp_drake.actions._cut import cut_points, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
 from uamp_drake.actions._hull import caliper_chain, hull_2d
 from uamp_drake.actions.result import ActionResult
@@ -139,7 +139,14 @@ def push_poses(
         return X_GO.copy(), reasons, dummy
     vertices, edges, faces = geom.cut_mesh
     bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
-    pts, mask = cut_points(vertices, edges, faces, region_planes(X_GO, bounds))
+    planes = region_planes(X_GO, bounds)
+    outline = None
+    if geom.edge_faces is not None:  # only the projection on the table matters: skip what projects inside
+        view_O = (G_W @ X_GO)[:, 2, :3]  # world vertical in the object frame
+        keep_v, keep_e = silhouette_candidates(vertices, edges, faces, geom.edge_faces, view_O)
+        vertical = np.abs(np.einsum("npk,nk->np", planes[..., :3], view_O)) < 1e-9
+        outline = (keep_v, keep_e, vertical.all(axis=0))
+    pts, mask = cut_points(vertices, edges, faces, planes, outline)
     center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
     for i in np.flatnonzero(bad):

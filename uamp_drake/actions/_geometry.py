@@ -389,10 +389,10 @@ class PartGeometry:
 
         True when (a) every mesh vertex moved by D lies within ``tol`` [m] of a mesh vertex (an exact symmetry
         of the mesh, e.g. a square box turned by 90°, a tessellated cylinder turned by one facet), or (b) the
-        part is ``symmetric_x`` and D is a rotation about the x axis through the CoG: both ends of that axis
-        (the part's extent along x) move by less than 1 %·size (tessellation: a 24-gon of radius r re-centred after a
-        half-facet turn moves by ~r(1 − cos 7.5°) ≈ 0.9 %·r), the scale of the declared
-        symmetry (set screws, flats and tessellation are ignored, as the ``symmetric_x`` score preset does).
+        part is ``symmetric_x`` and D is a rotation about its x axis: D turns x_O by less than 0.01 rad and moves
+        the CoG by less than 1 %·size (tessellation: a 24-gon of radius r re-centred after a half-facet turn moves
+        by ~r(1 − cos 7.5°) ≈ 0.9 %·r) — the scale of the declared symmetry (set screws, flats and tessellation
+        are ignored, as the ``symmetric_x`` score preset does).
         Results are cached per motion rounded to 1e-6.
         """
         out = np.zeros(len(D_OO), dtype=bool)
@@ -408,10 +408,9 @@ class PartGeometry:
 
     def _is_symmetry(self, D: np.ndarray, tol: float) -> bool:
         if self.symmetric_x:
-            x = self.vertices[:, 0]
-            ends = np.array([[x.min(), self.cog[1], self.cog[2]], [x.max(), self.cog[1], self.cog[2]]])
-            moved = ends @ D[:3, :3].T + D[:3, 3]
-            if np.max(np.linalg.norm(moved - ends, axis=1)) < 0.01 * self.size:
+            axis_moved = np.linalg.norm(D[:3, 0] - np.array([1.0, 0.0, 0.0]))
+            cog_moved = np.linalg.norm(D[:3, :3] @ self.cog + D[:3, 3] - self.cog)
+            if axis_moved < 0.01 and cog_moved < 0.01 * self.size:
                 return True
         moved = self.vertices @ D[:3, :3].T + D[:3, 3]
         dist, _ = self._vertex_tree.query(moved, distance_upper_bound=tol)

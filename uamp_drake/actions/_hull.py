@@ -107,9 +107,8 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
         pos, ok = compact(coarse)
         sel = np.take_along_axis(sel, pos, axis=1)
     pts = xy[rows[:, None], sel]  # (N, K0, 2)
-    keep, e = _prune(pts, ok, _DIRECTIONS, tie)
-    ext = e[1]
-    e = e[0]
+    directions = _DIRECTIONS if sel.shape[1] > 48 else _DIRECTIONS[::4]  # small sets: little to prune
+    keep, (e, ext) = _prune(pts, ok, directions, tie)
     idx, valid = compact(keep)  # (N, K) positions into pts
 
     centre = e.mean(axis=1)
@@ -169,7 +168,7 @@ def _degenerate(xy, mask, ext, hull, count, rows_bad, tie):
     d = e[:, :, None, :] - e[:, None, :, :]
     dist = np.hypot(d[..., 0], d[..., 1]).reshape(len(for_rows), -1)
     best = np.argmax(dist, axis=1)
-    i, j = best // _N_DIRECTIONS, best % _N_DIRECTIONS
+    i, j = best // ext.shape[1], best % ext.shape[1]
     a = ext[for_rows, i]
     b = ext[for_rows, j]
     two = dist[np.arange(len(for_rows)), best] > tie

@@ -51,7 +51,7 @@ import numpy as np
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_points
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
-from uamp_drake.actions._hull import caliper_chain, hull_2d
+from uamp_drake.actions._hull import caliper_chain, compact, hull_2d
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
@@ -210,8 +210,12 @@ def _branch(ctx: dict, sel: np.ndarray, fd: np.ndarray, tol: geo.Tolerances) -> 
     xr = np.where(side < 0, uf[rows, t3, 0], uf[rows, t1, 0])
     pads = []
     for on in (mask & (uf[..., 0] <= xl[:, None] + tol.accept), mask & (uf[..., 0] >= xr[:, None] - tol.accept)):
-        idx, cnt = hull_2d(uf[..., 1:], on, tol.tie)
-        pads.append((uf[rows[:, None], idx, 1:], np.arange(idx.shape[1])[None, :] < cnt[:, None]))
+        if on.sum(axis=1).max(initial=0) > 24:
+            idx, cnt = hull_2d(uf[..., 1:], on, tol.tie)
+            pads.append((uf[rows[:, None], idx, 1:], np.arange(idx.shape[1])[None, :] < cnt[:, None]))
+        else:  # small sets: gather them as they are
+            idx, valid = compact(on)
+            pads.append((uf[rows[:, None], idx, 1:], valid))
     stable = geo.hulls_intersect(*pads[0], *pads[1], tol.angle, tol.tie)
     reason = np.where(ok & stable, "", UNSTABLE).astype(object)
     return {"motion": motion, "reason": reason, "con": con, "low_idx": low_idx, "angle": angle, "ok": ok}

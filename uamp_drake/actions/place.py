@@ -23,11 +23,17 @@ Fixes of the reference's weaknesses (ALGORITHMS.md §10.3–10.4)
 -------------------------------------------------------------
 * Tolerances scale with the part size (:class:`~uamp_drake.actions._geometry.Tolerances`); a CAD face that is
   coplanar to 1e-6 m is one contact face.
-* Balanced configurations are resolved deterministically instead of by rounding noise. Phase 2: if the CoG is
-  above the first contact but another vertex is at the same height, phase 2 is skipped (no rotation is needed);
-  only a genuine balance on one vertex fails. Phase 3: if the CoG is above the contact line, the side whose
-  rotation angle is zero (a face already on the support) is chosen; only a genuine balance on an edge fails. The
-  reference instead raised in these cases in its checked paths and rotated about a zero axis otherwise.
+* Balanced configurations are resolved deterministically instead of by rounding noise (a lever arm below
+  ``Tolerances.balance`` = 1e-6·size counts as zero; above it the sign decides, as in the reference, so a noisy
+  belief straddling a balance gives a mixture, not failures). Phase 2: if the CoG is above the first contact and
+  another vertex is at the same height, phase 2 is skipped (no rotation is needed); only a genuine balance on one
+  vertex fails (a continuum of ways to fall). Phase 3: if the CoG is above the contact line, a side whose
+  rotation angle is zero (a face already on the support) is chosen; otherwise both senses are evaluated and, if
+  both are stable and end in **equivalent poses** (:meth:`~uamp_drake.actions._geometry.PartGeometry.equivalent`:
+  equal up to a symmetry of the mesh or a rotation about the axis of a ``symmetric_x`` part — a round part lying
+  on a line of vertices rolls by half a facet either way into the same state), the smaller turn is taken. Only
+  genuinely different outcomes fail ("Balanced at the second rotation"). The reference instead raised in these
+  cases in its checked paths and rotated about a zero axis otherwise.
 * Candidate vertices that coincide with i₁ (phase 2) or lie on the line i₁–i₂ (phase 3) are excluded, so a
   collinear mesh vertex can no longer stop the rotation with a zero angle.
 """

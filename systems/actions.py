@@ -107,6 +107,77 @@ def push_travel(part, belief_W, X_WG: np.ndarray, *, pusher_half_width: float = 
     return max(face_end - rear + clearance, minimum)
 
 
+def points_inside_mesh(vertices: np.ndarray, faces: np.ndarray, points: np.ndarray) -> np.ndarray:
+    """(P,) bool: which ``points`` (P,3) lie inside the closed triangle mesh (ray-parity test, vectorised).
+
+    Rays go along a fixed skewed direction (no axis-aligned degeneracies with flat part faces).
+    """
+    vertices = np.asarray(vertices, dtype=float)
+    points = np.asarray(points, dtype=float)
+    inside = np.zeros(len(points), dtype=bool)
+    lo, hi = vertices.min(axis=0), vertices.max(axis=0)
+    candidates = np.flatnonzero(np.all((points >= lo) & (points <= hi), axis=1))  # outside the box: outside
+    if len(candidates) == 0:
+        return inside
+    tri = vertices[np.asarray(faces, dtype=int)]  # (F,3,3)
+    d = np.array([0.1233, 0.2147, 0.9690])
+    d /= np.linalg.norm(d)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    h = np.cross(d, e2)  # (F,3)
+    a = np.einsum("fi,fi->f", e1, h)
+    ok = np.abs(a) > 1e-15
+    inv = np.where(ok, 1.0 / np.where(ok, a, 1.0), 0.0)
+    s = points[candidates][:, None, :] - tri[None, :, 0]  # (P,F,3)
+    u = np.einsum("pfi,fi->pf", s, h) * inv
+    q = np.cross(s, e1[None])
+    v = (q @ d) * inv
+    t = np.einsum("pfi,fi->pf", q, e2) * inv
+    hit = ok & (u >= 0) & (v >= 0) & (u + v <= 1) & (t > 0)
+    inside[candidates] = (hit.sum(axis=1) % 2) == 1
+    return inside
+
+
+def grasp_pads_clear(part, X_WO: np.ndarray, X_WG: np.ndarray, *, opening: float = 0.04, approach: float = 0.08,
+                     pad: tuple[float, float, float] = (0.03, 0.006, 0.017),
+                     n: tuple[int, int, int] = (12, 2, 4)) -> bool:
+    """Whether the open pads can approach ``X_WG`` along x_G (from ``approach`` m back) without entering the part.
+
+    The volume swept by both pads (``pad`` = length along x_G, thickness along y_G, width along z_G, m; inner
+    faces at ±``opening``) is sampled on an ``n`` grid and tested against the part mesh at ``X_WO``. A tilted
+    grasp whose lower pad cuts through a plate beside the grasped wall fails here (the grasp model would then
+    squeeze the plate instead of the wall).
+    """
+    length, thick, width = pad
+    xs = np.linspace(-length - approach, 0.0, n[0])
+    ys = np.linspace(opening, opening + thick, n[1])
+    zs = np.linspace(-width / 2, width / 2, n[2])
+    g = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
+    p_G = np.vstack([g, g * [1.0, -1.0, 1.0]])
+    X_OG = np.linalg.inv(np.asarray(X_WO, dtype=float)) @ np.asarray(X_WG, dtype=float)
+    p_O = p_G @ X_OG[:3, :3].T + X_OG[:3, 3]
+    return not bool(np.any(points_inside_mesh(part.vertices, part.faces, p_O)))
+
+
+def push_tips_part(part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 3, pad_length: float = 0.03,
+                   support_z: float = 0.0) -> bool:
+    """Whether a push ending at ``X_WG`` (push direction z_G) would tip the part resting at ``X_WO`` over.
+
+    Quasi-static: the sliding part resists with friction ``mu · m g`` at the support (Drake's combined μ of the
+    part's 0.5 and the table's 1.0); the pusher acts at most ``min(part height, pad_length)`` above the support.
+    The part tips about the leading edge of its support polygon when ``mu · h`` exceeds the horizontal distance
+    from the CoG to that edge along the push. (The planner's push model assumes the part slides.)
+    """
+    d = np.asarray(X_WG, float)[:3, 2]
+    p_W = np.asarray(part.hull_vertices, float) @ X_WO[:3, :3].T + X_WO[:3, 3]
+    c_W = X_WO[:3, :3] @ np.asarray(part.cog, float) + X_WO[:3, 3]
+    base = p_W[p_W[:, 2] <= support_z + 1e-3]
+    if len(base) == 0:
+        return True
+    lead = float(np.max((base - c_W) @ d))
+    height = min(float(p_W[:, 2].max()) - support_z, pad_length)
+    return mu * height >= lead
+
+
 @dataclass(frozen=True)
 class Segment:
     """One motion segment: ``free`` or ``line`` arm motion to ``X_WG``, or ``fingers`` / ``hold`` for ``duration``."""

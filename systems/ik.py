@@ -326,22 +326,33 @@ FLIP_X = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
 
 
 def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenario: Scenario | None = None,
-                               push_travel: float = 0.05):
+                               push_travel: float = 0.05, part=None):
     """Planner validity ``validity(state, action) -> bool``: the UR5e can execute the action's key poses.
 
     Checks (`ArmPlanner.reachable`, 180° roll about x_G allowed): grasp — the grasp pose with open fingers and
     the pre-grasp 8 cm back along x_G; place — the release pose with closed fingers and 8 cm above it; push — the
     end pose and the stroke start ``push_travel`` back along −z_G, closed fingers, pads 2 mm above the table;
-    touch, look — the action pose. Plug into ``uamp_drake.planner.Planner(..., validity=...)``.
+    touch, look — the action pose. With ``part`` (and a released part's belief mean in ``state``) also: grasps
+    whose open pads would enter the part on the approach (`uamp_drake.systems.actions.grasp_pads_clear`) and
+    pushes that would tip it over (`uamp_drake.systems.actions.push_tips_part`) are invalid. Plug into
+    ``uamp_drake.planner.Planner(..., validity=...)``.
     """
     planner = arm_planner if arm_planner is not None else ArmPlanner(scenario or Scenario())
     z_table = float(planner.scenario.table_xyzrpy[2])
+    from uamp_drake.systems.actions import grasp_pads_clear, push_tips_part  # (actions imports this module)
 
     def above(X: RigidTransform, dz: float) -> RigidTransform:
         return RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, dz])
 
     def valid(state, action) -> bool:
         X = as_transform(np.asarray(action.X_WG, dtype=float))
+        if part is not None and state is not None and not state.grasped:
+            X_WO = np.asarray(state.belief.mean, dtype=float)
+            if action.kind == "grasp" and not grasp_pads_clear(part, X_WO, X.GetAsMatrix4()):
+                return False
+            if action.kind == "push" and push_tips_part(part, X_WO, X.GetAsMatrix4(),
+                                                        support_z=z_table):
+                return False
         if action.kind == "grasp":
             return planner.reachable(X, 0.04, approach=0.08)
         if action.kind == "place":

@@ -81,3 +81,25 @@ def test_segment_kinds_are_checked(execution) -> None:
 def test_grasp_on_nothing_fails(execution) -> None:
     run = run_action(execution, Action("grasp", pose([0.38, -0.15, 0.005])))
     assert run.failed and "grasp missed" in run.record.error
+
+
+def test_points_inside_mesh_and_push_travel() -> None:
+    from uamp_drake.systems.actions import points_inside_mesh, push_travel
+
+    from uamp_drake.belief import PoseBelief
+
+    box = trimesh.creation.box((0.02, 0.04, 0.06))
+    pts = np.random.default_rng(1).uniform(-0.04, 0.04, (500, 3))
+    inside = points_inside_mesh(box.vertices, box.faces, pts)
+    np.testing.assert_array_equal(inside, np.all(np.abs(pts) <= [0.01, 0.02, 0.03], axis=1))
+
+    from uamp_drake.part import Part
+
+    part = Part.from_mesh(trimesh.creation.box(BOX), units="m", name="box")
+    X_WO = np.eye(4)
+    X_WO[:3, 3] = [0.45, 0.0, BOX[2] / 2]
+    X_end = pose([0.45 - BOX[0] / 2 + 0.004 - 0.0085, 0.0, 0.0])  # push along +x_W, face 4 mm into the part
+    exact = PoseBelief(X_WO, np.eye(6) * 1e-16, "W")
+    assert push_travel(part, exact, X_end, clearance=0.01, minimum=0.0) == pytest.approx(0.014, abs=1e-6)
+    wide = PoseBelief(X_WO, np.diag([1e-6, 0, 0, 0, 0, 0]), "W")  # σ_x = 1 mm: 4 mm more behind the rear face
+    assert push_travel(part, wide, X_end, clearance=0.01, minimum=0.0) == pytest.approx(0.018, abs=1e-6)

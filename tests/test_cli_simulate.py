@@ -6,6 +6,7 @@ import re
 
 import numpy as np
 import pytest
+from uamp_drake.systems.actions import grasp_pads_clear, push_tips_part
 
 from uamp_drake import candidates as cand
 from uamp_drake import se3
@@ -14,7 +15,6 @@ from uamp_drake.parts import get_part
 from uamp_drake.simulations.plan import (
     initial_belief,
     place_at,
-    push_tips_part,
     resting_pose,
     roll_aligned_grasps,
 )
@@ -72,6 +72,14 @@ def test_push_tipping_check() -> None:
     X_flat = resting_pose(panel)
     pushes = cand.push_poses(panel, X_flat, np.eye(6) * 1e-8, rng, pusher_half_width=0.0085)
     assert pushes and not any(push_tips_part(panel, X_flat, G) for _, G in pushes)
+
+
+def test_grasp_pads_clear_rejects_a_tilted_grasp_through_the_plate() -> None:
+    part = get_part("panel_motor")
+    X = resting_pose(part)
+    poses = dict(cand.grasp_poses(part, X))
+    assert grasp_pads_clear(part, X, poses["default_grasp"])  # top-down on the wall: the pads stay clear
+    assert not grasp_pads_clear(part, X, poses["grasp_5"])  # 30° tilted: the lower pad cuts the base plate
 
 
 def test_roll_aligned_grasps_give_the_lying_shaft_a_horizontal_closing_axis() -> None:

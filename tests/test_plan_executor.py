@@ -162,3 +162,48 @@ def test_grasp_rolled_by_pi_places_the_part_as_planned(executor) -> None:
     assert np.dot(executor.execution.X_WG()[:3, 1], X_PLACE[:3, 1]) < -0.99
     assert grasp.position_error < 3e-3
     assert result.within(), (result.X_WO_final_true, result.belief_final_W.mean)
+
+
+def _bearing_plate_sequence(part, prior: PoseBelief, validity):
+    """Paper §V: default grasp → place on the start face → the best push, planned open loop from the prior."""
+    from uamp_drake.planner import Planner, PlannerState, default_action_models
+
+    models = default_action_models(part, kinds=("grasp", "place", "push"))
+    planner = Planner(part, models, seed=0, validity=validity, pusher_half_width=0.0085)
+    root = PlannerState(prior, np.eye(4), False)
+    grasp = next(a for a in planner.candidates(root, ["grasp"]) if a.label == "default_grasp")
+    held = planner.apply(root, grasp)
+    places = [(a, planner.apply(held.state, a)) for a in planner.candidates(held.state, ["place"])]
+    angle = [np.linalg.norm(se3.so3_log(t.state.belief_W.mean[:3, :3])) if t.valid else np.inf for _, t in places]
+    place, placed = places[int(np.argmin(angle))]
+    pushes = [(a, planner.apply(placed.state, a)) for a in planner.candidates(placed.state, ["push"])]
+    push, pushed = min(((a, t) for a, t in pushes if t.valid), key=lambda at: at[1].score)
+    return [grasp, place, push], pushed.state.belief
+
+
+def test_bearing_plate_grasp_place_push_repeatedly_ends_at_the_prediction() -> None:
+    """§V: panel_bearing lying flat, Σ = diag(1e-4, 1e-4, 0, 0, 0, 1e-4) about its CoG; two trials on one diagram
+    (the mean and a sampled start) end with both bottom screw holes within 2 mm of the predicted position."""
+    from uamp_drake.systems.ik import make_reachability_validity
+    from uamp_drake.systems.scenario import PartSpec, Scenario
+
+    from uamp_drake.parts import get_part
+    from uamp_drake.simulations.plan import resting_pose
+
+    part = get_part("panel_bearing")
+    X0 = resting_pose(part)
+    X_WC = se3.make_pose(np.eye(3), X0[:3, :3] @ part.cog + X0[:3, 3])
+    A = se3.adjoint(X_WC)
+    prior = PoseBelief(X0, A @ np.diag([1e-4, 1e-4, 0, 0, 0, 1e-4]) @ A.T, "W")
+    executor = PlanExecutor(part, Scenario(part=PartSpec(name=part.name)))
+    actions, predicted = _bearing_plate_sequence(part, prior, make_reachability_validity(executor.execution.planner))
+    assert [a.kind for a in actions] == ["grasp", "place", "push"]
+    holes = [part.subframes[h] for h in ("bottom_screw_hole_1", "bottom_screw_hole_2")]
+    rng = np.random.default_rng(7)
+    for k, X_true in enumerate([X0, se3.exp(prior.sample_twists(1, rng)[0]) @ X0]):
+        result = executor.run(actions, prior, X_true, initially_grasped=False, seed=k)
+        assert result.completed, [(s.kind, s.status, s.reason) for s in result.steps]
+        for X_OH in holes:
+            error = np.linalg.norm((result.X_WO_final_true @ X_OH)[:3, 3] - (predicted.mean @ X_OH)[:3, 3])
+            assert error < 2e-3, (k, error)
+        assert result.X_WO_final_true[2, 2] > 0.999  # still lying flat: the push did not tip it

@@ -101,37 +101,11 @@ def reachability_check(arm_planner):
     return make_reachability_validity(arm_planner)
 
 
-def push_tips_part(part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 3, pad_length: float = 0.03,
-                   support_z: float = 0.0) -> bool:
-    """Whether a push ending at ``X_WG`` (push direction z_G) would tip the part resting at ``X_WO`` over.
-
-    Quasi-static: the sliding part resists with friction ``mu · m g`` at the support (Drake's combined μ of the
-    part's 0.5 and the table's 1.0); the pusher acts at most ``min(part height, pad_length)`` above the support.
-    The part tips about the leading edge of its support polygon when ``mu · h`` exceeds the horizontal distance
-    from the CoG to that edge along the push. (The push model of the planner assumes the part slides.)
-    """
-    d = np.asarray(X_WG, float)[:3, 2]
-    p_W = np.asarray(part.hull_vertices, float) @ X_WO[:3, :3].T + X_WO[:3, 3]
-    c_W = X_WO[:3, :3] @ np.asarray(part.cog, float) + X_WO[:3, 3]
-    base = p_W[p_W[:, 2] <= support_z + 1e-3]
-    if len(base) == 0:
-        return True
-    lead = float(np.max((base - c_W) @ d))
-    height = min(float(p_W[:, 2].max()) - support_z, pad_length)
-    return mu * height >= lead
-
-
 def make_validity(part, arm_planner):
-    """Reachability (`reachability_check`) and, for pushes, no tipping (`push_tips_part` at the belief mean)."""
-    reachable = reachability_check(arm_planner)
+    """The execution validity of `uamp_drake.systems.ik.make_reachability_validity` with the part's checks."""
+    from uamp_drake.systems.ik import make_reachability_validity
 
-    def valid(state: PlannerState, action: Action) -> bool:
-        if action.kind == "push" and state is not None and not state.grasped:
-            if push_tips_part(part, state.belief.mean, action.X_WG):
-                return False
-        return reachable(state, action)
-
-    return valid
+    return make_reachability_validity(arm_planner, part=part)
 
 
 def make_planner(part, arm_planner, *, seed: int = 0) -> Planner:

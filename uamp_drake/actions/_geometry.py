@@ -396,25 +396,34 @@ class PartGeometry:
         Results are cached per motion rounded to 1e-6.
         """
         out = np.zeros(len(D_OO), dtype=bool)
-        for k, D in enumerate(D_OO):
-            key = tuple(np.round(D[:3].ravel() / np.array([1, 1, 1, self.size] * 3), 6))
-            hit = self._symmetry_cache.get(key)
-            if hit is None:
-                hit = self._is_symmetry(D, tol)
-                if len(self._symmetry_cache) < 4096:
-                    self._symmetry_cache[key] = hit
-            out[k] = hit
+        if self.symmetric_x:
+            axis_moved = np.linalg.norm(D_OO[:, :3, 0] - np.array([1.0, 0.0, 0.0]), axis=1)
+            cog_moved = np.linalg.norm(D_OO[:, :3, :3] @ self.cog + D_OO[:, :3, 3] - self.cog, axis=1)
+            out = (axis_moved < 0.01) & (cog_moved < 0.01 * self.size)
+        rest = np.flatnonzero(~out)
+        if len(rest):
+            # Distinct motions only (balanced particles share theirs up to rounding), cached across calls.
+            keys = np.round(D_OO[rest, :3].reshape(len(rest), 12) / np.tile([1.0, 1.0, 1.0, self.size], 3), 6)
+            uniq, inverse_idx = np.unique(keys, axis=0, return_inverse=True)
+            names = [bytes(key) for key in uniq]
+            inverse_idx = inverse_idx.ravel()
+            found = {name: self._symmetry_cache[name] for name in names if name in self._symmetry_cache}
+            todo = [i for i, name in enumerate(names) if name not in found]
+            if todo:
+                first = np.array([int(np.argmax(inverse_idx == i)) for i in todo])
+                hits = self._mesh_symmetries(D_OO[rest[first]], tol)
+                for i, hit in zip(todo, hits, strict=True):
+                    found[names[i]] = bool(hit)
+                    if len(self._symmetry_cache) < 4096:
+                        self._symmetry_cache[names[i]] = bool(hit)
+            out[rest] = np.array([found[name] for name in names])[inverse_idx]
         return out
 
-    def _is_symmetry(self, D: np.ndarray, tol: float) -> bool:
-        if self.symmetric_x:
-            axis_moved = np.linalg.norm(D[:3, 0] - np.array([1.0, 0.0, 0.0]))
-            cog_moved = np.linalg.norm(D[:3, :3] @ self.cog + D[:3, 3] - self.cog)
-            if axis_moved < 0.01 and cog_moved < 0.01 * self.size:
-                return True
-        moved = self.vertices @ D[:3, :3].T + D[:3, 3]
-        dist, _ = self._vertex_tree.query(moved, distance_upper_bound=tol)
-        return bool(np.all(np.isfinite(dist)))
+    def _mesh_symmetries(self, D: np.ndarray, tol: float) -> np.ndarray:
+        """Whether each motion ``D (K, 4, 4)`` maps every mesh vertex onto a mesh vertex (one KD-tree query)."""
+        moved = transform_points(D, self.vertices[None])  # (K, V, 3)
+        dist, _ = self._vertex_tree.query(moved.reshape(-1, 3), distance_upper_bound=tol)
+        return np.all(np.isfinite(dist.reshape(len(D), -1)), axis=1)
 
     def equivalent(self, X_a: np.ndarray, X_b: np.ndarray, tol: float) -> np.ndarray:
         """Whether object poses ``X_a, X_b (K, 4, 4)`` (same frame) place the part in the same space.

@@ -313,13 +313,12 @@ def grasp_poses(
     # which nothing needs to turn; else, if both senses lead to equivalent poses (a round or symmetric part), the
     # choice is immaterial: take the smaller turn. Otherwise the particle fails.
     bal = np.flatnonzero((np.abs(delta) < tol.balance) & (reasons == ""))
+    bal = bal[~(res["ok"][bal] & (res["angle"][bal] < tol.flat_angle))]  # nothing turns: not a bifurcation
     if len(bal):
         cur = _subset(res, bal)
         alt = _branch(ctx, bal, -fd[bal], tol)
-        flat_cur = cur["ok"] & (cur["angle"] < tol.flat_angle)
-        flat_alt = alt["ok"] & (alt["angle"] < tol.flat_angle)
-        use_alt = ~flat_cur & flat_alt
-        open_ = ~flat_cur & ~flat_alt
+        use_alt = alt["ok"] & (alt["angle"] < tol.flat_angle)
+        open_ = ~use_alt
         if open_.any():
             both = open_ & (cur["reason"] == "") & (alt["reason"] == "")
             same = np.zeros(len(bal), dtype=bool)

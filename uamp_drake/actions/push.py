@@ -168,13 +168,12 @@ def push_poses(
     # which an edge already lies flat on the face; else, if both senses end in equivalent poses (a round part),
     # take the smaller turn; otherwise the particle fails.
     bal = np.flatnonzero((np.abs(delta) < tol.balance) & ~bad)
+    bal = bal[~((reason[bal] == "") & (alpha[bal] < tol.flat_angle))]  # nothing turns: not a bifurcation
     if len(bal):
         sub = (P[bal], hn[bal], hidx[bal], L0[bal], u[bal], c2[bal])
         m_a, r_a, t1_a, t2_a, al_a = _branch(*sub, -fd[bal], x_face, tol)
-        flat_c = (reason[bal] == "") & (alpha[bal] < tol.flat_angle)
-        flat_a = (r_a == "") & (al_a < tol.flat_angle)
-        use_alt = ~flat_c & flat_a
-        open_ = ~flat_c & ~flat_a
+        use_alt = (r_a == "") & (al_a < tol.flat_angle)
+        open_ = ~use_alt
         both = open_ & (reason[bal] == "") & (r_a == "")
         same = np.zeros(len(bal), dtype=bool)
         if both.any():

@@ -155,9 +155,6 @@ def test_simulate_bearing_plate_smoke(tmp_path) -> None:
     assert png.stat().st_size > 1000
 
 
-@pytest.mark.xfail(strict=True, raises=RuntimeError,
-                   reason="no valid pick-place plan yet for ±15° starts: panel_motor's default grasp → place leaves no "
-                          "valid push; bearing/shaft grasps are all 'Balanced at the first rotation' (issue 7 report)")
 def test_simulate_pick_place_smoke(tmp_path) -> None:
     from uamp_drake.cli import main
 
@@ -167,6 +164,6 @@ def test_simulate_pick_place_smoke(tmp_path) -> None:
     assert code == 0
     r = json.loads(out.read_text())
     p = r["per_part"]["panel_motor"]
-    assert p["trials"] == 1 and p["sequence"][-1]["kind"] == "place"
+    assert p["trials"] == 1 and [s["kind"] for s in p["sequence"]] == ["grasp", "place", "push", "grasp", "place"]
     assert len(p["failures"]) == round((1 - p["success_rate"]) * 1)
     assert r["trials"] == 1 and "calibration" in r and r["wall_time_s"] > 0

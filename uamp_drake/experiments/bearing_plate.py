@@ -75,13 +75,13 @@ class PlannedSequence:
         return [a.kind for a in self.actions]
 
 
-def extrinsic_planner(part, seed: int = 0) -> Planner:
-    """A planner with the real grasp/place/push models and the Table I table-collision check."""
+def extrinsic_planner(part, seed: int = 0, n_push: int = 10) -> Planner:
+    """A planner with the real grasp/place/push models, the Table I table-collision check, ``n_push`` push edges."""
     from uamp_drake.experiments.table1 import standard_setup
 
     models, _, half_width, validity = standard_setup(part)
     models = {k: v for k, v in models.items() if k in ("grasp", "place", "push")}
-    return Planner(part, models, seed=seed, pusher_half_width=half_width, validity=validity)
+    return Planner(part, models, seed=seed, pusher_half_width=half_width, validity=validity, n_push=n_push)
 
 
 def _same_orientation_index(states: list[PlannerState], R_ref: np.ndarray) -> int:
@@ -89,10 +89,14 @@ def _same_orientation_index(states: list[PlannerState], R_ref: np.ndarray) -> in
     return int(np.argmin(angles))
 
 
-def plan_sequence(part, prior: PoseBelief, *, method: str = "planner", seed: int = 0) -> PlannedSequence:
-    """The planned grasp → place → push for ``prior`` (world belief of the released part); see the module doc."""
+def plan_sequence(part, prior: PoseBelief, *, method: str = "planner", seed: int = 0,
+                  n_push: int = 10) -> PlannedSequence:
+    """The planned grasp → place → push for ``prior`` (world belief of the released part); see the module doc.
+
+    ``n_push``: push candidates per state (a seeded random subset of the projected hull's edges).
+    """
     t0 = time.perf_counter()
-    planner = extrinsic_planner(part, seed)
+    planner = extrinsic_planner(part, seed, n_push)
     root = PlannerState(prior, np.eye(4), False)
     if method == "planner":
         goal = pose_goal(prior.mean, 0.1, 0.1, grasped=False)

@@ -42,6 +42,8 @@ SET_XY = (0.45, -0.05)
 TARGET_OFFSET = np.array([0.0, 0.12, 0.0])
 OFFSET_XY, OFFSET_YAW = 0.010, np.radians(15.0)
 THRESHOLD = 1e-3
+N_PUSH = 1000
+"""Push candidates per state: every edge of the projected hull (the default random 10 can miss the good ones)."""
 TOLERANCES = (1e-3, 3e-3)
 PAPER_RESULT = {"panel_motor": 106 / 120, "panel_bearing": 114 / 117, "bearing": 115 / 118, "shaft": 120 / 120}
 
@@ -100,12 +102,12 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
     ``method="paper"`` (plates only) builds default grasp → place → best push as `bearing_plate.plan_sequence`.
     """
     t0 = time.perf_counter()
-    planner = extrinsic_planner(part, seed)
+    planner = extrinsic_planner(part, seed, N_PUSH)
     root = PlannerState(prior, np.eye(4), False)
     if method == "paper":
         from uamp_drake.experiments.bearing_plate import plan_sequence
 
-        seq = plan_sequence(part, prior, method="paper", seed=seed)
+        seq = plan_sequence(part, prior, method="paper", seed=seed, n_push=N_PUSH)
         actions, state = list(seq.actions), root
         states = []
         for a in actions:

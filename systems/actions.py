@@ -514,7 +514,7 @@ class PlaceSystem(ActionSystem):
         back = _along_gripper(X_WG, [-self.retreat, 0, 0])
         return [
             Segment("free", _translate_world(X_WG, [0, 0, self.above]), FINGER_CLOSED, label="move above"),
-            Segment("line", X_WG, FINGER_CLOSED, label="lower", speed=0.05),
+            Segment("line", X_WG, FINGER_CLOSED, label="lower", speed=0.08),
             Segment("fingers", finger=FINGER_OPEN, duration=0.5, label="release"),
             Segment("hold", duration=0.2, finger=FINGER_OPEN, label="contact"),
             Segment("line", back, FINGER_OPEN, label="retreat"),
@@ -564,7 +564,7 @@ class PushSystem(ActionSystem):
         return [
             Segment("fingers", finger=FINGER_CLOSED, duration=0.3, label="close"),
             Segment("free", _translate_world(start, [0, 0, self.above]), FINGER_CLOSED, label="move above start"),
-            Segment("line", start, FINGER_CLOSED, label="lower", speed=0.08),
+            Segment("line", start, FINGER_CLOSED, label="lower"),
             Segment("line", end, FINGER_CLOSED, label="contact", speed=self.push_speed),
             Segment("line", _translate_world(end, [0, 0, self.above]), FINGER_CLOSED, label="up"),
         ]

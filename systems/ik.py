@@ -242,7 +242,7 @@ class ArmPlanner:
         return np.asarray(times)
 
     def free_space_waypoints(self, q_start: np.ndarray, X_goal: RigidTransform | np.ndarray,
-                             finger: float = 0.04, z_safe: float = 0.22) -> tuple[np.ndarray, list[RigidTransform]]:
+                             finger: float = 0.04, z_safe: float = 0.15) -> tuple[np.ndarray, list[RigidTransform]]:
         """A collision-free move to ``X_goal`` through raised waypoints.
 
         Tried in order, the first that works is returned:
@@ -258,7 +258,7 @@ class ArmPlanner:
         X_now = self.fk(q_start, finger)
         z_low = max(X_now.translation()[2], X_goal.translation()[2])
         errors = []
-        for z in sorted({max(z_safe, z_low), max(0.15, z_low), max(0.10, z_low)}, reverse=True):
+        for z in sorted({max(z_safe, z_low), max(0.12, z_low), max(0.09, z_low)}, reverse=True):
             up = RigidTransform(X_now.rotation(), np.r_[X_now.translation()[:2], z])
             over = RigidTransform(X_goal.rotation(), np.r_[X_goal.translation()[:2], z])
             try:
@@ -268,7 +268,7 @@ class ArmPlanner:
             except PlanningError as err:
                 errors.append(str(err))
         try:
-            return self._joint_space_move(q_start, X_now, X_goal, finger, max(0.10, z_low))
+            return self._joint_space_move(q_start, X_now, X_goal, finger, max(0.09, z_low))
         except PlanningError as err:
             errors.append(str(err))
         raise PlanningError(f"no free-space move to p_WG = {np.round(X_goal.translation(), 4)}: {errors[-1]} "

@@ -71,7 +71,7 @@ def test_free_space_move_clears_the_table(planner: ArmPlanner) -> None:
     X_goal = RigidTransform(RotationMatrix.MakeZRotation(1.0) @ R_DOWN, [0.55, 0.15, 0.06])
     Q, poses = planner.free_space_waypoints(q0, X_goal)
     assert min(planner.table_distance(q) for q in Q) >= planner.table_clearance
-    assert max(X.translation()[2] for X in poses) >= 0.22 - 1e-9
+    assert max(X.translation()[2] for X in poses) >= 0.15 - 1e-9
     assert planner.fk(Q[-1]).IsNearlyEqualTo(X_goal, 1e-4)
 
 
@@ -104,12 +104,12 @@ def test_reachability_validity_for_the_planner(planner: ArmPlanner) -> None:
 
 
 def test_free_space_move_falls_back_to_lower_raised_waypoints(planner: ArmPlanner) -> None:
-    # At 0.9 m the arm cannot hold a top-down gripper 22 cm (or 15 cm) above the goal; 10 cm works.
+    # At 0.9 m the arm cannot hold a top-down gripper 15 cm (or 12 cm) above the goal; 9 cm works.
     q0 = planner.solve(RigidTransform(R_DOWN, [0.45, 0.0, 0.10]), q_seed=Q_HOME)
     X_goal = RigidTransform(R_DOWN, [0.90, 0.0, 0.03])
     with pytest.raises(PlanningError):
-        planner.solve(RigidTransform(R_DOWN, [0.90, 0.0, 0.22]), q_seed=Q_HOME)
+        planner.solve(RigidTransform(R_DOWN, [0.90, 0.0, 0.15]), q_seed=Q_HOME)
     Q, poses = planner.free_space_waypoints(q0, X_goal)
     assert planner.fk(Q[-1]).IsNearlyEqualTo(X_goal, 1e-4)
-    assert max(X.translation()[2] for X in poses) < 0.15
+    assert max(X.translation()[2] for X in poses) < 0.12
     assert min(planner.table_distance(q) for q in Q) >= planner.table_clearance

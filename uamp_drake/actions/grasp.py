@@ -307,13 +307,22 @@ def grasp_poses(
         "c_w": geo.transform_points(C, geom.cog[None, None])[:, 0], "low1": support[..., 2].min(axis=-1),
         "support": support, "x_center": G_W[0, 3],
     }  # fmt: skip
+    # Balanced start (extreme points exactly opposite): no torque, the sense of the turn is undetermined. A sense
+    # in which nothing needs to turn is not a bifurcation: take it (decided on the walk alone, before the rest).
+    balanced = (np.abs(delta) < tol.balance) & (reasons == "")
+    if balanced.any():
+        b = np.flatnonzero(balanced)
+        sub = (P[b], hn[b], L0[b], R0[b])
+        a_cur, *_, ok_cur = _walk(*sub, fd[b], tol)
+        a_alt, *_, ok_alt = _walk(*sub, -fd[b], tol)
+        flip = ~(ok_cur & (a_cur < tol.flat_angle)) & ok_alt & (a_alt < tol.flat_angle)
+        fd[b[flip]] *= -1.0
     res = _branch(ctx, rows, fd, tol)
 
-    # Balanced start (extreme points exactly opposite): no torque, the outcome is undetermined. Keep a branch in
-    # which nothing needs to turn; else, if both senses lead to equivalent poses (a round or symmetric part), the
-    # choice is immaterial: take the smaller turn. Otherwise the particle fails.
-    bal = np.flatnonzero((np.abs(delta) < tol.balance) & (reasons == ""))
-    bal = bal[~(res["ok"][bal] & (res["angle"][bal] < tol.flat_angle))]  # nothing turns: not a bifurcation
+    # Otherwise, if both senses lead to equivalent poses (a round or symmetric part), the choice is immaterial:
+    # take the smaller turn. Otherwise the particle fails.
+    bal = np.flatnonzero(balanced)
+    bal = bal[~(res["ok"][bal] & (res["angle"][bal] < tol.flat_angle))]
     if len(bal):
         cur = _subset(res, bal)
         alt = _branch(ctx, bal, -fd[bal], tol)

@@ -15,7 +15,8 @@ For each part the scene is fixed, valid and representative of what the planner a
   flags both as "gripper does not reach the object".
 
 Beliefs: σ = 1 mm in x, y and 0.05 rad in yaw (world); place adds 1 mm in z and 0.02 rad in roll/pitch. Reported:
-median wall time over ``--repeats`` of one update with 100 particles and in linearised mode, plus the failing
+median wall time over ``--repeats`` of one update with 100 particles and in linearised mode (``*_ms``; also the
+median process CPU time, ``*_cpu_ms``, which is less sensitive to other jobs on a shared machine), plus the failing
 particle fraction (a failing action is still timed: the planner pays for it too).
 """
 
@@ -116,12 +117,14 @@ def time_part(part, repeats: int, seed: int = 0) -> dict[str, float]:
     rng = np.random.default_rng(seed)
     for action, (update, belief, X_WG, kwargs) in scenes(part).items():
         for mode, key in (("particles", f"{action}_ms"), ("linear", f"{action}_linear_ms")):
-            times, result = [], None
+            times, cpu, result = [], [], None
             for _ in range(repeats):
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 result = update(part, belief, X_WG, mode=mode, n_particles=100, rng=rng, **kwargs)
                 times.append(time.perf_counter() - t0)
+                cpu.append(time.process_time() - c0)
             row[key] = 1e3 * float(np.median(times))
+            row[key.replace("_ms", "_cpu_ms")] = 1e3 * float(np.median(cpu))
             if mode == "particles":
                 row[f"{action}_failed"] = result.failure_fraction
     return row

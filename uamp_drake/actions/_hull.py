@@ -107,7 +107,7 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
         pos, ok = compact(coarse)
         sel = np.take_along_axis(sel, pos, axis=1)
     pts = xy[rows[:, None], sel]  # (N, K0, 2)
-    directions = _DIRECTIONS if sel.shape[1] > 48 else _DIRECTIONS[::4]  # small sets: little to prune
+    directions = _DIRECTIONS if sel.shape[1] > 128 else _DIRECTIONS[::4]  # small sets: little to prune
     keep, (e, ext) = _prune(pts, ok, directions, tie)
     idx, valid = compact(keep)  # (N, K) positions into pts
 

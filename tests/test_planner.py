@@ -264,3 +264,49 @@ def test_bad_input_raises():
     planner = Planner(part, fake_models(), looked_point=LOOK_AT)
     with pytest.raises(PlannerError, match="needs the part held"):
         planner.apply(released_root(part), Action("look", np.eye(4)))
+
+
+def test_screened_extrinsic_models_equal_the_action_updates():
+    """The planner's early-exit models give the actions' own results: same belief when valid, invalid when the
+    update has a failing particle; calling them is the plain update (failures dropped)."""
+    from uamp_drake.actions.grasp import grasp_update
+    from uamp_drake.actions.place import place_update
+    from uamp_drake.actions.push import push_update
+    from uamp_drake.gripper import GripperModel
+    from uamp_drake.planner import screened_extrinsic_models
+
+    part = lplate_part()
+    gripper = GripperModel()
+    screened = screened_extrinsic_models(part, gripper=gripper, n_particles=40, screen=5)
+    plain = {
+        "place": lambda b, X, rng: place_update(part, b, X, n_particles=40, rng=rng),
+        "grasp": lambda b, X, rng: grasp_update(part, b, X, gripper=gripper, n_particles=40, rng=rng),
+        "push": lambda b, X, rng: push_update(part, b, X, gripper=gripper, n_particles=40, rng=rng),
+    }
+    planner = Planner(part, screened, seed=1)
+    root = held_root(part, "plate")
+    seen = {True: 0, False: 0}
+    for place in planner.candidates(root):
+        nxt = planner.apply(root, place)
+        pairs = [(root.belief, place)]
+        if nxt.valid:
+            world = nxt.state.belief
+            pairs += [(world.transformed(se3.inverse(a.X_WG), "G"), a) for a in planner.candidates(nxt.state)]
+        for belief, action in pairs:
+            ref = plain[action.kind](belief, action.X_WG, np.random.default_rng(4))
+            got = screened[action.kind].screened(belief, action.X_WG, np.random.default_rng(4))
+            full = screened[action.kind](belief, action.X_WG, np.random.default_rng(4))
+            assert got.valid == ref.valid
+            assert np.array_equal(full.failed, ref.failed) and full.reasons == ref.reasons
+            if ref.valid:
+                assert np.array_equal(got.belief.mean, ref.belief.mean)
+                assert np.array_equal(got.belief.cov, ref.belief.cov)
+            seen[ref.valid] += 1
+    assert seen[True] >= 3
+    # a grasp 1 m away from the part closes on nothing: invalid after the screen, like the full update
+    released = PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), np.eye(4), False)
+    away = se3.make_pose(se3.rot_y(np.pi / 2), [1.0, 0.0, 0.003])
+    belief = released.belief.transformed(se3.inverse(away), "G")
+    got = screened["grasp"].screened(belief, away, np.random.default_rng(0))
+    assert not got.valid and len(got.failed) == 5 and got.reasons == ("The object cannot be grasped",)
+    assert not plain["grasp"](belief, away, np.random.default_rng(0)).valid

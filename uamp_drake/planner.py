@@ -56,6 +56,8 @@ ACTION_ERRORS: tuple[type[BaseException], ...] = (ValueError, ArithmeticError, n
 
 
 SENSING = frozenset({"touch", "look"})
+#: particles of an extrinsic update evaluated first; if one fails the action is invalid without the rest
+SCREEN_PARTICLES = 10
 STARVED = "particle starvation: the fitted covariance lost rank"
 
 
@@ -393,7 +395,7 @@ class Planner:
         kind = action.kind
         t0 = time.perf_counter()
         try:
-            result = model(belief_in, action.X_WG, rng)
+            result = getattr(model, "screened", model)(belief_in, action.X_WG, rng)
         except ACTION_ERRORS as err:
             return Transition(None, np.inf, 1.0, (str(err),))
         finally:
@@ -513,6 +515,7 @@ def default_action_models(
     touch_options: Mapping | None = None,
     look_options: Mapping | None = None,
     look_part=None,
+    screen: int = SCREEN_PARTICLES,
 ) -> dict[str, ActionModel]:
     """The real action models of :mod:`uamp_drake.actions` with ``part`` and parameters bound.
 
@@ -520,29 +523,35 @@ def default_action_models(
     :class:`uamp_drake.camera.PinholeCamera`) what Look renders with; ``touch_options`` / ``look_options`` are
     extra keyword arguments of ``touch_update`` / ``look_update``. ``n_touch`` overrides ``n_sensing`` for Touch.
     ``look_part`` optionally replaces the part's mesh for rendering (e.g. its convex hull, to plan faster).
-    Only the requested ``kinds`` are built.
+    Only the requested ``kinds`` are built. In particle mode the extrinsic models are :class:`ScreenedModel` s
+    (``screen`` = 0: plain closures over the ``*_update`` functions); they give the same results, the planner
+    just finds invalid actions sooner.
     """
     kinds = set(kinds)
     models: dict[str, ActionModel] = {}
     if kinds & {"place", "grasp", "push"}:
-        from uamp_drake.actions.grasp import grasp_update
-        from uamp_drake.actions.place import place_update
-        from uamp_drake.actions.push import push_update
         from uamp_drake.gripper import GripperModel
 
         gripper = GripperModel() if gripper is None else gripper
+        if mode == "particles" and screen > 0:
+            models.update(screened_extrinsic_models(part, gripper=gripper, support_z=support_z,
+                                                    n_particles=n_extrinsic, screen=screen))
+        else:
+            from uamp_drake.actions.grasp import grasp_update
+            from uamp_drake.actions.place import place_update
+            from uamp_drake.actions.push import push_update
 
-        def place(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
-            return place_update(part, b, X, support_z=support_z, gripper=gripper, mode=mode,
-                                n_particles=n_extrinsic, rng=rng)
+            def place(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+                return place_update(part, b, X, support_z=support_z, gripper=gripper, mode=mode,
+                                    n_particles=n_extrinsic, rng=rng)
 
-        def grasp(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
-            return grasp_update(part, b, X, gripper=gripper, mode=mode, n_particles=n_extrinsic, rng=rng)
+            def grasp(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+                return grasp_update(part, b, X, gripper=gripper, mode=mode, n_particles=n_extrinsic, rng=rng)
 
-        def push(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
-            return push_update(part, b, X, gripper=gripper, mode=mode, n_particles=n_extrinsic, rng=rng)
+            def push(b: PoseBelief, X: np.ndarray, rng: np.random.Generator) -> ActionResult:
+                return push_update(part, b, X, gripper=gripper, mode=mode, n_particles=n_extrinsic, rng=rng)
 
-        models.update({"place": place, "grasp": grasp, "push": push})
+            models.update({"place": place, "grasp": grasp, "push": push})
     if "touch" in kinds:
         from uamp_drake.actions.touch import touch_update
 
@@ -568,3 +577,80 @@ def default_action_models(
 
         models["look"] = look
     return {k: v for k, v in models.items() if k in kinds}
+
+
+
+@dataclass(frozen=True)
+class ScreenedModel:
+    """A particle action model (place, grasp or push) that the planner can evaluate with an early exit.
+
+    Calling it is the action's own ``*_update`` in particle mode: ``belief.sample(n_particles, rng)``, the batched
+    ``*_poses`` function, then the belief fit (failed particles dropped). :meth:`screened` evaluates the same
+    particles, the first ``screen`` of them first; particle outcomes are independent, so a valid result is
+    identical, and an action with a failing particle among the first ``screen`` is invalid either way (its result
+    then carries only the screened particles' failures). :meth:`Planner.apply` uses :meth:`screened`.
+
+    ``poses(X_WG, X_GO (N,4,4)) -> (X_GO_new (N,4,4), reasons (N,))``; beliefs are gripper-frame in and out.
+    """
+
+    poses: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    n_particles: int
+    screen: int = SCREEN_PARTICLES
+
+    def __post_init__(self) -> None:
+        if self.screen < 1 or self.n_particles < 1:
+            raise PlannerError(f"screen and n_particles must be >= 1, got {self.screen}, {self.n_particles}")
+
+    def _particles(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator):
+        from uamp_drake.actions._fit import validate_inputs
+
+        X_WG = validate_inputs(belief, X_WG, "particles", self.n_particles, rng)
+        return X_WG, belief.sample(self.n_particles, rng)
+
+    def __call__(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator) -> ActionResult:
+        from uamp_drake.actions._fit import fit_result
+
+        X_WG, particles = self._particles(belief, X_WG, rng)
+        out, reasons = self.poses(X_WG, particles)
+        return fit_result(out, reasons, belief.mean)
+
+    def screened(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator) -> ActionResult:
+        from uamp_drake.actions._fit import fit_result
+
+        X_WG, particles = self._particles(belief, X_WG, rng)
+        k = min(self.screen, self.n_particles)
+        out_a, reasons_a = self.poses(X_WG, particles[:k])
+        reasons_a = np.asarray(reasons_a, dtype=object)
+        failed_a = reasons_a != ""
+        if failed_a.any():
+            return ActionResult.from_failures(None, failed_a, reasons_a)
+        if k == self.n_particles:
+            return fit_result(out_a, reasons_a, belief.mean)
+        out_b, reasons_b = self.poses(X_WG, particles[k:])
+        return fit_result(np.concatenate([out_a, out_b]),
+                          np.concatenate([reasons_a, np.asarray(reasons_b, dtype=object)]), belief.mean)
+
+
+def screened_extrinsic_models(part, *, gripper, support_z: float = 0.0, n_particles: int = 100,
+                              screen: int = SCREEN_PARTICLES) -> dict[str, ScreenedModel]:
+    """Place, grasp and push :class:`ScreenedModel` s equal to ``place_update`` / ``grasp_update`` /
+    ``push_update`` in particle mode (same particles, same fitted belief) for ``part`` and ``gripper``."""
+    from uamp_drake.actions import _geometry as geo
+    from uamp_drake.actions import grasp as grasp_mod
+    from uamp_drake.actions import place as place_mod
+    from uamp_drake.actions import push as push_mod
+
+    geom = geo.part_geometry(part)
+    tol = geo.Tolerances.for_size(geom.size)
+
+    def place(X: np.ndarray, P: np.ndarray):
+        return place_mod.place_poses(geom.hull_vertices, geom.cog, X, P, support_z=support_z, tolerances=tol,
+                                     geometry=geom)[:2]
+
+    def grasp(X: np.ndarray, P: np.ndarray):
+        return grasp_mod.grasp_poses(geom, X, P, gripper, tol)[:2]
+
+    def push(X: np.ndarray, P: np.ndarray):
+        return push_mod.push_poses(geom, X, P, gripper, tol)[:2]
+
+    return {k: ScreenedModel(f, n_particles, screen) for k, f in (("place", place), ("grasp", grasp), ("push", push))}

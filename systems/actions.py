@@ -11,6 +11,12 @@ per plant step):
 * ``record`` (abstract `ActionRecord`: plan, phase times, error, measured gripper pose ``X_WG_measured`` at the
   start of the system's ``key_phase``, the moment the action model refers to)
 
+Actions may carry execution options (`ExecutableAction`): ``travel``, the push stroke (`push_travel` computes it
+from the belief so that the stroke starts clear of the part), and ``flip``, execution rolled 180° about x_G
+(`FLIP_X`; a system falls back to it when the planned pose cannot be planned, and a held part keeps its grasp's
+flip). Feasibility checks for the planner: `grasp_pads_clear` (open pads do not enter the part on the approach),
+`push_tips_part` (a push would tip the part over).
+
 Inputs: ``arm_state`` (12), ``gripper_state`` (4) and, for Touch, ``contact_results``. Finger joint value =
 distance of a pad's inner face from the gripper centre plane (0: closed; commanded past contact, the 40 N effort
 limit caps the grip; with finger kp 3000 N/m a 10 mm opening gives 30 N). Frames: W world, G gripper tip (x_G

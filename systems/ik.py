@@ -2,8 +2,14 @@
 
 `ArmPlanner` owns a small planning plant (arm, gripper, table; no part): it solves pose IK for G, turns
 Cartesian key poses into IK waypoints about every 2 cm, checks them against the table with a signed-distance
-query, and times them into a `PiecewisePolynomial` (cubic, shape preserving). Frames: W world, G gripper tip.
-Units: metres, radians, seconds.
+query, and times them into a `PiecewisePolynomial` (cubic, shape preserving). Free-space moves go through raised
+waypoints above the start and the goal (15 cm, else lower), else through a joint-space interpolation.
+
+Reachability for the planner: `ArmPlanner.reachable(X_WG)` (IK + table clearance; the gripper's 180° roll about
+x_G, `FLIP_X`, is the same grasp) and `make_reachability_validity(arm_planner, part=part)`, a
+``validity(state, action) -> bool`` for ``uamp_drake.planner.Planner(..., validity=...)``.
+
+Frames: W world, G gripper tip. Units: metres, radians, seconds.
 """
 
 from __future__ import annotations

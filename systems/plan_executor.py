@@ -17,6 +17,11 @@ Build once, run many trials (the experiments run hundreds)::
 its action system until done; the `BeliefEstimator` applies the action's belief update with the simulated
 observation. Execution stops at the first failed step unless ``stop_on_failure=False``.
 
+Execution options (`uamp_drake.systems.actions.ExecutableAction`): a push's stroke length comes from the
+estimator's belief before it (`push_travel`); a grasp executed rolled 180° about x_G (its fallback when the planned
+pose is not plannable) makes the following held actions roll too, and `PlanExecutor.X_WG` (used for the carried
+beliefs in the logs) is then the un-rolled, planned gripper frame.
+
 Beliefs: ``initial_belief`` is ``X_WO`` (frame "W") for a part on the table and ``X_GO`` (frame "G", relative to the
 gripper tip frame G) for a held part, as `uamp_drake.planner.PlannerState`. Every `StepLog` carries the estimator's
 belief after the step in the world (``belief_W``) and the true part pose ``X_WO_true`` at the same moment.

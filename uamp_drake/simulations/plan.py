@@ -4,8 +4,11 @@ The part rests on its most stable hull face (lowest centre of gravity) with its 
 belief about it is that pose with σ = 2 mm in x, y and 50 mrad in yaw (world frame), and the true pose is drawn
 from that belief (``--seed``). The planner (`uamp_drake.planner.Planner`, real action models) searches plans of up
 to ``--depth`` actions that end with the part held and the lowest uncertainty score; candidates the UR5e cannot
-reach, or whose gripper would hit the table, are rejected by an IK check on the station's robot. The best plan is
-executed by `uamp_drake.systems.plan_executor.PlanExecutor`, and predicted vs simulated pose are printed per step.
+reach, whose gripper would hit the table, whose open pads would enter the part, or pushes that would tip it, are
+rejected (`uamp_drake.systems.ik.make_reachability_validity`). For a part symmetric about x_O (shaft, bearing) the
+planner also gets each grasp rolled about that axis to a horizontal closing axis (`roll_aligned_grasps`). The best
+plan is executed by `uamp_drake.systems.plan_executor.PlanExecutor`, and predicted vs simulated pose are printed
+per step; ``--place-at X Y YAW`` appends a place of the held part at that target (paper §VI) and prints the error.
 """
 
 from __future__ import annotations

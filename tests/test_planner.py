@@ -310,3 +310,18 @@ def test_screened_extrinsic_models_equal_the_action_updates():
     got = screened["grasp"].screened(belief, away, np.random.default_rng(0))
     assert not got.valid and len(got.failed) == 5 and got.reasons == ("The object cannot be grasped",)
     assert not plain["grasp"](belief, away, np.random.default_rng(0)).valid
+
+
+def test_parallel_enumeration_equals_serial():
+    part = lplate_part()
+    root = held_root(part, "plate")
+    serial = Planner(part, fake_models(), looked_point=LOOK_AT, seed=5, n_touch=3)
+    forked = Planner(part, fake_models(), looked_point=LOOK_AT, seed=5, n_touch=3)
+    a = serial.best_per_depth(root, 3, "all")
+    b = forked.best_per_depth(root, 3, "all", processes=2)
+    for pa, pb in zip(a, b, strict=True):
+        assert [x.label for x in pa.actions] == [x.label for x in pb.actions]
+        assert pa.score == pb.score
+    assert forked.stats.evaluations == serial.stats.evaluations > 0
+    with pytest.raises(PlannerError):
+        forked.best_per_depth(root, 2, processes=0)

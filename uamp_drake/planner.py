@@ -206,6 +206,29 @@ class PlannerStats:
     seconds_by_kind: dict[str, float] = field(default_factory=dict)
     evaluations_by_kind: dict[str, int] = field(default_factory=dict)
 
+    def merge(self, other: PlannerStats) -> None:
+        """Add another planner's counters (e.g. of a worker process) to these."""
+        self.evaluations += other.evaluations
+        self.memo_hits += other.memo_hits
+        self.invalid += other.invalid
+        self.rejected_by_validity += other.rejected_by_validity
+        for mine, theirs in ((self.reasons, other.reasons), (self.seconds_by_kind, other.seconds_by_kind),
+                             (self.evaluations_by_kind, other.evaluations_by_kind)):
+            for k, v in theirs.items():
+                mine[k] = mine.get(k, 0) + v
+
+
+_FORKED: tuple | None = None
+"""(planner, root, root score, root actions, depth, kinds) inherited by forked workers of best_per_depth."""
+
+
+def _subtree_in_worker(index: int) -> tuple[list[Plan | None], PlannerStats]:
+    planner, root, root_score, actions, depth, kinds = _FORKED
+    planner.stats = PlannerStats()
+    best: list[Plan | None] = [None] * (depth + 1)
+    planner._visit_action(root, root_score, root, (), actions[index], depth, kinds, best)
+    return best, planner.stats
+
 
 def resolve_action_set(action_set: str | Iterable[str]) -> frozenset[str]:
     """Action kinds of a named set ("all", "extrinsic", "static") or of an explicit collection of kinds."""
@@ -423,7 +446,7 @@ class Planner:
         return Plan(root, self.score(root))
 
     def best_per_depth(
-        self, root: PlannerState, depth: int = 3, action_set: str | Iterable[str] = "all"
+        self, root: PlannerState, depth: int = 3, action_set: str | Iterable[str] = "all", *, processes: int = 1
     ) -> list[Plan | None]:
         """Exhaustive enumeration: the lowest-score plan ending grasped for each number of actions 0..depth.
 
@@ -431,28 +454,67 @@ class Planner:
         breadth-first creation order). Entry k is ``None`` when no sequence of k actions ends with the part held.
         Branches that cannot end held within the depth (a place or push as the last action, or no grasp in the
         set) are not evaluated.
+
+        ``processes`` > 1 explores the subtrees of the root's actions in that many forked worker processes (POSIX
+        only). The result is identical (random numbers depend on the evaluated content only, ties go to the
+        earlier root action); the workers' counters are added to :attr:`stats`, their memos are not kept.
         """
         if depth < 0:
             raise PlannerError(f"depth must be >= 0, got {depth}")
+        if processes < 1:
+            raise PlannerError(f"processes must be >= 1, got {processes}")
         kinds = resolve_action_set(action_set)
-        best: list[Plan | None] = [None] * (depth + 1)
         root_score = self.score(root)
+        best: list[Plan | None] = [None] * (depth + 1)
+        if root.grasped:
+            best[0] = Plan(root, root_score)
+        if depth == 0:
+            return best
+        actions = self._expandable(root, 0, depth, kinds)
+        if processes == 1 or len(actions) < 2:
+            for action in actions:
+                self._visit_action(root, root_score, root, (), action, depth, kinds, best)
+            return best
+        return self._best_in_workers(root, root_score, actions, depth, kinds, best, processes)
 
-        def visit(state: PlannerState, steps: tuple[PlanStep, ...], score: float) -> None:
-            d = len(steps)
-            if state.grasped and (best[d] is None or score < best[d].score):
-                best[d] = Plan(root, root_score, steps, float(d))
-            if d == depth:
-                return
-            left_after = depth - d - 1
-            for action in self.candidates(state, kinds):
-                if not HOLDS_AFTER[action.kind] and (left_after < 1 or "grasp" not in kinds):
-                    continue
-                tr = self.apply(state, action)
-                if tr.valid:
-                    visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)), tr.score)
+    def _expandable(self, state: PlannerState, d: int, depth: int, kinds: frozenset[str]) -> list[Action]:
+        """Candidates at ``state`` (d actions done) after which the part can still end held within ``depth``."""
+        left_after = depth - d - 1
+        return [a for a in self.candidates(state, kinds)
+                if HOLDS_AFTER[a.kind] or (left_after >= 1 and "grasp" in kinds)]
 
-        visit(root, (), root_score)
+    def _visit_action(self, root: PlannerState, root_score: float, state: PlannerState,
+                      steps: tuple[PlanStep, ...], action: Action, depth: int, kinds: frozenset[str],
+                      best: list[Plan | None]) -> None:
+        """Apply ``action`` at ``state`` and enumerate the subtree below it, updating ``best`` in place."""
+        tr = self.apply(state, action)
+        if not tr.valid:
+            return
+        steps = (*steps, PlanStep(action, tr.state, tr.score))
+        d = len(steps)
+        if tr.state.grasped and (best[d] is None or tr.score < best[d].score):
+            best[d] = Plan(root, root_score, steps, float(d))
+        if d == depth:
+            return
+        for nxt in self._expandable(tr.state, d, depth, kinds):
+            self._visit_action(root, root_score, tr.state, steps, nxt, depth, kinds, best)
+
+    def _best_in_workers(self, root, root_score, actions, depth, kinds, best, processes):
+        import multiprocessing
+
+        global _FORKED
+        _FORKED = (self, root, root_score, actions, depth, kinds)
+        try:
+            ctx = multiprocessing.get_context("fork")
+            with ctx.Pool(min(processes, len(actions))) as pool:
+                parts = pool.map(_subtree_in_worker, range(len(actions)), chunksize=1)
+        finally:
+            _FORKED = None
+        for sub, stats in parts:  # in root-action order: strict < keeps the earlier action on ties
+            for k, plan in enumerate(sub):
+                if plan is not None and (best[k] is None or plan.score < best[k].score):
+                    best[k] = plan
+            self.stats.merge(stats)
         return best
 
     def search(

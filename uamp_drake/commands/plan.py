@@ -26,6 +26,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--seed", type=int, default=0, help="planner seed")
     parser.add_argument("--no-collision-check", action="store_true",
                         help="do not reject gripper poses penetrating the table")
+    parser.add_argument("--processes", type=int, default=None,
+                        help="worker processes for the search (default min(2, cpus); results are identical)")
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.set_defaults(func=run)
 
@@ -50,23 +52,30 @@ def plan_to_json(plan: Plan | None, depth: int) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.experiments.table1 import _load_part, initial_state, standard_setup
+    from uamp_drake.experiments.table1 import _load_part, initial_state, standard_setup, table1_gripper
 
     if args.depth < 0:
         print("error: --depth must be >= 0", file=sys.stderr)
         return 2
+    if args.processes is not None and args.processes < 1:
+        print("error: --processes must be >= 1", file=sys.stderr)
+        return 2
+    import os
+
+    processes = args.processes or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         part = _load_part(args.part, args.cad)
-    models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check)
+    models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check,
+                                                                gripper=table1_gripper())
     from uamp_drake.planner import Planner
 
     root, _ = initial_state(part, models["grasp"], np.random.default_rng([args.seed, 7]))
     planner = Planner(part, models, seed=args.seed, looked_point=looked_point, validity=validity,
                       pusher_half_width=half_width)
     t_setup = time.perf_counter() - t0
-    plans = planner.best_per_depth(root, args.depth, args.actions)
+    plans = planner.best_per_depth(root, args.depth, args.actions, processes=processes)
     t_total = time.perf_counter() - t0
     out = {
         "part": part.name,

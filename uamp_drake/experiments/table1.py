@@ -128,7 +128,8 @@ def run_part(
     """Table I columns for one part: one planner (shared memo, common random numbers) for every action set."""
     t0 = time.perf_counter()
     if models is None:
-        models, looked_point, pusher_half_width, validity = standard_setup(part, validity=validity)
+        models, looked_point, pusher_half_width, validity = standard_setup(part, validity=validity,
+                                                                           gripper=table1_gripper())
     try:
         root, root_failure = initial_state(part, models["grasp"], np.random.default_rng([seed, 7]))
     except RuntimeError as err:  # the initial grasp itself is impossible: no column at all
@@ -180,10 +181,25 @@ TOUCH_PARTICLES = 50
 LOOK_SCALE = 0.25
 
 
-def standard_setup(part, *, validity: Callable | None = None, collision_check: bool = True):
+#: Largest pad opening of the Table I harness [m]. The reference has no opening limit; our physical default
+#: (:class:`uamp_drake.gripper.GripperModel`, 85 mm) cannot close across the base's 120 mm ``default_grasp``, so
+#: the harness admits the paper's grasps with a 150 mm opening (a deliberate setting of the experiment only).
+TABLE1_MAX_OPENING = 0.15
+
+
+def table1_gripper():
+    """The gripper of the Table I harness: :class:`uamp_drake.gripper.GripperModel` with
+    :data:`TABLE1_MAX_OPENING` (pads, reach and widths are the defaults)."""
+    from uamp_drake.gripper import GripperModel
+
+    return GripperModel(max_opening=TABLE1_MAX_OPENING)
+
+
+def standard_setup(part, *, validity: Callable | None = None, collision_check: bool = True, gripper=None):
     """The action models, look point, pusher half width and validity check used for Table I.
 
-    Gripper: :class:`uamp_drake.gripper.GripperModel` defaults. Touch: a table whose top is the support plane
+    Gripper: ``gripper``, default :class:`uamp_drake.gripper.GripperModel` defaults (the physical 85 mm opening;
+    :func:`run_table1` and ``uamp plan`` pass :func:`table1_gripper`). Touch: a table whose top is the support plane
     ``z = 0`` (exact numpy distance, the part's hull against the table), :data:`TOUCH_PARTICLES` particles. Look:
     :func:`uamp_drake.camera.default_camera` at a quarter of its resolution rendering the part's convex hull,
     parts presented at its look target. Validity: the gripper pads at the action pose must not penetrate the
@@ -193,7 +209,7 @@ def standard_setup(part, *, validity: Callable | None = None, collision_check: b
     from uamp_drake.gripper import GripperModel
     from uamp_drake.scene_query import Environment
 
-    gripper = GripperModel()
+    gripper = GripperModel() if gripper is None else gripper
     environment = Environment.table(0.0)
     models = default_action_models(
         part, gripper=gripper, support_z=0.0, environment=environment,
@@ -250,7 +266,8 @@ def _task(args: tuple[str, str | None, int, int, bool]) -> PartResult:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         part = _load_part(name, cad)
-    models, looked_point, half_width, validity = standard_setup(part, collision_check=collision_check)
+    models, looked_point, half_width, validity = standard_setup(part, collision_check=collision_check,
+                                                                gripper=table1_gripper())
     return run_part(part, seed=seed, depth=depth, models=models, validity=validity, looked_point=looked_point,
                     pusher_half_width=half_width)
 

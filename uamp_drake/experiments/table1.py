@@ -344,7 +344,10 @@ def aggregate(results: Sequence[PartResult], wall_time_s: float, seeds: Sequence
     by_part: dict[str, list[PartResult]] = {}
     for r in sorted(results, key=lambda r: r.seed):
         by_part.setdefault(r.part, []).append(r)
-    out: dict = {"wall_time_s": wall_time_s, "seeds": list(seeds), "parts": {}}
+    out: dict = {"wall_time_s": wall_time_s, "seeds": list(seeds), "settings": {
+        "gripper_max_opening_m": TABLE1_MAX_OPENING, "extrinsic_particles": 100, "touch_particles": TOUCH_PARTICLES,
+        "look_particles": 10, "look_scale": LOOK_SCALE, "table_collision_check": "gripper pads vs table (Drake)",
+        "depth": 3}, "parts": {}}
     for part in [p for p in PART_ORDER if p in by_part] + sorted(set(by_part) - set(PART_ORDER)):
         runs = by_part[part]
         entry: dict = {}

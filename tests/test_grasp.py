@@ -5,8 +5,8 @@ import pytest
 import trimesh
 
 from uamp_drake import se3
-from uamp_drake.actions._geometry import PartGeometry
-from uamp_drake.actions.grasp import BALANCED_FIRST, CANNOT_GRASP, grasp_update
+from uamp_drake.actions._geometry import PartGeometry, Tolerances, part_geometry
+from uamp_drake.actions.grasp import BALANCED_FIRST, CANNOT_GRASP, grasp_poses, grasp_update
 from uamp_drake.actions.push import INVALID_TRANSFORM
 from uamp_drake.belief import PoseBelief
 from uamp_drake.gripper import GripperModel
@@ -130,7 +130,7 @@ def test_cylinder_grasped_across_its_axis_is_valid(mode):
     assert abs(world.mean[1, 3]) < 1e-9 and world.mean[2, 3] == pytest.approx(X_WO[2, 3], abs=1e-9)
 
 
-def test_balanced_grasp_of_an_asymmetric_part_fails():
+def test_balanced_grasp_of_an_asymmetric_part():
     # A prism whose extreme points along the closing axis are exactly opposite, with different edges on the two
     # sides: turning one way or the other ends in different poses, so the outcome is undetermined.
     outline = np.array([[-0.01, -0.012], [0.004, -0.012], [0.012, 0.0], [0.002, 0.012], [-0.012, 0.0]])
@@ -142,8 +142,13 @@ def test_balanced_grasp_of_an_asymmetric_part_fails():
     belief, X_WG = grasp_scene(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.0]), tip_z=0.01)
     lin = grasp_update(part, belief, X_WG, mode="linear")
     assert lin.belief is None and lin.reasons == (BALANCED_FIRST,)
-    par = grasp_update(part, belief, X_WG, rng=np.random.default_rng(0))
-    assert par.failure_fraction == 1.0 and par.reasons == (BALANCED_FIRST,)
+    # Particles: an unstable equilibrium, each goes one way or the other (both outcomes appear), none "fails".
+    out, reasons, _ = grasp_poses(part_geometry(part), X_WG, belief.sample(40, np.random.default_rng(0)),
+                                  GripperModel(), Tolerances.for_size(part.size), split_rng=np.random.default_rng(1))
+    assert BALANCED_FIRST not in set(reasons)
+    placed = X_WG @ out
+    yaw = np.round(np.arctan2(placed[:, 1, 0], placed[:, 0, 0]), 6)
+    assert len(set(yaw[reasons == ""])) >= 2
     # With yaw noise the sign of the lever arm decides each particle (a mixture): none is "balanced".
     noisy, _ = grasp_scene(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.05**2]), tip_z=0.01)
     assert BALANCED_FIRST not in grasp_update(part, noisy, X_WG, rng=np.random.default_rng(0)).reasons

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from uamp_drake import se3
-from uamp_drake.actions._geometry import PartGeometry
+from uamp_drake.actions._geometry import PartGeometry, Tolerances
 from uamp_drake.actions.place import BALANCED_FIRST, BALANCED_SECOND, UNSTABLE, place_poses, place_update
 from uamp_drake.belief import PoseBelief
 
@@ -139,5 +139,12 @@ def test_balanced_on_an_edge_of_an_asymmetric_part_fails():
     g = R @ geom.cog
     edge = R @ np.array([0.0, outline[0, 0], 0.0])
     assert abs(g[1] - edge[1]) < 1e-15
-    result = place_update(geom, to_gripper(X_WO, np.diag([1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0])), X_WG, mode="linear")
+    belief = to_gripper(X_WO, np.diag([1e-6, 1e-6, 1e-6, 0.0, 0.0, 0.0]))
+    result = place_update(geom, belief, X_WG, mode="linear")
     assert result.belief is None and result.reasons == (BALANCED_SECOND,)
+    # Particles: an unstable equilibrium, each falls one way or the other; none fails as "balanced".
+    out, reasons = place_poses(geom.hull_vertices, geom.cog, X_WG, belief.sample(20, np.random.default_rng(0)),
+                               tolerances=Tolerances.for_size(geom.size), geometry=geom,
+                               split_rng=np.random.default_rng(1))
+    assert BALANCED_SECOND not in set(reasons)
+    assert len({tuple(np.round((X_WG @ o)[:3, 2], 6)) for o in out}) == 2

@@ -5,11 +5,12 @@ import pytest
 import trimesh
 
 from uamp_drake import se3
-from uamp_drake.actions._geometry import PartGeometry
+from uamp_drake.actions._geometry import PartGeometry, Tolerances
 from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
-from uamp_drake.actions.push import BALANCED, COG_OUTSIDE, NOT_REACHED, push_update
+from uamp_drake.actions.push import BALANCED, COG_OUTSIDE, NOT_REACHED, push_poses, push_update
 from uamp_drake.belief import PoseBelief
+from uamp_drake.gripper import GripperModel
 
 R_TOP_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])  # z_G = +x_W: push along +x
 
@@ -104,7 +105,7 @@ def test_round_part_pushed_at_a_vertex_is_valid(mode):
     assert abs(abs(np.arctan2(world.mean[1, 0], world.mean[0, 0])) - (np.pi - np.pi / 16)) < 1e-9
 
 
-def test_balanced_push_of_an_asymmetric_part_fails():
+def test_balanced_push_of_an_asymmetric_part():
     # The CoG exactly behind the first contact vertex, whose two neighbouring edges differ: the two senses end in
     # different poses, so the outcome is undetermined.
     outline = np.array([[-0.012, 0.0], [-0.004, -0.01], [0.01, -0.008], [0.01, 0.009], [-0.002, 0.012]])
@@ -122,5 +123,10 @@ def test_balanced_push_of_an_asymmetric_part_fails():
     belief = in_gripper(X_WO, np.diag([1e-6, 0.0, 0.0, 0.0, 0.0, 0.0]), X_WG)
     lin = push_update(part, belief, X_WG, mode="linear")
     assert lin.belief is None and lin.reasons == (BALANCED,)
-    par = push_update(part, belief, X_WG, rng=np.random.default_rng(0))
-    assert par.failure_fraction == 1.0 and par.reasons == (BALANCED,)
+    # Particles: an unstable equilibrium, each goes one way or the other (both outcomes appear), none "fails".
+    out, reasons, _ = push_poses(part, X_WG, belief.sample(40, np.random.default_rng(0)), GripperModel(),
+                                 Tolerances.for_size(part.size), split_rng=np.random.default_rng(1))
+    assert BALANCED not in set(reasons)
+    placed = X_WG @ out
+    yaw = np.round(np.arctan2(placed[:, 1, 0], placed[:, 0, 0]), 6)
+    assert len(set(yaw[reasons == ""])) >= 2

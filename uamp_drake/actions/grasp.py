@@ -23,12 +23,16 @@ contact sets of phase 5 are reduced to their extreme points; tolerances scale wi
 Balanced configurations (the reference decides them by rounding noise, §10.3) — a lever arm below
 ``Tolerances.balance`` (1e-6·size) is zero:
 
-* *first rotation* (the two extreme points exactly opposite, e.g. a round part or a box held across a diagonal):
-  no torque, so the sense of the turn is undetermined. If one sense needs no turn at all, it is taken. Otherwise
-  both senses are evaluated; if they end in **equivalent poses** (:meth:`._geometry.PartGeometry.equivalent`: equal
-  up to a symmetry of the mesh, or up to a rotation about the axis of a ``symmetric_x`` part — a round part rolling
-  between the pads ends in the same state), the smaller turn is taken. Only genuinely different outcomes fail
-  ("Balanced at the first rotation").
+* *first rotation* (the two extreme points exactly opposite, e.g. a round part, a box held across a diagonal, or
+  both extreme points on the same edge plane of the pads, whose cut points all share one coordinate along the
+  pads): no torque, so the sense of the turn is undetermined. If one sense needs no turn at all, it is taken.
+  Otherwise both senses are evaluated; if they end in **equivalent poses**
+  (:meth:`._geometry.PartGeometry.equivalent`: equal up to a symmetry of the mesh, or up to a rotation about the
+  axis of a ``symmetric_x`` part — a round part rolling between the pads ends in the same state), the smaller turn
+  is taken. If they differ, the configuration is an unstable equilibrium decided by perturbations below the
+  model's resolution: in particle mode the particle goes one way or the other at random (the belief shows the
+  two outcomes as spread, like the particles next to the balance, which the sign of their lever arm sends either
+  way); a single pose (linearised mode) fails with "Balanced at the first rotation".
 * *second rotation* (the opposite contact exactly in the plane of the pad edge, e.g. a disc or a cylinder held
   across its axis): no torque about the edge. The part turns towards a side where a fourth point already touches
   a pad; if there is none it stays as it is, resting on its support (the premise of the grasp model). It never
@@ -255,13 +259,21 @@ def grasp_poses(
     tol: geo.Tolerances,
     *,
     legacy_x_closing: bool = False,
+    on_balance: str = "split",
+    split_rng: np.random.Generator | None = None,
 ):
     """Grasp a batch of object poses ``X_GO (N, 4, 4)``.
+
+    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: at random
+    with ``split_rng``, else by particle parity) or fails with "Balanced at the first rotation" (``"fail"``, the
+    linearised mode's single pose).
 
     Returns
     -------
     X_GO_new : (N, 4, 4), reasons : (N,) object ("" = ok), and the fixed-contact data used by the linear mode.
     """
+    if on_balance not in ("split", "fail"):
+        raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
     n = len(X_GO)
     rows = np.arange(n)
     reasons = np.full(n, "", dtype=object)
@@ -339,8 +351,11 @@ def grasp_poses(
             # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
             # determined failure and keeps its reason.)
             fail = open_ & ~same & ((cur["reason"] == "") | (alt["reason"] == ""))
-            alt["reason"][fail] = BALANCED_FIRST
-            use_alt |= fail
+            if on_balance == "fail":  # a single pose (linear mode): undetermined
+                alt["reason"][fail] = BALANCED_FIRST
+                use_alt |= fail
+            else:  # an unstable equilibrium: perturbations below the model's resolution decide, either way
+                use_alt |= fail & (split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1)
         _scatter(res, bal, _take(cur, use_alt, alt))
         fd[bal] = res["con"].fd[bal]
 
@@ -403,7 +418,7 @@ def grasp_update(
     if mode == "linear":
         mean = belief_GO.mean
         out, reasons, fixed = grasp_poses(
-            geom, X_WG, mean[None], gripper, tol, legacy_x_closing=legacy_x_closing
+            geom, X_WG, mean[None], gripper, tol, legacy_x_closing=legacy_x_closing, on_balance="fail"
         )
         if reasons[0]:
             return linear_result(None, None, str(reasons[0]))
@@ -418,5 +433,6 @@ def grasp_update(
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
-    out, reasons, _ = grasp_poses(geom, X_WG, particles, gripper, tol, legacy_x_closing=legacy_x_closing)
+    out, reasons, _ = grasp_poses(geom, X_WG, particles, gripper, tol, legacy_x_closing=legacy_x_closing,
+                                  split_rng=rng)
     return fit_result(out, reasons, belief_GO.mean)

@@ -31,9 +31,11 @@ Fixes of the reference's weaknesses (ALGORITHMS.md §10.3–10.4)
   rotation angle is zero (a face already on the support) is chosen; otherwise both senses are evaluated and, if
   both are stable and end in **equivalent poses** (:meth:`~uamp_drake.actions._geometry.PartGeometry.equivalent`:
   equal up to a symmetry of the mesh or a rotation about the axis of a ``symmetric_x`` part — a round part lying
-  on a line of vertices rolls by half a facet either way into the same state), the smaller turn is taken. Only
-  genuinely different outcomes fail ("Balanced at the second rotation"). The reference instead raised in these
-  cases in its checked paths and rotated about a zero axis otherwise.
+  on a line of vertices rolls by half a facet either way into the same state), the smaller turn is taken.
+  Genuinely different outcomes make it an unstable equilibrium: in particle mode the particle falls one way or
+  the other at random (spread in the belief, not a failure, unless the way it falls is unstable); a single pose
+  (linearised mode) fails ("Balanced at the second rotation"). The reference instead raised in these cases in
+  its checked paths and rotated about a zero axis otherwise.
 * Candidate vertices that coincide with i₁ (phase 2) or lie on the line i₁–i₂ (phase 3) are excluded, so a
   collinear mesh vertex can no longer stop the rotation with a zero angle.
 """
@@ -182,6 +184,8 @@ def place_poses(
     tolerances: geo.Tolerances,
     geometry: geo.PartGeometry | None = None,
     return_contacts: bool = False,
+    on_balance: str = "split",
+    split_rng: np.random.Generator | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Place a batch of object poses.
 
@@ -202,6 +206,11 @@ def place_poses(
         The part (its symmetries decide balanced placements); built from ``vertices`` when needed otherwise.
     return_contacts : bool
         Also return the chosen contacts (internal, for the linearised mode).
+    on_balance : {"split", "fail"}
+        A particle balanced on an edge whose two ways out differ falls one way or the other (``"split"``: at random
+        with ``split_rng``, else by particle parity) or fails with "Balanced at the second rotation" (``"fail"``,
+        the linearised mode's single pose).
+    split_rng : numpy.random.Generator, optional
 
     Returns
     -------
@@ -237,8 +246,12 @@ def place_poses(
         same = stable_a & stable_c & geometry.equivalent(out[u], out_a, 10.0 * tolerances.contact)
         turn = np.abs(geo.so3_angle(alt[:, :3, :3])) < np.abs(geo.so3_angle(motion[u, :3, :3])) - tolerances.angle
         take_alt = same & turn
-        out[u[take_alt]] = out_a[take_alt]
         code[u[same]] = 0
+        if on_balance == "split":  # an unstable equilibrium (particle mode): either way
+            coin = (split_rng.random(len(u)) < 0.5 if split_rng is not None else u % 2 == 1)
+            take_alt |= ~same & coin
+            code[u[~same]] = np.where(np.where(coin, stable_a, stable_c), 0, 3)[~same]
+        out[u[take_alt]] = out_a[take_alt]
         i3, flip = contacts.i3.copy(), contacts.flip.copy()
         i3[u[take_alt]], flip[u[take_alt]] = contacts.i3_alt[u[take_alt]], -flip[u[take_alt]]
         contacts = replace(contacts, i3=i3, flip=flip)
@@ -250,7 +263,7 @@ def place_poses(
 def _linear_map(vertices, cog, X_WG, X_GO, support_z, tol, geometry=None):
     """Fixed-contact place map at the mean; returns (mean_out, reason, function of complex poses)."""
     mean_out, reason, c = place_poses(vertices, cog, X_WG, X_GO[None], support_z=support_z, tolerances=tol,
-                                      geometry=geometry, return_contacts=True)
+                                      geometry=geometry, return_contacts=True, on_balance="fail")
     fixed = vertices[[c.i1[0], c.i2[0], c.i3[0]]]
     G_inv = geo.inverse(X_WG)
 
@@ -319,7 +332,7 @@ def place_update(
         return linear_result(mean_out, jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
     placed, reasons = place_poses(
-        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom
+        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom, split_rng=rng
     )
     return fit_result(placed, reasons, belief_GO.mean)
 

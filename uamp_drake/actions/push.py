@@ -21,8 +21,10 @@ one turn; tolerances scale with the part. A CoG exactly in front of the first co
 ``Tolerances.balance`` = 1e-6·size; the reference decides it by rounding noise) has no torque, so the sense of the
 turn is undetermined: a sense in which an edge already lies flat on the face is taken; else, if both senses end
 in equivalent poses (:meth:`._geometry.PartGeometry.equivalent`: a round part pushed at a vertex of its
-tessellated outline turns by half a facet either way, into the same state), the smaller turn is taken; only
-genuinely different outcomes fail ("Balanced at the first rotation").
+tessellated outline turns by half a facet either way, into the same state), the smaller turn is taken. Genuinely
+different outcomes make it an unstable equilibrium: in particle mode the particle goes one way or the other at
+random (spread in the belief, not a failure); a single pose (linearised mode) fails ("Balanced at the first
+rotation").
 """
 
 from __future__ import annotations
@@ -127,8 +129,17 @@ def push_poses(
     X_GO: np.ndarray,
     gripper: GripperModel,
     tol: geo.Tolerances,
+    on_balance: str = "split",
+    split_rng: np.random.Generator | None = None,
 ) -> tuple[np.ndarray, np.ndarray, _PushContacts]:
-    """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and contacts."""
+    """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and contacts.
+
+    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: at random
+    with ``split_rng``, else by particle parity) or fails with "Balanced at the first rotation" (``"fail"``, the
+    linearised mode's single pose).
+    """
+    if on_balance not in ("split", "fail"):
+        raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
     n = len(X_GO)
     rows = np.arange(n)
     reasons = np.full(n, "", dtype=object)
@@ -185,9 +196,12 @@ def push_poses(
         # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
         # determined failure and keeps its reason.)
         undetermined = open_ & ~same & ((reason[bal] == "") | (r_a == ""))
-        r_a = r_a.copy()
-        r_a[undetermined] = BALANCED
-        use_alt |= undetermined
+        if on_balance == "fail":  # a single pose (linear mode): undetermined
+            r_a = r_a.copy()
+            r_a[undetermined] = BALANCED
+            use_alt |= undetermined
+        else:  # an unstable equilibrium: perturbations below the model's resolution decide, either way
+            use_alt |= undetermined & (split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1)
         b = bal[use_alt]
         motion[b], reason[b], t1[b], t2[b], fd[b] = m_a[use_alt], r_a[use_alt], t1_a[use_alt], t2_a[use_alt], -fd[b]
     ok = reasons == ""
@@ -239,7 +253,7 @@ def push_update(
     X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
     if mode == "linear":
         mean = belief_GO.mean
-        out, reasons, c = push_poses(geom, X_WG, mean[None], gripper, tol)
+        out, reasons, c = push_poses(geom, X_WG, mean[None], gripper, tol, on_balance="fail")
         if reasons[0]:
             return linear_result(None, None, str(reasons[0]))
         G_W = horizontal_frame(X_WG, 2)
@@ -255,5 +269,5 @@ def push_update(
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
-    out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol)
+    out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol, split_rng=rng)
     return fit_result(out, reasons, belief_GO.mean)

@@ -15,6 +15,8 @@ Deliberate differences from the reference (ALGORITHMS.md §10):
 * The 4σ push margin uses the full lever arm of the contact edge's end points in the world, not only the yaw
   variance times the edge length (the reference ignores the distance to the world origin).
 * Random subsets (touch vertices, push edges) are uniform over subsets and come from the caller's generator.
+* A place pose's closing axis counts as horizontal within :data:`PLACE_HORIZONTAL_TOL` (0.02), not 1e-3: the
+  test is made at the noisy belief mean and would otherwise drop the end faces of round parts at random.
 """
 
 from __future__ import annotations
@@ -29,6 +31,12 @@ EPS = 1e-9
 """Geometric tolerance for degenerate directions and strict inside tests [m]."""
 HORIZONTAL_TOL = 1e-3
 """Largest |z| component of a unit axis that still counts as horizontal (closing axis, push direction)."""
+PLACE_HORIZONTAL_TOL = 0.02
+"""Largest |z| component of the closing axis of a place pose (≈1.1°). Levelling a face tilts the gripper by the
+angle between the face normal and the plane normal to the closing axis *at the belief mean*; a 100-particle mean
+carries ~3 mrad of noise, so the reference's 1e-3 randomly rejects the end faces of round parts (observed
+|y_z| = 0–6 mrad for bearing, bearing_spacer, idler_pin, shaft, end_cap), while faces that genuinely turn the
+closing axis are at ≥ 0.03 (ALGORITHMS.md §6.3 uses 1e-3; deliberate difference, docs/TABLE1.md)."""
 
 
 @dataclass(frozen=True)
@@ -133,9 +141,9 @@ def random_subset(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
     return np.sort(rng.choice(n, size=k, replace=False))
 
 
-def closing_axis_horizontal(X_WG: np.ndarray) -> bool:
-    """True when the gripper's closing axis y_G is horizontal in the world (|y_z| <= 1e-3)."""
-    return abs(float(X_WG[2, 1])) <= HORIZONTAL_TOL
+def closing_axis_horizontal(X_WG: np.ndarray, tol: float = HORIZONTAL_TOL) -> bool:
+    """True when the gripper's closing axis y_G is horizontal in the world (|y_z| <= ``tol``, default 1e-3)."""
+    return abs(float(X_WG[2, 1])) <= tol
 
 
 # --------------------------------------------------------------------------------------------------------------
@@ -184,7 +192,7 @@ def place_poses(
 
     The gripper is tilted (about a horizontal world axis) so that the face normal points down, then yawed so that
     its approach axis projects onto world -x, and lowered so that the face lies on ``z = support_z``. Faces for which
-    the closing axis would not be horizontal are skipped.
+    the closing axis would not be horizontal (within :data:`PLACE_HORIZONTAL_TOL`) are skipped.
 
     Returns
     -------
@@ -198,7 +206,7 @@ def place_poses(
         if np.hypot(x_axis[0], x_axis[1]) > EPS:
             R = _rot_z(np.arctan2(x_axis[1], -x_axis[0])) @ R
         X_new = _pose(R, X_WG[:3, 3])
-        if not closing_axis_horizontal(X_new):
+        if not closing_axis_horizontal(X_new, PLACE_HORIZONTAL_TOL):
             continue
         p_W = X_new @ X_GO @ np.append(face.point, 1.0)
         X_new[2, 3] += support_z - p_W[2]

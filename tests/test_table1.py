@@ -156,3 +156,31 @@ def test_lplate_known_good_sequence_is_found_with_real_models():
     # the uniform-cost search stops at the first (shallowest) plan under the threshold
     found = planner.search(root, action_set="extrinsic", max_depth=4, threshold=1e-3)
     assert found is not None and found.score <= 1e-3 and len(found.steps) <= 4
+
+
+@pytest.mark.skipif(not (SHARED / "wrs2020").is_dir(), reason="needs ../shared/wrs2020")
+def test_harness_gripper_admits_the_base_default_grasp_and_round_parts_get_end_face_places():
+    """The physical 85 mm opening cannot close across the base; the harness's 150 mm can. A held bearing gets
+    its end-face place candidates whatever the few-mrad tilt of its noisy grasp mean."""
+    from uamp_drake.gripper import GripperModel
+    from uamp_drake.part import load_wrs_parts
+
+    parts = load_wrs_parts(SHARED / "wrs2020", ("base", "bearing"))
+    from uamp_drake.planner import default_action_models
+
+    grasp_of = {name: default_action_models(parts["base"], gripper=g, kinds=("grasp",))["grasp"]
+                for name, g in (("physical", GripperModel()), ("harness", t1.table1_gripper()))}
+    with pytest.raises(RuntimeError, match="every particle"):
+        t1.initial_state(parts["base"], grasp_of["physical"], np.random.default_rng(0))
+    root, failed = t1.initial_state(parts["base"], grasp_of["harness"], np.random.default_rng(0))
+    assert root.grasped and failed < 0.5
+    assert t1.table1_gripper().max_opening == t1.TABLE1_MAX_OPENING > GripperModel().max_opening
+
+    bearing = parts["bearing"]
+    models, looked_point, half_width, validity = t1.standard_setup(bearing, gripper=t1.table1_gripper())
+    planner = Planner(bearing, models, looked_point=looked_point, validity=validity, pusher_half_width=half_width)
+    for seed in range(3):
+        root, _ = t1.initial_state(bearing, models["grasp"], np.random.default_rng([seed, 7]))
+        places = [a for a in planner.candidates(root) if a.kind == "place"]
+        assert len(places) >= 1
+        assert all(abs(a.X_WG[2, 1]) <= 0.02 for a in places)

@@ -138,9 +138,10 @@ def test_obj_files_have_normals_and_hydroelastic_mesh_registers(exported):
     plant.Finalize()
     inspector = scene_graph.model_inspector()
     ids = plant.GetCollisionGeometriesForBody(plant.GetBodyByName("panel_bearing"))
-    assert len(ids) == 1
-    props = inspector.GetProximityProperties(ids[0])
-    assert props.HasProperty("hydroelastic", "compliance_type")
+    assert len(ids) == 2  # plate and wall
+    for gid in ids:
+        assert inspector.GetShape(gid).__class__.__name__ == "Convex"
+        assert inspector.GetProximityProperties(gid).HasProperty("hydroelastic", "compliance_type")
     builder.Build()  # the hydroelastic rigid representation of the mesh is computed here
     assert inspector.GetPerceptionProperties(inspector.GetGeometries(
         plant.GetBodyFrameIdOrThrow(plant.GetBodyByName("panel_bearing").index()), Role.kPerception)[0]) is not None
@@ -152,7 +153,8 @@ def test_export_is_deterministic_and_atomic(tmp_path):
     ensure_part_models(("end_cap",), tmp_path)
     after = {p.name: (p.read_bytes(), p.stat().st_mtime_ns) for p in tmp_path.iterdir()}
     assert before == after  # identical content is not rewritten
-    assert sorted(before) == ["end_cap.obj", "end_cap.sdf", "end_cap_visual.obj"]  # no temp files left
+    assert sorted(before) == ["end_cap.obj", "end_cap.sdf"] + [f"end_cap_collision_{k}.obj" for k in range(6)] + [
+        "end_cap_visual.obj"]  # no temp files left
     assert first == tmp_path / "end_cap.sdf"
 
 
@@ -163,7 +165,8 @@ def test_cli_parts_json(capsys):
     rows = json.loads(capsys.readouterr().out)
     assert [r["name"] for r in rows] == list(PART_NAMES)
     shaft = rows[PART_NAMES.index("shaft")]
-    np.testing.assert_allclose(shaft["extents_m"], [0.075, 0.01, 0.01], atol=1e-9)
+    d = 0.01 * np.cos(np.pi / 48)  # 48-gon phased so that its faces (not vertices) point along y and z
+    np.testing.assert_allclose(shaft["extents_m"], [0.075, d, d], atol=1e-9)
     assert shaft["symmetric_x"] is True and shaft["n_grasps"] == 12
     for key in ("volume_m3", "cog_m", "n_hull_faces", "mass_kg", "n_vertices"):
         assert key in shaft
@@ -189,3 +192,38 @@ def test_cli_parts_cad_json(capsys):
     assert len(rows) == 13
     assert rows[0]["name"] == "base"
     np.testing.assert_allclose(rows[0]["extents_m"], [0.2, 0.028, 0.12], atol=1e-9)
+
+
+def test_collision_pieces_are_simple_convex_plate_and_wall():
+    from uamp_drake.parts.collision import collision_hulls
+
+    part = get_part("panel_bearing")
+    hulls = collision_hulls(part)
+    assert len(hulls) == 2 and all(h.is_convex for h in hulls)
+    assert sum(len(h.faces) for h in hulls) < 0.2 * len(part.faces)  # no screw holes, few facets
+    lo = np.min([h.bounds[0] for h in hulls], axis=0)
+    hi = np.max([h.bounds[1] for h in hulls], axis=0)
+    np.testing.assert_allclose(lo, part.vertices.min(axis=0), atol=1e-9)  # same outer extents as the part
+    np.testing.assert_allclose(hi, part.vertices.max(axis=0), atol=1e-9)
+    # plate + wall of an L (not its hull): close to the solid's volume plus the filled holes
+    assert part.volume < sum(h.volume for h in hulls) < 1.15 * part.volume  # the hull alone is 2.8x
+    with pytest.raises(PartError, match="cuts"):
+        from uamp_drake.parts.collision import split_pieces
+
+        split_pieces(part, 1, [1.0])
+
+
+@pytest.mark.parametrize("name", ["shaft", "idler_pin", "idler_spacer"])
+def test_round_part_lying_flat_has_a_horizontal_grasp(name):
+    """Every grasp closing axis y_G (⟂ the part axis) is the normal of a side face: a part lying on any
+    side face has grasps whose pads close horizontally on two flat faces."""
+    part = get_part(name)
+    n = part.mesh.face_normals
+    side = n[np.abs(n[:, 0]) < 1e-9]
+    closing = np.array([X[:3, 1] for X in part.grasps.values()])
+    assert np.all(np.abs(closing[:, 0]) < 1e-9)
+    assert np.all(np.max(closing @ side.T, axis=1) > 1 - 1e-9)  # +y_G is a face normal
+    assert np.all(np.min(closing @ side.T, axis=1) < -1 + 1e-9)  # and so is -y_G
+    # resting on a side face (normal -z_W): some grasp closes horizontally
+    rest = side[np.argmax(side[:, 1])]
+    assert np.any(np.abs(closing @ rest) < 1e-9)

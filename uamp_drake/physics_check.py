@@ -68,6 +68,9 @@ from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from uamp_drake.gripper import GripperModel
+from uamp_drake.part import PartError
+from uamp_drake.parts.collision import default_pieces  # noqa: F401  (re-exported)
+from uamp_drake.parts.collision import split_pieces as _split_pieces
 
 TABLE_SIZE = (1.0, 1.0, 0.1)  # m; top face at z = 0
 PART_FRICTION = 1.0  # the part's own coefficient; pair values are set through the partner
@@ -190,32 +193,11 @@ def _rigid(mu: float, dissipation: float) -> ProximityProperties:
 
 
 def split_pieces(part: object, axis: int, cuts: list[float] | np.ndarray) -> list[np.ndarray]:
-    """Convex pieces of ``part``: the vertex sets of the mesh between consecutive planes ``x_axis = cut``.
-
-    Each piece is the mesh vertices in the slab plus the points where mesh edges cross its bounding planes, so
-    its hull is the hull of (mesh ∩ slab). Exact for a part that is convex inside every slab (an L-panel split
-    at the inner face of its wall), an outer approximation otherwise. Object frame, metres.
-    """
-    V = np.asarray(part.mesh.vertices, dtype=float)
-    F = np.asarray(part.mesh.faces, dtype=np.int64)
-    if axis not in (0, 1, 2):
-        raise PhysicsCheckError(f"axis must be 0, 1 or 2, got {axis}")
-    x = V[:, axis]
-    planes = np.concatenate([[x.min()], np.sort(np.asarray(cuts, dtype=float)), [x.max()]])
-    if np.any(np.diff(planes) <= 0.0):
-        raise PhysicsCheckError(f"cuts {list(cuts)} must lie strictly inside the part's extent along axis {axis}")
-    edges = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
-    xa, xb = x[edges[:, 0]], x[edges[:, 1]]
-    pieces = []
-    for lo, hi in zip(planes[:-1], planes[1:], strict=True):
-        pts = [V[(x >= lo) & (x <= hi)]]
-        for c in (lo, hi):
-            crossing = (xa - c) * (xb - c) < 0.0
-            t = (c - xa[crossing]) / (xb[crossing] - xa[crossing])
-            a, b = V[edges[crossing, 0]], V[edges[crossing, 1]]
-            pts.append(a + t[:, None] * (b - a))
-        pieces.append(np.concatenate(pts))
-    return pieces
+    """`uamp_drake.parts.collision.split_pieces` with bad cuts reported as `PhysicsCheckError`."""
+    try:
+        return _split_pieces(part, axis, cuts)
+    except PartError as err:
+        raise PhysicsCheckError(str(err)) from err
 
 
 def _hull_obj(points: np.ndarray, label: str) -> str:
@@ -884,18 +866,3 @@ def push_trials(
         records.append(TrialRecord("push", "", result, compare_poses(part, X_pred, result.X_WO),
                                    _cog_error_G(part, X_WG, X_pred, result.X_WO)))
     return records
-
-
-def default_pieces(part: object, n_slabs: int = 6) -> list[np.ndarray]:
-    """Convex pieces for Grasp/Push: an L-panel split 0.2 mm off the inner face of its wall (plate + wall,
-    exact for contact up to a 0.2 mm sliver), parts symmetric about x and the motor in ``n_slabs`` slabs along
-    x (follows steps and grooves), else the hull."""
-    lo, hi = np.asarray(part.mesh.vertices).min(axis=0), np.asarray(part.mesh.vertices).max(axis=0)
-    if part.name.startswith("panel_"):
-        from uamp_drake.parts.plates import PLATE_T
-
-        # 0.2 mm into the plate: a cut exactly at the wall's inner face would put that face into both slabs.
-        return split_pieces(part, 1, [PLATE_T * 1e-3 + 2e-4])
-    if part.symmetric_x or part.name == "motor":
-        return split_pieces(part, 0, np.linspace(lo[0], hi[0], n_slabs + 1)[1:-1])
-    return [np.asarray(part.hull_vertices, dtype=float)]

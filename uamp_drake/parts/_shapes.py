@@ -72,7 +72,12 @@ def rounded_rectangle(width: float, depth: float, radius: float, n_arc: int = 8)
 
 
 def revolve_x(profile: Sequence[Sequence[float]], segments: int = SEGMENTS) -> Manifold:
-    """Solid of revolution about the x axis from a closed ``(x, r)`` profile (any orientation, r >= 0)."""
+    """Solid of revolution about the x axis from a closed ``(x, r)`` profile (any orientation, r >= 0).
+
+    The tessellation is phased so that side-face normals point at multiples of ``360° / segments`` about x,
+    including +y and +z: with ``segments`` a multiple of 12 every 30° grasp of the rings about x
+    (`round_parts`) closes on two flat faces, e.g. horizontally on a part lying on a side face.
+    """
     pts = np.asarray(profile, float)
     section_pts = pts[:, ::-1].copy()  # 2-D (X = radius, Y = axial)
     area = 0.5 * np.sum(section_pts[:, 0] * np.roll(section_pts[:, 1], -1)
@@ -80,7 +85,8 @@ def revolve_x(profile: Sequence[Sequence[float]], segments: int = SEGMENTS) -> M
     if area < 0:
         section_pts = section_pts[::-1]
     solid = Manifold.revolve(m3.CrossSection([section_pts]), circular_segments=segments)
-    return solid.rotate((0.0, 90.0, 0.0))  # revolve axis z -> x (z -> x, x -> -z)
+    solid = solid.rotate((0.0, 90.0, 0.0))  # revolve axis z -> x (z -> x, x -> -z)
+    return solid.rotate((180.0 / segments, 0.0, 0.0))  # vertices at odd half-segments: normals on the grid
 
 
 def round_belt_groove(x_centre: float, r_outer: float, width: float = 6.0, depth: float = 3.0,

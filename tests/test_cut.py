@@ -1,6 +1,7 @@
 """Per-particle mesh cut (uamp_drake.actions._cut): hull-preserving reductions."""
 
 import numpy as np
+import pytest
 import trimesh
 from scipy.spatial import ConvexHull
 
@@ -73,3 +74,33 @@ def test_cut_hull_matches_a_dense_reference():
         ref = ConvexHull(v[np.unique(f)])
         mine = ConvexHull(pts[i][mask[i]])
         assert abs(ref.volume - mine.volume) < 1e-12 * max(ref.volume, 1e-12) + 1e-15
+
+
+@pytest.mark.parametrize("name", ["base", "panel_bearing", "motor", "bearing", "shaft"])
+def test_pruned_cut_gives_the_same_grasp_and_push_as_the_unpruned_path(name, monkeypatch):
+    """The core-hull reduction and the skipping of deep material (bounding-box pre-filter, per-plane triangle
+    candidates) leave every grasp and push outcome unchanged: same reasons, poses within 1e-9, on random
+    particles of a noisy belief (the unpruned reference keeps every vertex inside the region for every particle)."""
+    from uamp_drake.actions import _cut
+    from uamp_drake.actions import _geometry as geo
+    from uamp_drake.actions.grasp import grasp_poses
+    from uamp_drake.actions.push import push_poses
+    from uamp_drake.belief import PoseBelief
+    from uamp_drake.benchmarks.actions import scenes
+    from uamp_drake.gripper import GripperModel
+    from uamp_drake.parts import get_part
+
+    part = get_part(name)
+    geom = geo.part_geometry(part)
+    tol = geo.Tolerances.for_size(geom.size)
+    pruned = _cut._core_hull
+    for action, poses in (("grasp", grasp_poses), ("push", push_poses)):
+        _, belief, X_WG, _ = scenes(part)[action]
+        X_GO = PoseBelief(belief.mean, 4.0 * belief.cov + 1e-10 * np.eye(6), "G").sample(
+            60, np.random.default_rng(1))
+        monkeypatch.setattr(_cut, "_core_hull", pruned)
+        out, reasons, _ = poses(geom, X_WG, X_GO, GripperModel(), tol)
+        monkeypatch.setattr(_cut, "_core_hull", lambda v, core: (core, np.zeros(len(v), dtype=bool)))
+        ref, ref_reasons, _ = poses(geom, X_WG, X_GO, GripperModel(), tol)
+        assert list(reasons) == list(ref_reasons), action
+        assert np.max(np.abs(out - ref)) <= 1e-9, action

@@ -49,7 +49,10 @@ def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.n
         return core, deep
     margin = 1e-9 * float(np.ptp(vertices, axis=0).max())
     eq = hull.equations
-    deep = np.all(vertices @ eq[:, :3].T + eq[:, 3] < -margin, axis=1)
+    # Only vertices strictly inside the core's bounding box can be strictly inside its hull.
+    box = vertices[core]
+    near = np.flatnonzero(np.all((vertices > box.min(axis=0)) & (vertices < box.max(axis=0)), axis=1))
+    deep[near] = np.all(vertices[near] @ eq[:, :3].T + eq[:, 3] < -margin, axis=1)
     return core[np.sort(hull.vertices)], deep
 
 
@@ -179,10 +182,13 @@ def cut_points(
         rows_list.append(r[ok])
         pts_list.append(pts[ok])
 
-    # Corners: triangle ∩ (plane p = 0) ∩ (plane q = 0).
+    # Corners: triangle ∩ (plane p = 0) ∩ (plane q = 0). Per plane, which triangles straddle it for some particle.
+    straddles = (dmin[:, faces].min(axis=2) < 0.0) & (dmax[:, faces].max(axis=2) > 0.0)  # (P, F)
+    shallow_face = ~deep[faces].all(axis=1)
     for p in range(n_planes):
         for q in range(p + 1, n_planes):
-            r, pts = _corner_points(vertices, faces, dist, dmin, dmax, planes, (p, q), deep)
+            cand = np.flatnonzero(straddles[p] & straddles[q] & shallow_face)
+            r, pts = _corner_points(vertices, faces, dist, planes, (p, q), cand)
             rows_list.append(r)
             pts_list.append(pts)
     rows = np.concatenate(rows_list)
@@ -210,14 +216,11 @@ def _inside_others(pts: np.ndarray, planes: np.ndarray, *skip: int) -> np.ndarra
     return ok
 
 
-def _corner_points(vertices, faces, dist, dmin, dmax, planes, pq, deep):
-    """(rows, points) where triangles meet the line {plane p = 0} ∩ {plane q = 0} inside the other planes."""
+def _corner_points(vertices, faces, dist, planes, pq, cand):
+    """(rows, points) where the triangles ``cand`` meet the line {plane p = 0} ∩ {plane q = 0} inside the other
+    planes (``cand``: the triangles straddling both planes for some particle)."""
     p, q = pq
     empty = (np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
-    fmin_p, fmax_p = dmin[p, faces].min(axis=1), dmax[p, faces].max(axis=1)
-    fmin_q, fmax_q = dmin[q, faces].min(axis=1), dmax[q, faces].max(axis=1)
-    shallow = ~deep[faces].all(axis=1)
-    cand = np.flatnonzero((fmin_p < 0.0) & (fmax_p > 0.0) & (fmin_q < 0.0) & (fmax_q > 0.0) & shallow)
     if not len(cand):
         return empty
     fp = dist[:, p][:, faces[cand]]  # (N, C, 3)

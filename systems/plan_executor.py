@@ -69,6 +69,23 @@ PAD_HALF_WIDTH = 0.0085
 
 
 _FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
+#: Area-weighted surface samples for the initial finger opening of a held part.
+SURFACE_SAMPLES = 20000
+
+
+def surface_points(part, n: int, rng: np.random.Generator) -> np.ndarray:
+    """The part's vertices and ``n`` area-weighted uniform samples of its surface, (V + n, 3) in O, metres."""
+    if n < 0:
+        raise ValueError(f"n must be >= 0, got {n}")
+    tri = np.asarray(part.vertices, float)[np.asarray(part.faces)]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    idx = rng.choice(len(tri), n, p=area / area.sum())
+    u = rng.random((n, 2))
+    outside = u.sum(axis=1) > 1.0
+    u[outside] = 1.0 - u[outside]  # fold into the triangle
+    t = tri[idx]
+    samples = t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+    return np.vstack([np.asarray(part.vertices, float), samples])
 
 
 class ExecutionError(RuntimeError):
@@ -140,6 +157,7 @@ class PlanExecution:
     sim_time: float
     wall_time: float
     html: str | None = None
+    symmetric_x: bool = False  # the part is symmetric about its x axis (`within` ignores rolls about it)
 
     @property
     def completed(self) -> bool:
@@ -153,18 +171,38 @@ class PlanExecution:
     def success(self) -> bool:
         return self.completed and self.within()
 
-    def within(self, n_sigma: float = 3.0, slack_t: float = 1e-3, slack_r: float = 2e-2) -> bool:
+    def within(self, n_sigma: float = 3.0, slack_t: float = 1e-3, slack_r: float = 2e-2, *,
+               symmetric_x: bool = False) -> bool:
         """Final true pose within ``n_sigma`` of the final belief, per component of the object-frame error.
 
         The object-frame error ``log(X̄⁻¹ X_true)`` is compared with ``n_sigma`` times the body-frame standard
         deviations plus a contact-model slack (``slack_t`` m, ``slack_r`` rad): the place model collapses some
-        rotations to σ = 0 while a simulated part rests a few mrad off.
+        rotations to σ = 0 while a simulated part rests a few mrad off. With ``symmetric_x`` (default: the
+        executed part's ``symmetric_x``) the true pose counts modulo rotation about the part's x axis
+        (`roll_free_error`): a shaft that rolled about its own axis is where the belief says.
         """
         b = self.belief_final_W
-        xi = se3.log(se3.inverse(b.mean) @ self.X_WO_final_true)
+        if symmetric_x or self.symmetric_x:
+            xi = roll_free_error(b.mean, self.X_WO_final_true)
+        else:
+            xi = se3.log(se3.inverse(b.mean) @ self.X_WO_final_true)
         sigma = np.sqrt(np.clip(np.diag(b.body_cov), 0.0, None))
         slack = np.r_[np.full(3, slack_t), np.full(3, slack_r)]
         return bool(np.all(np.abs(xi) <= n_sigma * sigma + slack))
+
+
+def roll_free_error(X_mean: np.ndarray, X_true: np.ndarray) -> np.ndarray:
+    """Object-frame error ``log(X̄⁻¹ X_true Rx(-θ))`` (6,) [m, rad] with the roll θ about the part's x axis removed.
+
+    θ is the twist about x of the rotation ``R̄ᵀ R_true`` (swing-twist decomposition, twist applied first), so the
+    remaining rotation error has no x component. For parts symmetric about the x axis of their frame.
+    """
+    X_err = se3.inverse(np.asarray(X_mean, float)) @ np.asarray(X_true, float)
+    R = X_err[:3, :3]
+    theta = 2.0 * np.arctan2(R[2, 1] - R[1, 2], 1.0 + np.trace(R))  # 2 atan2(q_x, q_w) up to a common factor
+    untwist = np.eye(4)
+    untwist[:3, :3] = se3.rot_x(-theta)
+    return se3.log(X_err @ untwist)
 
 
 class BeliefVisualizer(LeafSystem):
@@ -268,6 +306,7 @@ class PlanExecutor:
         self.pusher_half_width = PAD_HALF_WIDTH
         self._flip = False  # the held part's grasp was executed rolled by FLIP_X
         self.visualizer: BeliefVisualizer | None = None
+        self._surface: np.ndarray | None = None  # (S,3) surface points of the part (O, m), made on first use
         holder: dict[str, Any] = {}
 
         def extra(builder, station: Station, systems) -> None:
@@ -343,9 +382,17 @@ class PlanExecutor:
         ex.simulator.Initialize()
 
     def _finger_contact(self, X_WG: np.ndarray, X_WO: np.ndarray) -> float:
-        """Finger opening (m) just outside the part between the pads at the true pose (fingers then close)."""
-        p_G = (se3.inverse(X_WG) @ X_WO)[None, :3, :3] @ self.part.vertices[..., None]
-        p_G = p_G[..., 0] + (se3.inverse(X_WG) @ X_WO)[:3, 3]
+        """Finger opening (m) just outside the part between the pads at the true pose (fingers then close).
+
+        The part's extent ``max |y_G|`` over its surface points (`surface_points`: vertices plus area-weighted
+        samples) inside the pad region ``x_G ∈ [-PAD_LENGTH, 0]``, ``|z_G| ≤ PAD_HALF_WIDTH``, plus 0.5 mm; a plate
+        gripped mid-face has no mesh vertex between the pads, but samples of the gripped faces. All points if
+        none lies between the pads; at most the fully open 45 mm.
+        """
+        if self._surface is None:
+            self._surface = surface_points(self.part, SURFACE_SAMPLES, np.random.default_rng(0))
+        X_GO = se3.inverse(np.asarray(X_WG, float)) @ np.asarray(X_WO, float)
+        p_G = self._surface @ X_GO[:3, :3].T + X_GO[:3, 3]
         between = (p_G[:, 0] >= -PAD_LENGTH) & (p_G[:, 0] <= 0.0) & (np.abs(p_G[:, 2]) <= PAD_HALF_WIDTH)
         pts = p_G[between] if np.any(between) else p_G
         return float(min(np.abs(pts[:, 1]).max() + 5e-4, 0.045))
@@ -400,7 +447,8 @@ class PlanExecutor:
         estimate = self.estimator.estimate(self.estimator.GetMyContextFromRoot(ex.context))
         final_W = estimate.belief.transformed(self.X_WG(), "W") if estimate.grasped else estimate.belief
         return PlanExecution(X_WO0, ex.X_WO(), initial_belief, estimate.belief, final_W, estimate.grasped,
-                             tuple(steps), len(actions), sim_total, wall_total, html)
+                             tuple(steps), len(actions), sim_total, wall_total, html,
+                             bool(getattr(self.part, "symmetric_x", False)))
 
     def X_WG(self) -> np.ndarray:
         """Gripper pose (4,4, world) in the planner's convention: the tip frame, un-rolled if the grasp was flipped."""

@@ -16,7 +16,6 @@ from uamp_drake.simulations.plan import (
     initial_belief,
     place_at,
     resting_pose,
-    roll_aligned_grasps,
 )
 
 
@@ -82,16 +81,13 @@ def test_grasp_pads_clear_rejects_a_tilted_grasp_through_the_plate() -> None:
     assert not grasp_pads_clear(part, X, poses["grasp_5"])  # 30° tilted: the lower pad cuts the base plate
 
 
-def test_roll_aligned_grasps_give_the_lying_shaft_a_horizontal_closing_axis() -> None:
+def test_lying_shaft_has_grasps_with_a_horizontal_closing_axis() -> None:
     shaft = get_part("shaft")
     X = resting_pose(shaft)
-    assert cand.grasp_poses(shaft, X) == []  # 48 facets vs grasps every 30° about the axis
-    rolled = roll_aligned_grasps(shaft, X)
-    poses = cand.grasp_poses(rolled, X)
-    assert poses and all(name.endswith("@roll") for name, _ in poses)
-    assert rolled.grasps is not shaft.grasps and len(shaft.grasps) == 12
-    panel = get_part("panel_bearing")
-    assert roll_aligned_grasps(panel, resting_pose(panel)) is panel  # not symmetric about x_O
+    poses = cand.grasp_poses(shaft, X)  # the 48-gon is phased so that the 30° grasps close on flat faces
+    assert poses
+    for _, X_WG in poses:
+        assert abs(X_WG[2, 1]) < 1e-9  # closing axis y_G horizontal
 
 
 def test_place_at_puts_the_held_mean_on_the_target() -> None:

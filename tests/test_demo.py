@@ -64,29 +64,3 @@ def test_tipping_angle_prefers_the_flat_rest() -> None:
     assert min(angles) < np.radians(10)  # standing on a 5 mm edge
     cost = demo.stability_cost(part)
     assert cost(None, type("A", (), {"kind": "push"})()) == 1.0
-
-
-def test_approach_pose_backs_off_along_the_approach_axis() -> None:
-    X = np.eye(4)
-    X[:3, 3] = [0.4, 0.0, 0.1]
-    np.testing.assert_allclose(demo.approach_pose("grasp", X)[:3, 3], [0.4 - demo.APPROACH_BACK, 0.0, 0.1])
-    np.testing.assert_allclose(demo.approach_pose("place", X)[:3, 3], [0.4, 0.0, 0.1 + demo.APPROACH_ABOVE])
-    np.testing.assert_allclose(demo.approach_pose("look", X), X)
-
-
-def test_surface_points_lie_on_the_surface() -> None:
-    part = get_part("panel_bearing")
-    pts = demo.surface_points(part, 300, np.random.default_rng(0))
-    assert pts.shape == (300, 3)
-    tri = part.vertices[part.faces]  # (F, 3, 3)
-    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
-    n = np.cross(e1, e2)
-    d = pts[:, None, :] - tri[None, :, 0]  # (P, F, 3)
-    on_plane = np.abs(np.einsum("pfi,fi->pf", d, n)) <= 1e-9 * np.linalg.norm(n, axis=1)
-    # barycentric coordinates of each point in each triangle's plane
-    g = np.stack([np.einsum("fi,fi->f", e1, e1), np.einsum("fi,fi->f", e1, e2), np.einsum("fi,fi->f", e2, e2)])
-    a, b = np.einsum("pfi,fi->pf", d, e1), np.einsum("pfi,fi->pf", d, e2)
-    det = g[0] * g[2] - g[1] ** 2
-    u, v = (g[2] * a - g[1] * b) / det, (g[0] * b - g[1] * a) / det
-    inside = (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
-    assert np.all(np.any(on_plane & inside, axis=1))

@@ -7,7 +7,13 @@ import pytest
 import trimesh
 from uamp_drake.systems.actions import ActionRecord
 from uamp_drake.systems.estimator import BeliefEstimator, EstimatorState, SensingSetup
-from uamp_drake.systems.plan_executor import ExecutionError, PlanExecutor
+from uamp_drake.systems.plan_executor import (
+    ExecutionError,
+    PlanExecution,
+    PlanExecutor,
+    roll_free_error,
+    surface_points,
+)
 
 from uamp_drake import se3
 from uamp_drake.actions.grasp import grasp_update
@@ -207,3 +213,58 @@ def test_bearing_plate_grasp_place_push_repeatedly_ends_at_the_prediction() -> N
             error = np.linalg.norm((result.X_WO_final_true @ X_OH)[:3, 3] - (predicted.mean @ X_OH)[:3, 3])
             assert error < 2e-3, (k, error)
         assert result.X_WO_final_true[2, 2] > 0.999  # still lying flat: the push did not tip it
+
+
+def test_surface_points_lie_on_the_surface() -> None:
+    from uamp_drake.parts import get_part
+
+    part = get_part("panel_bearing")
+    pts = surface_points(part, 300, np.random.default_rng(0))
+    assert pts.shape == (len(part.vertices) + 300, 3)
+    tri = part.vertices[part.faces]  # (F, 3, 3)
+    e1, e2 = tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]
+    n = np.cross(e1, e2)
+    d = pts[:, None, :] - tri[None, :, 0]  # (P, F, 3)
+    on_plane = np.abs(np.einsum("pfi,fi->pf", d, n)) <= 1e-9 * np.linalg.norm(n, axis=1)
+    # barycentric coordinates of each point in each triangle's plane
+    g = np.stack([np.einsum("fi,fi->f", e1, e1), np.einsum("fi,fi->f", e1, e2), np.einsum("fi,fi->f", e2, e2)])
+    a, b = np.einsum("pfi,fi->pf", d, e1), np.einsum("pfi,fi->pf", d, e2)
+    det = g[0] * g[2] - g[1] ** 2
+    u, v = (g[2] * a - g[1] * b) / det, (g[0] * b - g[1] * a) / det
+    inside = (u >= -1e-9) & (v >= -1e-9) & (u + v <= 1 + 1e-9)
+    assert np.all(np.any(on_plane & inside, axis=1))
+
+
+def test_finger_contact_closes_on_a_plate_gripped_mid_face() -> None:
+    """A plate held across its 5 mm thickness with no mesh vertex between the pads: the opening is half the
+    thickness plus 0.5 mm (mesh vertices alone gave the fully open 45 mm and the part dropped)."""
+    from types import SimpleNamespace
+
+    plate = Part.from_mesh(trimesh.creation.box((0.2, 0.005, 0.2)), units="m", name="plate")
+    X_WG = pose(R_DOWN, [0.45, 0.0, 0.1])
+    X_WO = X_WG.copy()  # plate centred on the tip: pads (30 x 17 mm) on its big faces, far from any vertex
+    p_G = plate.vertices  # X_GO = I
+    assert not np.any((p_G[:, 0] >= -0.03) & (p_G[:, 0] <= 0) & (np.abs(p_G[:, 2]) <= 0.0085))
+    stub = SimpleNamespace(part=plate, _surface=None)
+    assert PlanExecutor._finger_contact(stub, X_WG, X_WO) == pytest.approx(0.0025 + 5e-4, abs=1e-9)
+
+
+def _execution(X_mean: np.ndarray, X_true: np.ndarray, symmetric_x: bool) -> PlanExecution:
+    b = PoseBelief(X_mean, np.diag([1e-8] * 3 + [1e-6] * 3), "W")
+    return PlanExecution(X_mean, X_true, b, b, b, False, (), 0, 1.0, 1.0, None, symmetric_x)
+
+
+def test_within_ignores_rolls_about_the_axis_of_a_symmetric_part() -> None:
+    X_mean = pose(se3.rot_z(0.4), [0.45, 0.02, 0.005])
+    roll = pose(se3.rot_x(1.1), [0.0, 0.0, 0.0])
+    X_true = X_mean @ roll
+    assert not _execution(X_mean, X_true, False).within()
+    assert _execution(X_mean, X_true, True).within()
+    assert _execution(X_mean, X_true, False).within(symmetric_x=True)
+    tilted = X_true @ pose(se3.rot_y(0.05), [0.0, 0.0, 0.0])  # a tilt of the axis still counts
+    assert not _execution(X_mean, tilted, True).within()
+    shifted = X_true.copy()
+    shifted[:3, 3] += [0.002, 0.0, 0.0]
+    assert not _execution(X_mean, shifted, True).within()
+    xi = roll_free_error(X_mean, X_mean @ se3.exp(np.array([1e-3, 0, 0, 0, 0.01, 0.0])) @ roll)
+    np.testing.assert_allclose(xi, [1e-3, 0, 0, 0, 0.01, 0.0], atol=1e-12)

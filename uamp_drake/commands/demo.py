@@ -4,8 +4,9 @@ The scenario is the Table I set-up (paper §IV-A) moved over the table so that t
 points straight down at ``DEMO_GRIPPER_XYZ`` (world, metres) holding the part at its initial grasp with
 ``Σ₀ = diag(1e-5 ×3, 1e-3 ×3)`` in the gripper frame, followed by the grasp update (the part settles between the
 pads). The planner searches the shortest sequence (at most ``--depth`` actions, ending with the part held) whose
-score is below ``--threshold``; candidate actions the arm cannot execute are rejected by a reachability check
-(IK at the action pose and, clear of the table, at the pose the action system approaches from). Each trial draws
+score is below ``--threshold``; candidate actions the arm cannot execute are rejected by the station's reachability
+check (`uamp_drake.systems.ik.make_reachability_validity`: IK at the action's key poses, clear of the table). Each
+trial draws
 a true part pose from the initial belief, executes the plan closed loop on the station
 (:class:`uamp_drake.systems.plan_executor.PlanExecutor`) and compares the final true pose with the final belief.
 
@@ -32,11 +33,6 @@ from uamp_drake.belief import PoseBelief
 
 #: where the gripper holds the part at the start (world, metres): over the table, in the arm's workspace
 DEMO_GRIPPER_XYZ = (0.45, 0.0, 0.25)
-#: how far behind the action pose the grasp system starts its approach / how high place and push start [m]
-APPROACH_BACK = 0.08
-APPROACH_ABOVE = 0.08
-#: clearance of the robot to the table at the approach pose [m]
-TABLE_CLEARANCE = 0.003
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -90,41 +86,11 @@ def demo_root_state(part, grasp_model, rng: np.random.Generator, X_WG0: np.ndarr
     return PlannerState(result.belief, X_WG0, True), result.failure_fraction
 
 
-def approach_pose(kind: str, X_WG: np.ndarray) -> np.ndarray:
-    """The pose an action system moves to in free space before its Cartesian part (``systems/actions.py``).
+def reachability_check(arm_planner, part=None) -> Callable:
+    """Planner validity ``(state, action) -> bool``: `uamp_drake.systems.ik.make_reachability_validity`."""
+    from uamp_drake.systems.ik import make_reachability_validity
 
-    Grasp: ``APPROACH_BACK`` back along x_G. Place, push, touch: ``APPROACH_ABOVE`` above (for push above the
-    start of the stroke, which ends at ``X_WG``; the stroke length does not change the check much and is ignored).
-    Look: the action pose itself.
-    """
-    X = np.array(X_WG, dtype=float)
-    if kind == "grasp":
-        X[:3, 3] -= APPROACH_BACK * X[:3, 0]
-    elif kind in ("place", "push", "touch"):
-        X[2, 3] += APPROACH_ABOVE
-    return X
-
-
-def reachability_check(arm_planner) -> Callable:
-    """Planner validity ``(state, action) -> bool``: the UR5e can execute the action.
-
-    IK must succeed at the action pose and at its :func:`approach_pose`, and at the approach pose the robot must
-    keep :data:`TABLE_CLEARANCE` from the table (grasps also at the action pose, with the fingers open). This is
-    a necessary check, not a full motion plan: the action systems' free-space moves can still fail.
-    """
-    from uamp_drake.systems.ik import PlanningError
-
-    def valid(state, action) -> bool:
-        try:
-            q = arm_planner.solve(action.X_WG)
-            if action.kind == "grasp" and arm_planner.table_distance(q) < 0.0:
-                return False
-            q = arm_planner.solve(approach_pose(action.kind, action.X_WG), q_seed=q)
-            return arm_planner.table_distance(q) >= TABLE_CLEARANCE
-        except PlanningError:
-            return False
-
-    return valid
+    return make_reachability_validity(arm_planner, part=part)
 
 
 def tipping_angle(part, X_WO: np.ndarray, tol: float = 1e-3) -> float:
@@ -175,10 +141,10 @@ def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int 
     """
     from uamp_drake.experiments.table1 import standard_setup
     from uamp_drake.planner import Planner
-    from uamp_drake.systems.ik import ArmPlanner
+    from uamp_drake.systems.ik import make_reachability_validity
 
     models, looked_point, half_width, table_check = standard_setup(part)
-    reach = reachability_check(ArmPlanner())
+    reach = make_reachability_validity(part=part)
 
     def validity(state, action) -> bool:
         return table_check(state, action) and reach(state, action)
@@ -197,40 +163,12 @@ def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int 
     return planner, root, plan, how
 
 
-def surface_points(part, n: int, rng: np.random.Generator) -> np.ndarray:
-    """``n`` points (n, 3) uniformly on the part's surface (object frame, metres), area-weighted."""
-    tri = np.asarray(part.vertices)[np.asarray(part.faces)]
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
-    idx = rng.choice(len(tri), n, p=area / area.sum())
-    u = rng.random((n, 2))
-    flip = u.sum(axis=1) > 1.0
-    u[flip] = 1.0 - u[flip]
-    t = tri[idx]
-    return t[:, 0] + u[:, :1] * (t[:, 1] - t[:, 0]) + u[:, 1:] * (t[:, 2] - t[:, 0])
+def make_executor(part, *, meshcat=None):
+    """The plain :class:`~uamp_drake.systems.plan_executor.PlanExecutor` of the demo (its held start closes the
+    fingers on the part's surface, `PlanExecutor._finger_contact`)."""
+    from uamp_drake.systems.plan_executor import PlanExecutor
 
-
-def make_executor(part, *, meshcat=None, n_surface: int = 20000):
-    """A :class:`~uamp_drake.systems.plan_executor.PlanExecutor` whose held start closes the fingers on the
-    part's *surface*.
-
-    Workaround: ``PlanExecutor._finger_contact`` looks for mesh *vertices* between the pads; a plate gripped in
-    the middle of a face has none there, so the fingers start fully open and the part drops while they close.
-    Here the opening comes from surface samples instead (same pad region and margin).
-    """
-    from uamp_drake.systems import plan_executor as pe
-
-    points = surface_points(part, n_surface, np.random.default_rng(0))
-
-    class DemoExecutor(pe.PlanExecutor):
-        def _finger_contact(self, X_WG: np.ndarray, X_WO: np.ndarray) -> float:
-            X_GO = se3.inverse(X_WG) @ X_WO
-            p_G = points @ X_GO[:3, :3].T + X_GO[:3, 3]
-            between = (p_G[:, 0] >= -pe.PAD_LENGTH) & (p_G[:, 0] <= 0.0) & (np.abs(p_G[:, 2]) <= pe.PAD_HALF_WIDTH)
-            if not np.any(between):
-                return super()._finger_contact(X_WG, X_WO)
-            return float(min(np.abs(p_G[between, 1]).max() + 5e-4, 0.045))
-
-    return DemoExecutor(part, meshcat=meshcat)
+    return PlanExecutor(part, meshcat=meshcat)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -351,6 +289,7 @@ def run_demo(args: argparse.Namespace) -> DemoReport:
     from uamp_drake import plotting
     from uamp_drake.commands.plan import plan_to_json
     from uamp_drake.parts import get_part
+    from uamp_drake.systems.plan_executor import PlanExecutor
 
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -396,7 +335,7 @@ def run_demo(args: argparse.Namespace) -> DemoReport:
                 from pydrake.geometry import Meshcat
 
                 meshcat = Meshcat(0)  # an ephemeral port: the demo only records, nobody needs to connect
-            executor = make_executor(part, meshcat=meshcat)
+            executor = PlanExecutor(part, meshcat=meshcat)
             timings["station build"] = time.perf_counter() - t0
             bar.update(1)
             rng = np.random.default_rng([args.seed, 11])

@@ -5,10 +5,9 @@ belief about it is that pose with σ = 2 mm in x, y and 50 mrad in yaw (world fr
 from that belief (``--seed``). The planner (`uamp_drake.planner.Planner`, real action models) searches plans of up
 to ``--depth`` actions that end with the part held and the lowest uncertainty score; candidates the UR5e cannot
 reach, whose gripper would hit the table, whose open pads would enter the part, or pushes that would tip it, are
-rejected (`uamp_drake.systems.ik.make_reachability_validity`). For a part symmetric about x_O (shaft, bearing) the
-planner also gets each grasp rolled about that axis to a horizontal closing axis (`roll_aligned_grasps`). The best
-plan is executed by `uamp_drake.systems.plan_executor.PlanExecutor`, and predicted vs simulated pose are printed
-per step; ``--place-at X Y YAW`` appends a place of the held part at that target (paper §VI) and prints the error.
+rejected (`uamp_drake.systems.ik.make_reachability_validity`). The best plan is executed by
+`uamp_drake.systems.plan_executor.PlanExecutor`, and predicted vs simulated pose are printed per step;
+``--place-at X Y YAW`` appends a place of the held part at that target (paper §VI) and prints the error.
 """
 
 from __future__ import annotations
@@ -47,39 +46,6 @@ def resting_pose(part, xy: np.ndarray = REST_XY, rank: int = 0, support_z: float
     return X
 
 
-def roll_aligned_grasps(part, X_WO: np.ndarray, max_roll: float = np.pi / 12):
-    """A copy of ``part`` whose grasps include, for an x-symmetric part, each grasp rolled about x_O so that its
-    closing axis is horizontal at ``X_WO`` (named ``"<grasp>@roll"``; rolls up to ``max_roll`` rad).
-
-    A polygonal cylinder (the shaft: 48 facets) resting on a facet is rolled 3.75° from every one of its grasps
-    (sampled every 30° about its axis), so no grasp would have the horizontal closing axis the planner requires;
-    for a part symmetric about x_O any roll of a grasp about that axis is as good a grasp. Other parts: ``part``.
-    """
-    import copy
-
-    if not part.symmetric_x:
-        return part
-    a = X_WO[:3, :3].T @ np.array([0.0, 0.0, 1.0])  # world up in O
-    extra = {}
-    for name, X_OG in part.grasps.items():
-        v = np.asarray(X_OG, float)[:3, 1]  # closing axis y_G in O; want a · Rx(δ) v = 0
-        A, B, C = a[1] * v[1] + a[2] * v[2], a[2] * v[1] - a[1] * v[2], a[0] * v[0]
-        r = float(np.hypot(A, B))
-        if r < 1e-9 or abs(C) > r:
-            continue
-        base = float(np.arctan2(B, A))
-        roots = [base + sgn * float(np.arccos(-C / r)) for sgn in (1.0, -1.0)]
-        delta = min((float(np.angle(np.exp(1j * d))) for d in roots), key=abs)
-        if 1e-6 < abs(delta) <= max_roll:
-            R = se3.rot_x(delta)
-            extra[f"{name}@roll"] = se3.make_pose(R, np.zeros(3)) @ np.asarray(X_OG, float)
-    if not extra:
-        return part
-    rolled = copy.copy(part)
-    rolled.grasps = {**part.grasps, **extra}
-    return rolled
-
-
 def initial_belief(X_WO: np.ndarray, cog: np.ndarray | None = None) -> PoseBelief:
     """World belief at ``X_WO``: σ ``SIGMA_XY`` in x, y and ``SIGMA_YAW`` about the vertical through ``cog``.
 
@@ -92,16 +58,6 @@ def initial_belief(X_WO: np.ndarray, cog: np.ndarray | None = None) -> PoseBelie
     A = se3.adjoint(X_WC)
     cov_C = np.diag([SIGMA_XY**2, SIGMA_XY**2, 1e-10, 1e-10, 1e-10, SIGMA_YAW**2])
     return PoseBelief(X_WO, A @ cov_C @ A.T, "W")
-
-
-def reachability_check(arm_planner):
-    """``validity(state, action)``: the UR5e reaches the action's key poses, clear of the table (a few ms).
-
-    See `uamp_drake.systems.ik.make_reachability_validity`.
-    """
-    from uamp_drake.systems.ik import make_reachability_validity
-
-    return make_reachability_validity(arm_planner)
 
 
 def make_validity(part, arm_planner):
@@ -182,15 +138,16 @@ def run(args: argparse.Namespace) -> int:
     rng = np.random.default_rng([args.seed, 11])
     plan = None
     X_WG_home = executor.station.tip_frame.CalcPoseInWorld(executor.station.plant.CreateDefaultContext())
-    reachable = reachability_check(executor.execution.planner)
+    from uamp_drake.systems.ik import make_reachability_validity
+
+    reachable = make_reachability_validity(executor.execution.planner)
     for rank in range(len(cand.stable_faces(part))):  # the most stable face first whose grasps the robot reaches
         X_WO_mean = resting_pose(part, rank=rank)
-        planning_part = roll_aligned_grasps(part, X_WO_mean)
-        if not any(reachable(None, Action("grasp", X)) for _, X in cand.grasp_poses(planning_part, X_WO_mean)):
+        if not any(reachable(None, Action("grasp", X)) for _, X in cand.grasp_poses(part, X_WO_mean)):
             continue
         belief = initial_belief(X_WO_mean, part.cog)
         root = PlannerState(belief, X_WG_home.GetAsMatrix4(), False)
-        planner = make_planner(planning_part, executor.execution.planner, seed=args.seed)
+        planner = make_planner(part, executor.execution.planner, seed=args.seed)
         plan = best_plan(planner, root, args.depth, args.actions)
         if plan is not None:
             break

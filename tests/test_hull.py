@@ -1,6 +1,7 @@
 """Batched 2-D convex hulls and caliper chains (uamp_drake.actions._hull) against scipy / direct geometry."""
 
 import numpy as np
+import pytest
 from scipy.spatial import ConvexHull
 
 from uamp_drake.actions._hull import caliper_chain, compact, hull_2d
@@ -77,3 +78,23 @@ def test_degenerate_rows_among_large_sets():
     assert count[2] == 1
     pts = np.arange(300)
     assert _same_ccw(idx[3, : count[3]], pts[ConvexHull(xy[3]).vertices])
+
+
+@pytest.mark.xfail(strict=True, reason="known bug: the reflex pass drops both near-coincident copies of a hull vertex "
+                   "at once (each turns by ~0 with the other); a neighbour-safe pass is not yet fast enough")
+def test_near_coincident_copies_keep_their_hull_vertex():
+    """Two copies of each vertex of a 48-gon, ~2e-9 m apart (more than ``tie``): each copy turns by almost nothing
+    with the other; dropping both in the same pass lost hull vertices (points 43 µm outside the hull)."""
+    rng = np.random.default_rng(0)
+    a = np.linspace(0.0, 2.0 * np.pi, 48, endpoint=False)
+    ring = 0.005 * np.stack([np.cos(a), np.sin(a)], axis=-1)
+    pts = np.concatenate([ring, ring + 2e-9 * rng.normal(size=ring.shape), 0.004 * rng.uniform(-1, 1, (100, 2))])
+    pts = np.stack([pts, pts @ np.array([[0.6, -0.8], [0.8, 0.6]])])
+    tie = 2e-10
+    idx, count = hull_2d(pts, np.ones(pts.shape[:2], dtype=bool), tie)
+    for row in range(len(pts)):
+        hull = pts[row, idx[row, : count[row]]]
+        edge = np.roll(hull, -1, axis=0) - hull
+        normal = np.stack([edge[:, 1], -edge[:, 0]], axis=1) / np.linalg.norm(edge, axis=1)[:, None]
+        outside = np.einsum("pkd,kd->pk", pts[row][:, None, :] - hull[None], normal).max(axis=1)
+        assert outside.max() <= tie

@@ -15,7 +15,8 @@ Actions may carry execution options (`ExecutableAction`): ``travel``, the push s
 from the belief so that the stroke starts clear of the part), and ``flip``, execution rolled 180° about x_G
 (`FLIP_X`; a system falls back to it when the planned pose cannot be planned, and a held part keeps its grasp's
 flip). Feasibility checks for the planner: `grasp_pads_clear` (open pads do not enter the part on the approach),
-`push_tips_part` (a push would tip the part over).
+`push_tips_part` (a push would tip the part over), `resting_tipping_angle` (how far a placed part can tilt before
+it topples; places on narrow edges are not executable).
 
 Inputs: ``arm_state`` (12), ``gripper_state`` (4) and, for Touch, ``contact_results``. Finger joint value =
 distance of a pad's inner face from the gripper centre plane (0: closed; commanded past contact, the 40 N effort
@@ -182,6 +183,32 @@ def push_tips_part(part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 
     lead = float(np.max((base - c_W) @ d))
     height = min(float(p_W[:, 2].max()) - support_z, pad_length)
     return mu * height >= lead
+
+
+def resting_tipping_angle(part, X_WO: np.ndarray, *, tol: float = 1e-3) -> float:
+    """Angle [rad] the part resting at ``X_WO`` (world, lowest point on its support) must tilt to topple.
+
+    ``atan(margin / height)``: ``margin`` is the distance from the CoG's vertical projection to the nearest edge of
+    the support polygon (hull vertices within ``tol`` metres of the lowest one), ``height`` the CoG height above
+    that support. 0 when the CoG projects outside (or onto the edge of) the support polygon.
+    """
+    from uamp_drake.candidates import convex_hull_2d
+
+    X_WO = np.asarray(X_WO, dtype=float)
+    if X_WO.shape != (4, 4):
+        raise ValueError(f"X_WO must be a (4, 4) pose, got shape {X_WO.shape}")
+    p = np.asarray(part.hull_vertices, dtype=float) @ X_WO[:3, :3].T + X_WO[:3, 3]
+    cog = X_WO[:3, :3] @ np.asarray(part.cog, dtype=float) + X_WO[:3, 3]
+    z0 = p[:, 2].min()
+    support = p[p[:, 2] <= z0 + tol, :2]
+    idx = convex_hull_2d(support)
+    if len(idx) < 3:
+        return 0.0
+    poly = support[idx]
+    edges = np.roll(poly, -1, axis=0) - poly
+    normal = np.c_[edges[:, 1], -edges[:, 0]] / np.linalg.norm(edges, axis=1, keepdims=True)  # outward (CCW)
+    margin = float(np.min(np.einsum("ij,ij->i", poly - cog[:2], normal)))
+    return float(np.arctan2(max(margin, 0.0), max(cog[2] - z0, 1e-9)))
 
 
 @dataclass(frozen=True)

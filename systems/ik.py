@@ -331,8 +331,14 @@ class ArmPlanner:
 FLIP_X = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
 
 
+#: minimum tipping angle [rad] of an executable place (`make_reachability_validity`): a plate standing on its
+#: 25 mm edge (about 0.09 rad) topples in simulation when the pads open; flat rests and rolled cylinders are above.
+MIN_PLACE_TIPPING_ANGLE = 0.2
+
+
 def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenario: Scenario | None = None,
-                               push_travel: float = 0.05, part=None):
+                               push_travel: float = 0.05, part=None,
+                               min_tipping_angle: float = MIN_PLACE_TIPPING_ANGLE):
     """Planner validity ``validity(state, action) -> bool``: the UR5e can execute the action's key poses.
 
     Checks (`ArmPlanner.reachable`, 180° roll about x_G allowed): grasp — the grasp pose with open fingers and
@@ -340,12 +346,21 @@ def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenari
     end pose and the stroke start ``push_travel`` back along −z_G, closed fingers, pads 2 mm above the table;
     touch, look — the action pose. With ``part`` (and a released part's belief mean in ``state``) also: grasps
     whose open pads would enter the part on the approach (`uamp_drake.systems.actions.grasp_pads_clear`) and
-    pushes that would tip it over (`uamp_drake.systems.actions.push_tips_part`) are invalid. Plug into
+    pushes that would tip it over (`uamp_drake.systems.actions.push_tips_part`) are invalid, and so are places
+    (of a held part's belief mean) whose rest can tilt less than ``min_tipping_angle`` radians before it topples
+    (`uamp_drake.systems.actions.resting_tipping_angle`): the action model calls any rest with the CoG over the
+    support stable, but releasing the pads disturbs the part and a narrow-edge rest falls over. Plug into
     ``uamp_drake.planner.Planner(..., validity=...)``.
     """
+    if not np.isfinite(min_tipping_angle) or min_tipping_angle < 0:
+        raise ValueError(f"min_tipping_angle must be a non-negative angle [rad], got {min_tipping_angle}")
     planner = arm_planner if arm_planner is not None else ArmPlanner(scenario or Scenario())
     z_table = float(planner.scenario.table_xyzrpy[2])
-    from uamp_drake.systems.actions import grasp_pads_clear, push_tips_part  # (actions imports this module)
+    from uamp_drake.systems.actions import (  # (actions imports this module)
+        grasp_pads_clear,
+        push_tips_part,
+        resting_tipping_angle,
+    )
 
     def above(X: RigidTransform, dz: float) -> RigidTransform:
         return RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, dz])
@@ -358,6 +373,10 @@ def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenari
                 return False
             if action.kind == "push" and push_tips_part(part, X_WO, X.GetAsMatrix4(),
                                                         support_z=z_table):
+                return False
+        if part is not None and state is not None and state.grasped and action.kind == "place":
+            X_WO = X.GetAsMatrix4() @ np.asarray(state.belief.mean, dtype=float)
+            if resting_tipping_angle(part, X_WO) < min_tipping_angle:
                 return False
         if action.kind == "grasp":
             return planner.reachable(X, 0.04, approach=0.08)

@@ -103,3 +103,67 @@ def test_points_inside_mesh_and_push_travel() -> None:
     assert push_travel(part, exact, X_end, clearance=0.01, minimum=0.0) == pytest.approx(0.014, abs=1e-6)
     wide = PoseBelief(X_WO, np.diag([1e-6, 0, 0, 0, 0, 0]), "W")  # σ_x = 1 mm: 4 mm more behind the rear face
     assert push_travel(part, wide, X_end, clearance=0.01, minimum=0.0) == pytest.approx(0.018, abs=1e-6)
+
+
+def _rest_pose(part, normal: np.ndarray) -> np.ndarray:
+    """X_WO resting on the hull face with outward ``normal`` (object frame), lowest point on z = 0."""
+    from uamp_drake import candidates
+
+    X = np.eye(4)
+    X[:3, :3] = candidates.rotation_to_down(np.asarray(normal, dtype=float))
+    X[2, 3] = -float((np.asarray(part.hull_vertices) @ X[:3, :3].T)[:, 2].min())
+    return X
+
+
+def test_resting_tipping_angle_of_a_box() -> None:
+    from uamp_drake.systems.actions import resting_tipping_angle
+
+    from uamp_drake.part import Part
+
+    part = Part.from_mesh(trimesh.creation.box((0.02, 0.1, 0.06)), units="m", name="slab")
+    # lying on the 0.02 x 0.1 face: CoG 3 cm high, nearest support edge 1 cm away
+    assert resting_tipping_angle(part, _rest_pose(part, [0, 0, -1])) == pytest.approx(np.arctan2(0.01, 0.03))
+    # standing on the 0.02 x 0.06 end: CoG 5 cm high, 1 cm margin
+    assert resting_tipping_angle(part, _rest_pose(part, [0, 1, 0])) == pytest.approx(np.arctan2(0.01, 0.05))
+    # lying on the 0.1 x 0.06 face: 3 cm margin, 1 cm high
+    assert resting_tipping_angle(part, _rest_pose(part, [1, 0, 0])) == pytest.approx(np.arctan2(0.03, 0.01))
+    tilted = _rest_pose(part, [0, 0, -1])
+    tilted[:3, :3] = tilted[:3, :3] @ np.array([[1, 0, 0], [0, np.cos(0.3), -np.sin(0.3)],
+                                                 [0, np.sin(0.3), np.cos(0.3)]])
+    assert resting_tipping_angle(part, tilted) == 0.0  # on an edge: no support polygon
+    with pytest.raises(ValueError, match="X_WO"):
+        resting_tipping_angle(part, np.eye(3))
+
+
+class _ReachAll:
+    """Arm-planner double that reaches every pose (isolates the part checks of the validity)."""
+
+    def __init__(self) -> None:
+        self.scenario = Scenario()
+
+    def reachable(self, *args, **kwargs) -> bool:
+        return True
+
+
+def test_validity_rejects_places_on_narrow_edges() -> None:
+    from uamp_drake.systems.actions import resting_tipping_angle
+    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE, make_reachability_validity
+
+    from uamp_drake import se3
+    from uamp_drake.belief import PoseBelief
+    from uamp_drake.parts import get_part
+    from uamp_drake.planner import PlannerState
+
+    part = get_part("panel_bearing")
+    X_OG = part.grasps["default_grasp"]
+    held = PlannerState(PoseBelief(se3.inverse(X_OG), np.eye(6) * 1e-8, "G"), np.eye(4), True)
+    valid = make_reachability_validity(_ReachAll(), part=part)
+    lenient = make_reachability_validity(_ReachAll(), part=part, min_tipping_angle=0.0)
+    flat = _rest_pose(part, [0, 0, -1])  # base plate down
+    edge = _rest_pose(part, [1, 0, 0])  # standing on the 25 mm end of the plate
+    assert resting_tipping_angle(part, flat) > 1.0 and resting_tipping_angle(part, edge) < MIN_PLACE_TIPPING_ANGLE
+    assert valid(held, Action("place", flat @ X_OG, "flat"))
+    assert not valid(held, Action("place", edge @ X_OG, "edge"))
+    assert lenient(held, Action("place", edge @ X_OG, "edge"))
+    with pytest.raises(ValueError, match="min_tipping_angle"):
+        make_reachability_validity(_ReachAll(), part=part, min_tipping_angle=-0.1)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 
 import numpy as np
+import pytest
 
 from uamp_drake.cli import main
 from uamp_drake.commands import demo
@@ -13,7 +14,8 @@ from uamp_drake.parts import get_part
 
 def test_demo_fast_variant_writes_the_report(tmp_path, capsys) -> None:
     out = tmp_path / "report"
-    rc = main(["demo", "--trials", "1", "--actions", "static", "--depth", "1", "--out", str(out), "--seed", "0"])
+    rc = main(["demo", "--trials", "1", "--actions", "static", "--depth", "1", "--end", "held", "--out", str(out),
+               "--seed", "0"])
     assert rc == 0
     captured = capsys.readouterr()
     line = captured.out.strip().splitlines()
@@ -51,6 +53,8 @@ def test_demo_rejects_bad_arguments(capsys) -> None:
 
 
 def test_tipping_angle_prefers_the_flat_rest() -> None:
+    from uamp_drake.systems.actions import resting_tipping_angle
+
     from uamp_drake import candidates
 
     part = get_part("panel_bearing")
@@ -59,8 +63,27 @@ def test_tipping_angle_prefers_the_flat_rest() -> None:
         X = np.eye(4)
         X[:3, :3] = candidates.rotation_to_down(face.normal)
         X[2, 3] = -(X[:3, :3] @ face.point)[2]
-        angles.append(demo.tipping_angle(part, X))
+        angles.append(resting_tipping_angle(part, X))
     assert max(angles) > np.radians(45)  # lying on the plate
     assert min(angles) < np.radians(10)  # standing on a 5 mm edge
     cost = demo.stability_cost(part)
     assert cost(None, type("A", (), {"kind": "push"})()) == 1.0
+
+
+def test_default_plan_places_only_on_stable_rests_and_ends_released() -> None:
+    """The default demo plan must be executable: no place on a narrow edge (it topples in simulation)."""
+    from uamp_drake.systems.actions import resting_tipping_angle
+    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE
+
+    part = get_part("panel_bearing")
+    planner, root, plan, how = demo.plan_demo(part)
+    assert how.startswith("cheapest plan ending released")
+    assert plan.score < 1e-3 and not plan.steps[-1].state.grasped
+    state = root
+    for step in plan.steps:
+        if step.action.kind == "place":
+            assert resting_tipping_angle(part, step.action.X_WG @ state.belief.mean) >= MIN_PLACE_TIPPING_ANGLE
+        state = step.state
+    assert "place" in plan.kinds
+    with pytest.raises(ValueError, match="end"):
+        demo.plan_demo(part, end="sideways")

@@ -3,12 +3,23 @@
 The scenario is the Table I set-up (paper §IV-A) moved over the table so that the UR5e can execute it: the gripper
 points straight down at ``DEMO_GRIPPER_XYZ`` (world, metres) holding the part at its initial grasp with
 ``Σ₀ = diag(1e-5 ×3, 1e-3 ×3)`` in the gripper frame, followed by the grasp update (the part settles between the
-pads). The planner searches the shortest sequence (at most ``--depth`` actions, ending with the part held) whose
-score is below ``--threshold``; candidate actions the arm cannot execute are rejected by the station's reachability
-check (`uamp_drake.systems.ik.make_reachability_validity`: IK at the action's key poses, clear of the table). Each
-trial draws
-a true part pose from the initial belief, executes the plan closed loop on the station
+pads). The planner searches the cheapest sequence (at most ``--depth`` actions) whose score is below
+``--threshold`` and that ends with the part at rest on the table (``--end released``, default) or held
+(``--end held``); candidate actions the simulation cannot reproduce are rejected by the station's execution
+validity (`uamp_drake.systems.ik.make_reachability_validity` with the part: IK at the action's key poses, clear of
+the table, no place on a rest that topples at less than `uamp_drake.systems.ik.MIN_PLACE_TIPPING_ANGLE`, no push
+that tips the part).
+Each trial draws a true part pose from the initial belief, executes the plan closed loop on the station
 (:class:`uamp_drake.systems.plan_executor.PlanExecutor`) and compares the final true pose with the final belief.
+
+Why this start and this goal. A held part with the Table I uncertainty is what the planner is for (the user sees
+it pick the actions — for panel_bearing place flat → push → push, 0.44 → 0 predicted score); it is executed the
+same way as the paper's §V (``uamp simulate bearing-plate``). The default goal is the part *at rest*: ending held
+is not reproducible for a plate gripped by its wall — Drake's compliant pads let the cantilevered plate sag about
+the wall (about 32 mrad for panel_bearing, the same in every trial) while the grasp model predicts a rigid grasp,
+so a held final belief would be confidently wrong. Earlier versions placed the plate standing on its 25 mm edge
+(tipping angle about 0.09 rad; it fell over on release) and then pushed the standing plate (it turned instead of
+sliding); the place-stability validity now rejects that plan.
 
 Report folder: ``plan.json``, ``belief_plan.png`` (predicted beliefs), ``belief_executed.png`` (the estimator's
 beliefs in trial 0 with the true pose), ``uncertainty.png``, ``recording.html`` (Meshcat recording of trial 0),
@@ -33,6 +44,8 @@ from uamp_drake.belief import PoseBelief
 
 #: where the gripper holds the part at the start (world, metres): over the table, in the arm's workspace
 DEMO_GRIPPER_XYZ = (0.45, 0.0, 0.25)
+#: what the plan must end with (``--end``): the part at rest on the table (default) or held
+END_STATES = ("released", "held")
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -51,6 +64,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--depth", type=int, default=3, help="maximum number of actions (default 3)")
     parser.add_argument("--threshold", type=float, default=1e-3,
                         help="goal: predicted score below this (default 1e-3, 'uncertainty eliminated')")
+    parser.add_argument("--end", choices=END_STATES, default="released",
+                        help="the plan ends with the part at rest on the table (default) or held in the gripper")
     parser.add_argument("--no-record", action="store_true", help="skip the Meshcat HTML recording")
     parser.set_defaults(func=run)
 
@@ -86,59 +101,34 @@ def demo_root_state(part, grasp_model, rng: np.random.Generator, X_WG0: np.ndarr
     return PlannerState(result.belief, X_WG0, True), result.failure_fraction
 
 
-def reachability_check(arm_planner, part=None) -> Callable:
-    """Planner validity ``(state, action) -> bool``: `uamp_drake.systems.ik.make_reachability_validity`."""
-    from uamp_drake.systems.ik import make_reachability_validity
-
-    return make_reachability_validity(arm_planner, part=part)
-
-
-def tipping_angle(part, X_WO: np.ndarray, tol: float = 1e-3) -> float:
-    """Angle [rad] the part resting at ``X_WO`` must tilt to topple: ``atan(margin / height)``.
-
-    ``margin`` is the distance from the CoG's projection to the nearest edge of the support polygon (hull vertices
-    within ``tol`` of the lowest one), ``height`` the CoG height above that support. 0 if the CoG projects
-    outside (or on the edge of) the support polygon.
-    """
-    from uamp_drake.candidates import convex_hull_2d
-
-    X_WO = np.asarray(X_WO, dtype=float)
-    p = np.asarray(part.hull_vertices) @ X_WO[:3, :3].T + X_WO[:3, 3]
-    cog = X_WO[:3, :3] @ np.asarray(part.cog) + X_WO[:3, 3]
-    z0 = p[:, 2].min()
-    support = p[p[:, 2] <= z0 + tol, :2]
-    idx = convex_hull_2d(support)
-    if len(idx) < 3:
-        return 0.0
-    poly = support[idx]
-    edges = np.roll(poly, -1, axis=0) - poly
-    normal = np.c_[edges[:, 1], -edges[:, 0]] / np.linalg.norm(edges, axis=1, keepdims=True)  # outward (CCW)
-    margin = float(np.min(np.einsum("ij,ij->i", poly - cog[:2], normal)))
-    return float(np.arctan2(max(margin, 0.0), max(cog[2] - z0, 1e-9)))
-
-
 def stability_cost(part, *, weight: float = 0.1) -> Callable:
     """Search cost: 1 per action, plus ``weight / tan(tipping angle)`` for a place (at the held mean).
 
     Placing a plate on its narrow edge is "stable" for the action model (the CoG projects inside the face) but
     topples in simulation at the slightest disturbance; this prefers low, wide rests.
     """
+    from uamp_drake.systems.actions import resting_tipping_angle
 
     def cost(state, action) -> float:
         if action.kind != "place":
             return 1.0
-        theta = tipping_angle(part, action.X_WG @ state.belief.mean)
+        theta = resting_tipping_angle(part, action.X_WG @ state.belief.mean)
         return 1.0 + weight / max(np.tan(theta), 1e-3)
 
     return cost
 
 
-def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int = 3, threshold: float = 1e-3):
+def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int = 3, threshold: float = 1e-3,
+              n_push: int = 64, end: str = "released"):
     """Plan for the demo: (planner, root state, plan, how the plan was found).
 
-    Uniform-cost search for the shortest plan below ``threshold``; if none exists within ``depth`` actions, the
-    lowest-score plan ending held (exhaustive, fewest actions on ties).
+    Uniform-cost search for the cheapest plan below ``threshold`` ending with the part ``end`` ("released": at
+    rest on the table, "held": in the gripper); ``n_push`` push edges per state (64: every edge of the projected
+    hull). If no such plan exists within ``depth`` actions: the lowest-score plan ending held (exhaustive, fewest
+    actions on ties).
     """
+    if end not in END_STATES:
+        raise ValueError(f"end must be one of {END_STATES}, got {end!r}")
     from uamp_drake.experiments.table1 import standard_setup
     from uamp_drake.planner import Planner
     from uamp_drake.systems.ik import make_reachability_validity
@@ -151,24 +141,17 @@ def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int 
 
     root, _ = demo_root_state(part, models["grasp"], np.random.default_rng([seed, 7]))
     planner = Planner(part, models, seed=seed, looked_point=looked_point, validity=validity,
-                      pusher_half_width=half_width)
+                      pusher_half_width=half_width, n_push=n_push)
+    want_held = end == "held"
     plan = planner.search(root, action_set=action_set, max_depth=depth, threshold=threshold,
-                          cost=stability_cost(part))
-    how = (f"cheapest plan with score < {threshold:g} (cost: 1 per action + 0.1 / tan(tipping angle) per place, "
-           "preferring low, wide rests)")
+                          goal=lambda state, score: state.grasped == want_held, cost=stability_cost(part))
+    how = (f"cheapest plan ending {end} with score < {threshold:g} (cost: 1 per action + 0.1 / tan(tipping angle) "
+           "per place, preferring low, wide rests)")
     if plan is None:
         plans = [p for p in planner.best_per_depth(root, depth, action_set) if p is not None]
         plan = min(plans, key=lambda p: (p.score, len(p.steps)))
         how = f"no plan reaches score < {threshold:g} within {depth} actions: lowest-score plan"
     return planner, root, plan, how
-
-
-def make_executor(part, *, meshcat=None):
-    """The plain :class:`~uamp_drake.systems.plan_executor.PlanExecutor` of the demo (its held start closes the
-    fingers on the part's surface, `PlanExecutor._finger_contact`)."""
-    from uamp_drake.systems.plan_executor import PlanExecutor
-
-    return PlanExecutor(part, meshcat=meshcat)
 
 
 # ----------------------------------------------------------------------------------------------------------------
@@ -229,7 +212,7 @@ def _summary_md(report: DemoReport, plan, how: str, args: argparse.Namespace) ->
         f"# uamp demo: {report.part}",
         "",
         f"Command: `uamp demo --part {args.part} --trials {args.trials} --seed {args.seed} "
-        f"--actions {args.actions} --depth {args.depth}`",
+        f"--actions {args.actions} --depth {args.depth} --end {args.end}`",
         "",
         "## Plan",
         "",
@@ -303,7 +286,7 @@ def run_demo(args: argparse.Namespace) -> DemoReport:
             part = get_part(args.part)
         t0 = time.perf_counter()
         planner, root, plan, how = plan_demo(part, seed=args.seed, action_set=args.actions, depth=args.depth,
-                                             threshold=args.threshold)
+                                             threshold=args.threshold, end=args.end)
         timings["planning"] = time.perf_counter() - t0
         bar.update(1)
 

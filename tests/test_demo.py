@@ -85,5 +85,11 @@ def test_default_plan_places_only_on_stable_rests_and_ends_released() -> None:
             assert resting_tipping_angle(part, step.action.X_WG @ state.belief.mean) >= MIN_PLACE_TIPPING_ANGLE
         state = step.state
     assert "place" in plan.kinds
+
+    # the fallback when no plan reaches the threshold: exhaustive, lowest score with the requested end
+    one = demo.lowest_score_plan(planner, root, 1, grasped=False)
+    places = [planner.apply(root, a) for a in planner.candidates(root, ["place"])]
+    assert one.kinds == ["place"] and one.score == min(t.score for t in places if t.valid)
+    assert demo.lowest_score_plan(planner, root, 1, grasped=True) is None  # held → held takes a grasp after a place
     with pytest.raises(ValueError, match="end"):
         demo.plan_demo(part, end="sideways")

@@ -148,10 +148,39 @@ def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int 
     how = (f"cheapest plan ending {end} with score < {threshold:g} (cost: 1 per action + 0.1 / tan(tipping angle) "
            "per place, preferring low, wide rests)")
     if plan is None:
-        plans = [p for p in planner.best_per_depth(root, depth, action_set) if p is not None]
-        plan = min(plans, key=lambda p: (p.score, len(p.steps)))
-        how = f"no plan reaches score < {threshold:g} within {depth} actions: lowest-score plan"
+        plan = lowest_score_plan(planner, root, depth, action_set, grasped=want_held)
+        if plan is None:
+            raise RuntimeError(f"{part.name}: no valid sequence of at most {depth} actions ends {end}")
+        how = f"no plan reaches score < {threshold:g} within {depth} actions: lowest-score plan ending {end}"
     return planner, root, plan, how
+
+
+def lowest_score_plan(planner, root, depth: int, action_set: str = "extrinsic", *, grasped: bool):
+    """Exhaustive enumeration: the lowest-score plan of 1..``depth`` valid actions ending with ``grasped``.
+
+    Fewest actions on ties; ``None`` if no such sequence exists. The planner's memo makes this cheap after a
+    failed :meth:`uamp_drake.planner.Planner.search` (which has evaluated the same tree).
+    """
+    from uamp_drake.planner import Plan, PlanStep, resolve_action_set
+
+    kinds = resolve_action_set(action_set)
+    root_score = planner.score(root)
+    best: list = []
+
+    def visit(state, steps: tuple) -> None:
+        if steps and steps[-1].state.grasped == grasped:
+            key = (steps[-1].score, len(steps))
+            if not best or key < best[0]:
+                best[:] = [key, steps]
+        if len(steps) == depth:
+            return
+        for action in planner.candidates(state, kinds):
+            tr = planner.apply(state, action)
+            if tr.valid:
+                visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)))
+
+    visit(root, ())
+    return Plan(root, root_score, best[1], float(len(best[1]))) if best else None
 
 
 # ----------------------------------------------------------------------------------------------------------------

@@ -166,14 +166,20 @@ def grasp_pads_clear(part, X_WO: np.ndarray, X_WG: np.ndarray, *, opening: float
 
 
 def push_tips_part(part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 3, pad_length: float = 0.03,
-                   support_z: float = 0.0) -> bool:
+                   pad_clearance: float = 0.002, safety: float = 1.5, support_z: float = 0.0) -> bool:
     """Whether a push ending at ``X_WG`` (push direction z_G) would tip the part resting at ``X_WO`` over.
 
     Quasi-static: the sliding part resists with friction ``mu · m g`` at the support (Drake's combined μ of the
-    part's 0.5 and the table's 1.0); the pusher acts at most ``min(part height, pad_length)`` above the support.
-    The part tips about the leading edge of its support polygon when ``mu · h`` exceeds the horizontal distance
-    from the CoG to that edge along the push. (The planner's push model assumes the part slides.)
+    part's 0.5 and the table's 1.0); the pusher acts at most ``h = min(part height, pad_clearance + pad_length)``
+    above the support (the executed pads end ``pad_clearance`` above the table). The part tips about the leading
+    edge of its support polygon when ``safety · mu · h`` reaches the horizontal distance ``lead`` from the CoG to
+    that edge along the push. ``safety`` > 1 keeps a margin for what the quasi-static balance leaves out (the
+    part accelerated from rest, a contact force off the pads' centre): a plate standing on its 25 mm edge with
+    ``lead`` = 20.0009 mm against ``mu · h`` = 20 mm passed without it and turned over in simulation. (The
+    planner's push model assumes the part slides.)
     """
+    if not safety >= 1.0:
+        raise ValueError(f"safety must be a factor >= 1, got {safety}")
     d = np.asarray(X_WG, float)[:3, 2]
     p_W = np.asarray(part.hull_vertices, float) @ X_WO[:3, :3].T + X_WO[:3, 3]
     c_W = X_WO[:3, :3] @ np.asarray(part.cog, float) + X_WO[:3, 3]
@@ -181,8 +187,8 @@ def push_tips_part(part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 
     if len(base) == 0:
         return True
     lead = float(np.max((base - c_W) @ d))
-    height = min(float(p_W[:, 2].max()) - support_z, pad_length)
-    return mu * height >= lead
+    height = min(float(p_W[:, 2].max()) - support_z, pad_clearance + pad_length)
+    return safety * mu * height >= lead
 
 
 def resting_tipping_angle(part, X_WO: np.ndarray, *, tol: float = 1e-3) -> float:

@@ -167,3 +167,22 @@ def test_validity_rejects_places_on_narrow_edges() -> None:
     assert lenient(held, Action("place", edge @ X_OG, "edge"))
     with pytest.raises(ValueError, match="min_tipping_angle"):
         make_reachability_validity(_ReachAll(), part=part, min_tipping_angle=-0.1)
+
+
+def test_push_on_a_standing_plate_tips_it_with_the_safety_margin() -> None:
+    from uamp_drake.systems.actions import push_tips_part
+
+    from uamp_drake.parts import get_part
+
+    part = get_part("panel_bearing")
+    X_WO = _rest_pose(part, [1, 0, 0])  # standing on the 25 mm end; the CoG 5 mm from one side of the footprint
+    d = X_WO[:3, :3] @ [0.0, 0.0, 1.0]  # push along the part's +z: the leading edge is 20 mm from the CoG
+    X_WG = np.eye(4)
+    X_WG[:3, :3] = np.column_stack([[0.0, 0.0, -1.0], np.cross(d, [0.0, 0.0, -1.0]), d])
+    X_WG[:3, 3] = X_WO[:3, :3] @ part.cog + X_WO[:3, 3] - 0.03 * d
+    X_WG[2, 3] = 0.0
+    assert push_tips_part(part, X_WO, X_WG)
+    # the bare quasi-static balance (pads from the table up to 30 mm, no margin) calls it a slide: 20 mm ≥ 2/3 · 30 mm
+    assert not push_tips_part(part, X_WO, X_WG, pad_clearance=0.0, safety=1.0)
+    with pytest.raises(ValueError, match="safety"):
+        push_tips_part(part, X_WO, X_WG, safety=0.5)

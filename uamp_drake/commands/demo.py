@@ -18,8 +18,10 @@ same way as the paper's §V (``uamp simulate bearing-plate``). The default goal 
 is not reproducible for a plate gripped by its wall — Drake's compliant pads let the cantilevered plate sag about
 the wall (about 32 mrad for panel_bearing, the same in every trial) while the grasp model predicts a rigid grasp,
 so a held final belief would be confidently wrong. Earlier versions placed the plate standing on its 25 mm edge
-(tipping angle about 0.09 rad; it fell over on release) and then pushed the standing plate (it turned instead of
-sliding); the place-stability validity now rejects that plan.
+(tipping angle about 0.09 rad; it fell over on release) and then pushed the standing plate, which passed the
+quasi-static tipping check by 0.9 µm and turned over; the place-stability validity and the push check's safety
+margin (`uamp_drake.systems.actions.push_tips_part`) now each reject that plan. The §V start (plate flat on the
+table, x/y/yaw uncertainty) is ``uamp simulate bearing-plate``; the demo shows the planner's harder case.
 
 Report folder: ``plan.json``, ``belief_plan.png`` (predicted beliefs), ``belief_executed.png`` (the estimator's
 beliefs in trial 0 with the true pose), ``uncertainty.png``, ``recording.html`` (Meshcat recording of trial 0),

@@ -334,8 +334,116 @@ def difference_reason(part: str, set_name: str, k: int, ours: list[float | None]
         return head + (f": the best {k}-action plan {result.sequences[set_name][k]} leaves uncertainty; "
                        f"invalid-action reasons {d['invalid_reasons']}, "
                        f"{d['rejected_by_validity']} candidates rejected by the collision check")
+    if paper is None:  # the paper has no plan, some seed of ours has one
+        return head + f": we find a valid {k}-action plan in some seeds (first seed: {result.sequences[set_name][k]})"
     return head + (f": the best plan {result.sequences[set_name][k]} eliminates the uncertainty "
                    "(extrinsic actions reach a deterministic pose)")
+
+
+#: Why cells of a (part, set) differ qualitatively from the paper on the real CAD (ALGORITHMS.md §7.5: the paper's
+#: table is one run of an unreleased setup). Found by inspecting the candidates and the failing particles; see
+#: docs/TABLE1.md. Attached as ``note`` to the cells whose category differs.
+CELL_NOTES: dict[tuple[str, str], str] = {
+    ("base", "extrinsic"): (
+        "every place from the initial grasp is invalid: on face 0 the pad tips, which stick out 15 mm beyond the "
+        "held base (the part spans x_G in [-43, -15] mm), go into the table (Drake collision check; the reference "
+        "has none); on faces 6 and 7 7-14 % of the particles tip over (30 mrad prior), and one failing particle "
+        "makes an action invalid. Consequence of our stricter validity, not a bug."),
+    ("panel_motor", "extrinsic"): (
+        "3 actions must be place-push-grasp; every push fails because the part's CoG, spread by several mm along "
+        "the pushed edge after the place, leaves the closed fingers' pushing face (|center_y| > 6 mm, 'The object "
+        "cannot be pushed') for at least one of 100 particles. 2 actions (place-grasp) fail for some seeds when "
+        "every grasp has a failing particle. Consequence of the any-particle-fails rule."),
+    ("panel_bearing", "extrinsic"): (
+        "as panel_motor: every push after a place has a particle whose CoG is outside the 12 mm pushing face "
+        "('The object cannot be pushed'), so no place-push-grasp is valid."),
+    ("panel_motor", "all"): (
+        "the extrinsic place-push-grasp is invalid (see extrinsic), so the best 3-action plan is place-grasp-touch, "
+        "which leaves ~1e-3..3e-2."),
+    ("panel_bearing", "all"): (
+        "the extrinsic place-push-grasp is invalid (see extrinsic); the best is place-grasp-touch at ~1.5e-3, just "
+        "above the 1e-3 'zero' threshold."),
+    ("bearing_spacer", "extrinsic"): (
+        "the 4 mm spacer is held flush with the pad tips (x_G in [-4, 0] mm), so placing it on either end face puts "
+        "the pads into the table (Drake collision check); the other stable faces turn the closing axis off "
+        "horizontal. No place, hence no extrinsic plan. Consequence of the collision check (a thin part and the "
+        "pads), not a bug."),
+    ("bearing_spacer", "all"): (
+        "extrinsic plans are blocked (see extrinsic); sensing first can shift the held mean so that a place "
+        "becomes collision-free in some seeds (e.g. look-place-grasp), otherwise the best is static."),
+    ("motor", "extrinsic"): (
+        "like the paper there is no 2-action plan; in 2 of 5 seeds a place-push-grasp is valid but ends in a "
+        "bimodal belief (score ~30), i.e. no useful plan (the paper's dash)."),
+    ("motor", "all"): "no extrinsic sequence is useful (see extrinsic); the best plans are static.",
+    ("idler_spacer", "extrinsic"): (
+        "seed-dependent: in some seeds every grasp or push after the place has a failing particle."),
+    ("idler_spacer", "all"): "seed-dependent (see extrinsic); the other seeds reach ~1e-4 with place-push-grasp.",
+    ("idler_pulley", "extrinsic"): "seed-dependent: in some seeds every grasp after the place has a failing particle.",
+    ("output_pulley", "extrinsic"): (
+        "seed-dependent: in some seeds every grasp after the place has a failing particle."),
+    ("motor_pulley", "extrinsic"): "seed-dependent: the first seed has no valid place-push-grasp.",
+    ("motor_pulley", "all"): "seed-dependent (see extrinsic): mean 1.3e-3, 4 of 5 seeds <= 1e-3.",
+    ("bearing", "all"): "borderline: mean 1.0e-3 over seeds (4 of 5 seeds <= 1e-3).",
+    ("shaft", "extrinsic"): (
+        "we find place-(push-)grasp plans where the paper has none: the reference's released gripper height "
+        "(-8.1 mm) makes every shaft grasp miss the cut (ALGORITHMS.md §7.4-7.5); our pads reach the tip frame."),
+    ("shaft", "all"): "extrinsic plans exist (see extrinsic) and drive the shaft to ~1e-4; the paper had only static.",
+    ("end_cap", "extrinsic"): (
+        "2 actions: place-grasp leaves 2-7e-3 (the along-pad coordinate keeps part of its spread), the paper "
+        "7e-4; 3 actions agree (~1e-4)."),
+    ("end_cap", "all"): "as extrinsic: 2 actions just above 1e-3, 3 actions ~1e-4 as in the paper.",
+    ("output_pulley", "all"): (
+        "ours is lower than the paper (0.0294 / 0.0013): place-(push-)grasp reaches <= 1e-3 in most seeds."),
+    ("output_pulley", "extrinsic"): (
+        "seed-dependent at 2 actions; at 3 actions place-push-grasp reaches ~1e-4 where the paper has 0.0013."),
+    ("idler_pulley", "all"): (
+        "borderline and seed-dependent: place-grasp(-touch) leaves ~1e-3; in seeds without a valid push the best "
+        "3-action plan is place-grasp-touch."),
+    ("idler_pin", "extrinsic"): "2 actions: place-grasp is ~1e-3 (borderline, seed-dependent); 3 actions ~0.",
+    ("idler_pin", "all"): "as extrinsic: borderline at 2 actions, ~0 at 3.",
+    ("bearing", "extrinsic"): "borderline: mean 1.0e-3 over seeds (4 of 5 seeds <= 1e-3).",
+}
+STATIC_NOTE = ("static actions are stronger than in the paper (50 touch particles, exact table distance, "
+               "1/4-resolution look on the hull) but never reach <= 1e-3.")
+
+
+def refresh_differences(report: dict) -> dict:
+    """Recompute every cell's ``differences`` and ``note`` of a saved ``uamp table1`` report (e.g. after the
+    reason texts changed) from its per-seed scores, first-seed sequences and diagnostics."""
+    for part, entry in report["parts"].items():
+        if part not in PAPER_TABLE1:
+            continue
+        sets = [s for s in SET_ORDER if s in entry]
+        first = PartResult(part, 0, {s: entry[s]["scores"] for s in sets}, {s: entry[s]["sequences"] for s in sets},
+                           {}, 0.0, entry.get("_diagnostics", {}))
+        for s in sets:
+            cell = entry[s]
+            per_seed = cell.get("per_seed", {}).get("scores") or [cell["scores"]]
+            reasons = []
+            for k in range(min(4, len(per_seed[0]))):
+                vals = [v[k] for v in per_seed]
+                cats = {_category(v) for v in vals}
+                if _category(PAPER_TABLE1[part][s][k]) not in cats:
+                    reasons.append(difference_reason(part, s, k, vals, first))
+                elif len(cats) > 1:
+                    reasons.append(difference_reason(part, s, k, vals, first) + " (varies with the seed)")
+            cell["differences"] = reasons
+    return annotate(report)
+
+
+def annotate(report: dict) -> dict:
+    """Attach :data:`CELL_NOTES` (or the static note) as ``note`` to every cell with qualitative differences."""
+    for part, entry in report["parts"].items():
+        for s in SET_ORDER:
+            cell = entry.get(s)
+            if not cell:
+                continue
+            cell.pop("note", None)
+            if cell.get("differences"):
+                note = CELL_NOTES.get((part, s), STATIC_NOTE if s == "static" else None)
+                if note:
+                    cell["note"] = note
+    return report
 
 
 def aggregate(results: Sequence[PartResult], wall_time_s: float, seeds: Sequence[int]) -> dict:
@@ -347,7 +455,7 @@ def aggregate(results: Sequence[PartResult], wall_time_s: float, seeds: Sequence
     out: dict = {"wall_time_s": wall_time_s, "seeds": list(seeds), "settings": {
         "gripper_max_opening_m": TABLE1_MAX_OPENING, "extrinsic_particles": 100, "touch_particles": TOUCH_PARTICLES,
         "look_particles": 10, "look_scale": LOOK_SCALE, "table_collision_check": "gripper pads vs table (Drake)",
-        "depth": 3}, "parts": {}}
+        "depth": max((len(r.scores[s]) - 1 for r in results for s in r.scores), default=0)}, "parts": {}}
     for part in [p for p in PART_ORDER if p in by_part] + sorted(set(by_part) - set(PART_ORDER)):
         runs = by_part[part]
         entry: dict = {}
@@ -379,7 +487,7 @@ def aggregate(results: Sequence[PartResult], wall_time_s: float, seeds: Sequence
             "time_s": [r.wall_time_s for r in runs],
         }
         out["parts"][part] = entry
-    return out
+    return annotate(out)
 
 
 def format_table(report: dict) -> str:
@@ -388,7 +496,7 @@ def format_table(report: dict) -> str:
     letters = "abcdefghijklm"
     lines = ["Table I — remaining uncertainty (eq. 5); ours = mean over seeds ± spread, (paper)", ""]
     header = f"{'set':<10}{'#':>2} " + "".join(
-        f"{'(' + letters[PART_ORDER.index(p)] + ') ' + p[:11] if p in PART_ORDER else p:>22}" for p in parts)
+        f"{'(' + letters[PART_ORDER.index(p)] + ') ' + p[:11] if p in PART_ORDER else p:>27}" for p in parts)
     lines.append(header)
     for s in SET_ORDER:
         if s not in report["parts"][parts[0]]:
@@ -400,12 +508,17 @@ def format_table(report: dict) -> str:
                 v = cell["scores"][k]
                 sp = cell.get("spread", [None] * 4)[k]
                 ours = "-" if v is None else (f"{v:.4f}" + (f"±{sp:.3f}" if sp else ""))
+                per_seed = cell.get("per_seed", {}).get("scores")
+                if v is not None and per_seed:
+                    n_ok = sum(x[k] is not None for x in per_seed)
+                    ours += f"[{n_ok}/{len(per_seed)}]" if n_ok < len(per_seed) else ""
                 pv = cell.get("paper", [None] * 4)[k] if k < 4 else None
                 paper = "-" if pv is None else f"{pv:.4f}"
-                row += f"{ours + ' (' + paper + ')':>22}"
+                row += f"{ours + ' (' + paper + ')':>27}"
             lines.append(row)
         lines.append("")
-    lines.append(f"wall time {report['wall_time_s']:.1f} s, seeds {report['seeds']}")
+    lines.append(f"wall time {report['wall_time_s']:.1f} s, seeds {report['seeds']}; [k/n]: only k of n seeds "
+                 "have a plan (the mean is over those)")
     return "\n".join(lines)
 
 

@@ -379,8 +379,6 @@ CELL_NOTES: dict[tuple[str, str], str] = {
         "seed-dependent: in some seeds every grasp or push after the place has a failing particle."),
     ("idler_spacer", "all"): "seed-dependent (see extrinsic); the other seeds reach ~1e-4 with place-push-grasp.",
     ("idler_pulley", "extrinsic"): "seed-dependent: in some seeds every grasp after the place has a failing particle.",
-    ("output_pulley", "extrinsic"): (
-        "seed-dependent: in some seeds every grasp after the place has a failing particle."),
     ("motor_pulley", "extrinsic"): "seed-dependent: the first seed has no valid place-push-grasp.",
     ("motor_pulley", "all"): "seed-dependent (see extrinsic): mean 1.3e-3, 4 of 5 seeds <= 1e-3.",
     ("bearing", "all"): "borderline: mean 1.0e-3 over seeds (4 of 5 seeds <= 1e-3).",

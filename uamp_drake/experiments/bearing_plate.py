@@ -275,7 +275,7 @@ def plot(result: dict, path: str) -> None:
             off = np.asarray(result["hole_offsets_mm"][arm], dtype=float).reshape(-1, len(HOLES), 3)[:, h]
             ax.scatter(off[:, 0], off[:, 1], s=10, c=colour, alpha=0.7, label=arm)
         ax.add_patch(plt.Circle((0, 0), r, fill=False, color="k", lw=1))
-        ax.set_aspect("equal")
+        ax.set_aspect("equal", adjustable="datalim")
         ax.set_title(f"{HOLES[h]}")
         ax.set_xlabel("x offset [mm]")
         ax.set_ylabel("y offset [mm]")

@@ -67,7 +67,16 @@ def test_run_part_and_aggregate_json_shape_and_reasons():
     assert not any("1 action(s)" in r for r in cell["differences"])
     # the static fakes never reach zero, like the paper: no reason for the static column
     assert report["parts"]["panel_bearing"]["static"]["differences"] == []
-    json.dumps(report)  # serialisable
+    assert cell["note"] == t1.CELL_NOTES[("panel_bearing", "extrinsic")]
+    assert "note" not in report["parts"]["panel_bearing"]["static"]
+    # a saved report gets the same differences and notes back
+    saved = json.loads(json.dumps(report))
+    for c in saved["parts"]["panel_bearing"].values():
+        if isinstance(c, dict):
+            c.pop("differences", None)
+            c.pop("note", None)
+    refreshed = t1.refresh_differences(saved)["parts"]["panel_bearing"]["extrinsic"]
+    assert refreshed["differences"] == cell["differences"] and refreshed["note"] == cell["note"]
     text = t1.format_table(report)
     assert "panel_beari" in text and "(0.0549)" in text
 

@@ -18,8 +18,14 @@ certainty is an artefact of particle starvation, not information.
 
 Random numbers: the planner owns a seed. Every action evaluation and every candidate subset draws from a
 generator seeded by (seed, digest of the state[, digest of the action]), so a result depends only on *what* is
-evaluated, not on the order of the search. Identical evaluations are memoised, and the three action sets of
-Table I see common random numbers: "all" is never worse than "extrinsic" or "static".
+evaluated, not on the order of the search. Identical evaluations are memoised (keyed by content digests, so equal
+states reached by different paths hit), and the three action sets of Table I see common random numbers: "all" is
+never worse than "extrinsic" or "static".
+
+Cost cuts that keep the enumeration exhaustive: branches that cannot end held are not evaluated; the validity
+check runs before the action model; place/grasp/push are :class:`ScreenedModel` s that stop after the first
+failing particle of a 10-particle screen (valid results are bit-identical); :meth:`Planner.best_per_depth` can
+split the root's subtrees over forked processes.
 """
 
 from __future__ import annotations

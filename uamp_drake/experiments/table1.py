@@ -272,8 +272,10 @@ def _task(args: tuple[str, str | None, int, int, bool]) -> PartResult:
                     pusher_half_width=half_width)
 
 
-#: relative cost of each part (from timings), for scheduling the biggest first
-_COST_HINT = {"panel_bearing": 5, "panel_motor": 4, "motor": 3, "base": 1}
+#: relative cost of each part (real-CAD timings of docs/table1_wrs2020_seeds5.json), for scheduling the biggest first
+_COST_HINT = {"bearing": 10, "panel_bearing": 8, "shaft": 7, "output_pulley": 7, "idler_pin": 5, "panel_motor": 5,
+              "motor": 4, "motor_pulley": 4, "idler_pulley": 4, "base": 3, "end_cap": 2, "idler_spacer": 1,
+              "bearing_spacer": 1}
 
 
 def run_table1(

@@ -196,7 +196,9 @@ def resting_tipping_angle(part, X_WO: np.ndarray, *, tol: float = 1e-3) -> float
 
     ``atan(margin / height)``: ``margin`` is the distance from the CoG's vertical projection to the nearest edge of
     the support polygon (hull vertices within ``tol`` metres of the lowest one), ``height`` the CoG height above
-    that support. 0 when the CoG projects outside (or onto the edge of) the support polygon.
+    that support. 0 when the CoG projects outside (or onto the edge of) the support polygon. For a part symmetric
+    about its x axis (``part.symmetric_x``) lying with x_O horizontal, edges parallel to x_O are ignored: tipping
+    over them is a roll about the symmetry axis onto the next facet, not a topple.
     """
     from uamp_drake.candidates import convex_hull_2d
 
@@ -213,7 +215,17 @@ def resting_tipping_angle(part, X_WO: np.ndarray, *, tol: float = 1e-3) -> float
     poly = support[idx]
     edges = np.roll(poly, -1, axis=0) - poly
     normal = np.c_[edges[:, 1], -edges[:, 0]] / np.linalg.norm(edges, axis=1, keepdims=True)  # outward (CCW)
-    margin = float(np.min(np.einsum("ij,ij->i", poly - cog[:2], normal)))
+    margins = np.einsum("ij,ij->i", poly - cog[:2], normal)
+    axis = X_WO[:3, 0]
+    if getattr(part, "symmetric_x", False) and abs(axis[2]) < 1e-6:
+        # a round part lying on its side: tipping about an edge parallel to its own x axis is a roll onto the
+        # next facet of the (faceted) cylinder, which leaves the part in an equivalent rest; only tipping over
+        # the ends counts
+        a = axis[:2] / np.linalg.norm(axis[:2])
+        along = np.abs(edges @ a) / np.linalg.norm(edges, axis=1)
+        if np.any(along < 1 - 1e-6):
+            margins = margins[along < 1 - 1e-6]
+    margin = float(np.min(margins))
     return float(np.arctan2(max(margin, 0.0), max(cog[2] - z0, 1e-9)))
 
 

@@ -167,3 +167,57 @@ def test_simulate_pick_place_smoke(tmp_path) -> None:
     assert p["trials"] == 1 and [s["kind"] for s in p["sequence"]] == ["grasp", "place", "push", "grasp", "place"]
     assert len(p["failures"]) == round((1 - p["success_rate"]) * 1)
     assert r["trials"] == 1 and "calibration" in r and r["wall_time_s"] > 0
+
+
+# ------------------------------------------------------------------------------------- place stability
+def test_round_part_on_its_side_rolls_rather_than_topples() -> None:
+    """A 48-gon rod lying on a facet: as a plain part it tips onto the next facet at π/48; as a part symmetric
+    about x that is a roll about its own axis, and only tipping over the ends (atan(L/2 / apothem)) counts."""
+    import trimesh
+    from uamp_drake.systems.actions import resting_tipping_angle
+
+    from uamp_drake.part import Part
+
+    n, r, length = 48, 0.005, 0.075
+    mesh = trimesh.creation.cylinder(radius=r, height=length, sections=n)
+    mesh.apply_transform(se3.xyzrpy_to_matrix(np.array([0, 0, 0, 0, np.pi / 2, 0])))  # axis along x
+    apothem = r * np.cos(np.pi / n)
+    plain = Part.from_mesh(mesh, units="m", name="rod")
+    round_ = Part.from_mesh(mesh, units="m", name="rod", symmetric_x=True)
+    verts = np.asarray(plain.hull_vertices)
+    rim = verts[np.hypot(verts[:, 1], verts[:, 2]) > r / 2]
+    phi = np.unique(np.round(np.arctan2(rim[:, 2], rim[:, 1]), 9))  # vertex directions about x
+    X_side = np.eye(4)
+    X_side[:3, :3] = se3.rot_x(-np.pi / 2 - (phi[0] + phi[1]) / 2)  # the facet between two of them faces -z
+    X_side[2, 3] = -float((verts @ X_side[:3, :3].T)[:, 2].min())
+    # support = the facet alone (the default 1 mm tolerance would take in the neighbouring facets)
+    assert resting_tipping_angle(plain, X_side, tol=1e-6) == pytest.approx(np.pi / n, rel=1e-3)
+    assert resting_tipping_angle(round_, X_side, tol=1e-6) == pytest.approx(np.arctan2(length / 2, apothem),
+                                                                             rel=1e-3)
+    X_end = np.eye(4)
+    X_end[:3, :3] = se3.rot_y(np.pi / 2)  # standing on its end, x_O vertical: the rule does not apply
+    X_end[2, 3] = -float((verts @ X_end[:3, :3].T)[:, 2].min())
+    assert resting_tipping_angle(round_, X_end) == pytest.approx(resting_tipping_angle(plain, X_end))
+    assert resting_tipping_angle(round_, X_end) < 0.2
+
+
+def test_shaft_plan_ends_with_a_valid_place_at_the_target() -> None:
+    """Regression: the shaft's plan used to end held from the top (shaft standing on its 10 mm end, which topples)
+    and the target place (lying down) then put the pads into the table."""
+    from uamp_drake.systems.actions import resting_tipping_angle
+    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE
+
+    from uamp_drake.experiments import pick_place as pp
+    from uamp_drake.parts import get_part
+
+    part = get_part("shaft")
+    P = pp.set_pose(part)
+    target = se3.xyzrpy_to_matrix(np.r_[pp.TARGET_OFFSET, 0, 0, 0]) @ P
+    seq, n_planned, score = pp.plan_pick_place(part, pp.planning_prior(part, P), target)
+    assert score < pp.THRESHOLD and 1 <= n_planned < len(seq.actions)
+    assert seq.kinds[-2:] == ["grasp", "place"] and seq.actions[-1].label == "target"
+    held = [None, *seq.predicted[:-1]]
+    for a, before in zip(seq.actions, held, strict=True):
+        if a.kind == "place":
+            assert resting_tipping_angle(part, a.X_WG @ before.mean) >= MIN_PLACE_TIPPING_ANGLE
+    np.testing.assert_allclose(seq.actions[-1].X_WG @ seq.predicted[-2].mean, target, atol=1e-9)

@@ -75,12 +75,27 @@ class PlannedSequence:
         return [a.kind for a in self.actions]
 
 
-def extrinsic_planner(part, seed: int = 0, n_push: int = 10) -> Planner:
-    """A planner with the real grasp/place/push models, the Table I table-collision check, ``n_push`` push edges."""
+def extrinsic_planner(part, seed: int = 0, n_push: int = 10, *, min_tipping_angle: float | None = None) -> Planner:
+    """A planner with the real grasp/place/push models, the Table I table-collision check, ``n_push`` push edges.
+
+    ``min_tipping_angle`` [rad]: if given, places whose predicted rest (held belief mean) topples at a smaller tilt
+    (`uamp_drake.systems.actions.resting_tipping_angle`) are invalid too — a narrow rest falls when the pads open.
+    """
     from uamp_drake.experiments.table1 import standard_setup
 
     models, _, half_width, validity = standard_setup(part)
     models = {k: v for k, v in models.items() if k in ("grasp", "place", "push")}
+    if min_tipping_angle is not None:
+        from uamp_drake.systems.actions import resting_tipping_angle
+
+        collision_free = validity
+
+        def validity(state, action) -> bool:
+            if state is not None and state.grasped and action.kind == "place":
+                X_WO = np.asarray(action.X_WG, dtype=float) @ np.asarray(state.belief.mean, dtype=float)
+                if resting_tipping_angle(part, X_WO) < min_tipping_angle:
+                    return False
+            return collision_free(state, action)
     return Planner(part, models, seed=seed, pusher_half_width=half_width, validity=validity, n_push=n_push)
 
 

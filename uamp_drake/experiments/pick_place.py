@@ -96,14 +96,28 @@ def planning_prior(part, P: np.ndarray) -> PoseBelief:
 
 
 def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int = 3, seed: int = 0,
-                    method: str = "planner") -> tuple[PlannedSequence, int]:
-    """Planned sequence + pick + place at ``target``; returns it and the number of actions of the planned part.
+                    method: str = "planner") -> tuple[PlannedSequence, int, float]:
+    """Planned sequence + pick + place at ``target``.
+
+    Returns the sequence, the number of actions of the planned part and the planner's score after it. Places
+    whose rest topples at < ``MIN_PLACE_TIPPING_ANGLE`` are invalid, and a held goal state must be able to place
+    at ``target``. When no sequence of <= ``depth`` actions reaches ``THRESHOLD`` the lowest-score one that
+    satisfies the goal is used (its score is above ``THRESHOLD``; the campaign reports it).
 
     ``method="paper"`` (plates only) builds default grasp → place → best push as `bearing_plate.plan_sequence`.
     """
+    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE
+
     t0 = time.perf_counter()
-    planner = extrinsic_planner(part, seed, N_PUSH)
+    planner = extrinsic_planner(part, seed, N_PUSH, min_tipping_angle=MIN_PLACE_TIPPING_ANGLE)
     root = PlannerState(prior, np.eye(4), False)
+
+    def place_at_target(state: PlannerState) -> Action:
+        return Action("place", np.asarray(target) @ se3.inverse(state.belief.mean), "target")
+
+    def can_place(state: PlannerState) -> bool:
+        return planner.apply(state, place_at_target(state)).valid
+
     if method == "paper":
         from uamp_drake.experiments.bearing_plate import plan_sequence
 
@@ -118,18 +132,23 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
         same = pose_goal(prior.mean, np.inf, 0.2, grasped=False)
 
         def goal(state: PlannerState, score: float) -> bool:
-            return state.grasped or same(state, score)
+            return (state.grasped and can_place(state)) or same(state, score)
 
         plan = planner.search(root, action_set="extrinsic", max_depth=depth, threshold=THRESHOLD, goal=goal)
         if plan is None:
-            raise ExperimentError(f"{part.name}: no sequence of <= {depth} actions brings the score below "
-                                  f"{THRESHOLD}")
-        actions = list(plan.actions)
-        states = [s.state for s in plan.steps]
-        state = plan.final_state
+            steps = _lowest_score_steps(planner, root, depth, goal)
+            if steps is None:
+                raise ExperimentError(f"{part.name}: no valid sequence of <= {depth} actions ends held (and "
+                                      "placeable at the target) or released in the start orientation")
+        else:
+            steps = plan.steps
+        actions = [s.action for s in steps]
+        states = [s.state for s in steps]
+        state = states[-1]
     else:
         raise ValueError(f"method must be 'planner' or 'paper', got {method!r}")
     n_planned = len(actions)
+    planned_score = planner.score(state)
     if not state.grasped:
         grasp_labels = [a.label for a in actions if a.kind == "grasp"]
         grasps = planner.candidates(state, ["grasp"])
@@ -137,23 +156,47 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
         picked = None
         for a in ordered:
             tr = planner.apply(state, a)
-            if tr.valid:
+            if tr.valid and can_place(tr.state):
                 picked = (a, tr)
                 break
         if picked is None:
-            raise ExperimentError(f"{part.name}: no valid pick grasp after the planned sequence")
+            raise ExperimentError(f"{part.name}: no valid pick grasp after the planned sequence from which "
+                                  "placing at the target is valid")
         actions.append(picked[0])
         states.append(picked[1].state)
         state = picked[1].state
-    X_WG_place = np.asarray(target) @ se3.inverse(state.belief.mean)
-    place = Action("place", X_WG_place, "target")
+    place = place_at_target(state)
     tr = planner.apply(state, place)
     if not tr.valid:
         raise ExperimentError(f"{part.name}: placing at the target is invalid: {tr.reasons}")
     actions.append(place)
     states.append(tr.state)
     predicted = tuple(s.belief for s in states)
-    return PlannedSequence(tuple(actions), predicted, method, time.perf_counter() - t0), n_planned
+    return PlannedSequence(tuple(actions), predicted, method, time.perf_counter() - t0), n_planned, planned_score
+
+
+def _lowest_score_steps(planner, root: PlannerState, depth: int, goal) -> tuple | None:
+    """Exhaustive fallback when no plan reaches ``THRESHOLD``: the steps of the lowest-score sequence of
+    1..``depth`` valid extrinsic actions whose final state satisfies ``goal`` (fewest actions on ties), or None.
+    Cheap after a failed search: the planner memoises every transition."""
+    from uamp_drake.planner import PlanStep, resolve_action_set
+
+    kinds = resolve_action_set("extrinsic")
+    best: list = []
+
+    def visit(state: PlannerState, steps: tuple) -> None:
+        if steps and goal(state, steps[-1].score):
+            key = (steps[-1].score, len(steps))
+            if not best or key < best[0]:
+                best[:] = [key, steps]
+        if len(steps) < depth:
+            for action in planner.candidates(state, kinds):
+                tr = planner.apply(state, action)
+                if tr.valid:
+                    visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)))
+
+    visit(root, ())
+    return best[1] if best else None
 
 
 _WORKER: dict = {}
@@ -194,7 +237,8 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
     target[:3, 3] = TARGET_OFFSET
     target = target @ P
     prior = planning_prior(part, P)
-    sequence, n_planned = plan_pick_place(part, prior, target, depth=depth, seed=seed, method=method)
+    sequence, n_planned, planned_score = plan_pick_place(part, prior, target, depth=depth, seed=seed,
+                                                         method=method)
     starts = sample_starts(part, P, trials, seed)
     _trials.prepare_part_assets(part_name)
     actions = tuple((a.kind, a.X_WG.tolist(), a.label) for a in sequence.actions)
@@ -233,6 +277,9 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
         "sequence": [{"kind": a.kind, "label": a.label, "X_WG_xyzrpy": se3.matrix_to_xyzrpy(a.X_WG).tolist()}
                      for a in sequence.actions],
         "planned_actions": n_planned,
+        "planned_score": planned_score,
+        "score_threshold": THRESHOLD,
+        "threshold_met": bool(planned_score < THRESHOLD),
         "method": method,
         "success_rate": float(np.mean(ok <= TOLERANCES[0])),
         "within_3mm_rate": float(np.mean(ok <= TOLERANCES[1])),
@@ -290,6 +337,9 @@ def format_report(result: dict) -> str:
         med = "-" if p["error_mm"]["median"] is None else f"{p['error_mm']['median']:.2f}"
         lines.append(f"  {name:<14} {p['success_rate']:6.1%} ≤1 mm, {p['within_3mm_rate']:6.1%} ≤3 mm "
                      f"(paper {p['paper_success_rate']:.1%}), median error {med} mm, {p['trials']} trials; {seq}")
+        if not p.get("threshold_met", True):
+            lines.append(f"  {'':<14} no sequence reached the score threshold {p['score_threshold']:g}: ran the "
+                         f"lowest-score one ({p['planned_score']:.3g})")
     for f in result["failures"]:
         lines.append(f"  failure {f['part']} trial {f['trial']}: {f['reason']}")
     lines.append(format_table(result["calibration"]))

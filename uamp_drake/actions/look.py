@@ -26,6 +26,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from uamp_drake import se3
+from uamp_drake.actions._fit import validate_inputs
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.belief import LikelihoodSumZeroError, PoseBelief, SingleParticleError, fit_belief
 from uamp_drake.camera import PinholeCamera
@@ -308,15 +309,7 @@ def look_update(
     ValueError if the mean pose is not in front of the camera (planning observation);
     LikelihoodSumZeroError, SingleParticleError on particle starvation.
     """
-    if not isinstance(belief_GO, PoseBelief):
-        raise TypeError(f"belief_GO must be a PoseBelief, got {type(belief_GO).__name__}")
-    if belief_GO.frame != "G":
-        raise ValueError(f"look needs a belief relative to the gripper (frame 'G'), got {belief_GO.frame!r}")
-    X_WG = np.asarray(X_WG, dtype=float)
-    if X_WG.shape != (4, 4) or not np.all(np.isfinite(X_WG)):
-        raise ValueError(f"X_WG must be a finite (4,4) pose, got shape {X_WG.shape}")
-    if int(n_particles) < 2:
-        raise ValueError(f"n_particles must be >= 2 for a covariance fit, got {n_particles}")
+    X_WG = validate_inputs(belief_GO, X_WG, "particles", n_particles, rng)
     if not sharpness > 0:
         raise ValueError(f"sharpness must be positive, got {sharpness}")
     if observation is None:

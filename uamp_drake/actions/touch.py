@@ -32,6 +32,7 @@ import numpy as np
 from scipy.spatial import ConvexHull
 
 from uamp_drake import se3
+from uamp_drake.actions._fit import validate_inputs
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.belief import (
     LikelihoodSumZeroError,
@@ -70,19 +71,6 @@ def scene_for(part, environment: Environment, n_slabs: int = 1) -> SceneQuery:
     scene = SceneQuery(part, environment, convex_pieces=part_pieces(part, n_slabs))
     _SCENES[key] = (part, scene)
     return scene
-
-
-def _check_inputs(belief_GO: PoseBelief, X_WG: np.ndarray, n_particles: int) -> np.ndarray:
-    if not isinstance(belief_GO, PoseBelief):
-        raise TypeError(f"belief_GO must be a PoseBelief, got {type(belief_GO).__name__}")
-    if belief_GO.frame != "G":
-        raise ValueError(f"touch needs a belief relative to the gripper (frame 'G'), got {belief_GO.frame!r}")
-    X_WG = np.asarray(X_WG, dtype=float)
-    if X_WG.shape != (4, 4) or not np.all(np.isfinite(X_WG)):
-        raise ValueError(f"X_WG must be a finite (4,4) pose, got shape {X_WG.shape}")
-    if int(n_particles) < 2:
-        raise ValueError(f"n_particles must be >= 2 for a covariance fit, got {n_particles}")
-    return X_WG
 
 
 def _distances(
@@ -167,7 +155,7 @@ def touch_update(
     LikelihoodSumZeroError, SingleParticleError
         Particle starvation (after the retries, if enabled).
     """
-    X_WG = _check_inputs(belief_GO, X_WG, n_particles)
+    X_WG = validate_inputs(belief_GO, X_WG, "particles", n_particles, rng)
     if not isinstance(environment, Environment):
         raise TypeError(f"environment must be an Environment, got {type(environment).__name__}")
     if observation is None:
@@ -248,7 +236,7 @@ def touch_candidates(
     -------
     list of (4,4) gripper poses X_WG' (world).
     """
-    X_WG = _check_inputs(belief_GO, X_WG, 2)
+    X_WG = validate_inputs(belief_GO, X_WG, "particles", 2, rng)
     hull = np.asarray(part.hull_vertices, dtype=float)
     directions = _vertex_down_directions(hull)
     usable = np.flatnonzero(np.linalg.norm(directions, axis=1) > 0)

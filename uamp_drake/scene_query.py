@@ -24,6 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from uamp_drake.parts.collision import split_mesh
+
 __all__ = [
     "Environment",
     "EnvironmentBox",
@@ -332,23 +334,10 @@ def slab_pieces(
     much closer than the single hull (steps between a motor and a gearbox, for example).
     """
     V = np.asarray(vertices, dtype=float)
-    F = np.asarray(faces, dtype=int)
     if n_slabs < 1:
         raise ValueError(f"n_slabs must be >= 1, got {n_slabs}")
     if axis is None:
         axis = int(np.argmax(np.ptp(V, axis=0)))
-    x = V[:, axis]
-    planes = np.linspace(x.min(), x.max(), n_slabs + 1)
-    edges = np.unique(np.sort(np.concatenate([F[:, [0, 1]], F[:, [1, 2]], F[:, [2, 0]]]), axis=1), axis=0)
-    xa, xb = x[edges[:, 0]], x[edges[:, 1]]
-    pieces = []
-    for lo, hi in zip(planes[:-1], planes[1:], strict=True):
-        pts = [V[(x >= lo) & (x <= hi)]]
-        for c in (lo, hi):
-            cross = (xa - c) * (xb - c) < 0
-            t = (c - xa[cross]) / (xb[cross] - xa[cross])
-            pts.append(V[edges[cross, 0]] + t[:, None] * (V[edges[cross, 1]] - V[edges[cross, 0]]))
-        p = np.concatenate(pts)
-        if len(p) >= 4 and np.linalg.matrix_rank(p - p.mean(0), tol=1e-9) == 3:
-            pieces.append(p)
-    return pieces
+    cuts = np.linspace(V[:, axis].min(), V[:, axis].max(), n_slabs + 1)[1:-1]
+    pieces = split_mesh(V, faces, axis, cuts)
+    return [p for p in pieces if len(p) >= 4 and np.linalg.matrix_rank(p - p.mean(0), tol=1e-9) == 3]

@@ -15,15 +15,15 @@ import trimesh
 from uamp_drake.part import PartError
 
 
-def split_pieces(part: object, axis: int, cuts: list[float] | np.ndarray) -> list[np.ndarray]:
-    """Convex pieces of ``part``: the vertex sets of the mesh between consecutive planes ``x_axis = cut``.
+def split_mesh(vertices: np.ndarray, faces: np.ndarray, axis: int, cuts: list[float] | np.ndarray) -> list[np.ndarray]:
+    """Vertex sets of a closed mesh between consecutive planes ``x_axis = cut`` (object frame, metres).
 
     Each piece is the mesh vertices in the slab plus the points where mesh edges cross its bounding planes, so
-    its hull is the hull of (mesh ∩ slab). Exact for a part that is convex inside every slab (an L-panel split
-    at the inner face of its wall), an outer approximation otherwise. Object frame, metres.
+    its hull is the hull of (mesh ∩ slab): exact for a mesh that is convex inside every slab, an outer
+    approximation otherwise.
     """
-    V = np.asarray(part.mesh.vertices, dtype=float)
-    F = np.asarray(part.mesh.faces, dtype=np.int64)
+    V = np.asarray(vertices, dtype=float)
+    F = np.asarray(faces, dtype=np.int64)
     if axis not in (0, 1, 2):
         raise PartError(f"axis must be 0, 1 or 2, got {axis}")
     x = V[:, axis]
@@ -42,6 +42,14 @@ def split_pieces(part: object, axis: int, cuts: list[float] | np.ndarray) -> lis
             pts.append(a + t[:, None] * (b - a))
         pieces.append(np.concatenate(pts))
     return pieces
+
+
+def split_pieces(part: object, axis: int, cuts: list[float] | np.ndarray) -> list[np.ndarray]:
+    """Convex pieces of ``part`` between consecutive planes ``x_axis = cut`` (see :func:`split_mesh`).
+
+    Exact for a part that is convex inside every slab (an L-panel split at the inner face of its wall).
+    """
+    return split_mesh(part.mesh.vertices, part.mesh.faces, axis, cuts)
 
 
 def default_pieces(part: object, n_slabs: int = 6) -> list[np.ndarray]:

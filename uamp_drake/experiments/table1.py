@@ -542,7 +542,10 @@ def plot_fig4(report: dict, path: str | Path) -> None:
     for patch, c in zip(box["boxes"], colours, strict=True):
         patch.set_facecolor(c)
         patch.set_alpha(0.5)
-    ax.set_ylabel("remaining uncertainty after 3 actions (eq. 5)")
+    # Scores span 0 … tens (a two-peaked motor belief): a symmetric log axis keeps the zeros and the spread visible.
+    ax.set_yscale("symlog", linthresh=1e-4)
+    ax.set_ylim(bottom=0.0)
+    ax.set_ylabel("remaining uncertainty after 3 actions (eq. 5, symlog)")
     ax.set_title("Fig. 4: uncertainty after 3 actions, 13 parts")
     fig.tight_layout()
     fig.savefig(path, dpi=120)

@@ -213,3 +213,23 @@ def timing(results: Iterable[TrialResult]) -> tuple[float, float]:
     """(simulated, wall) seconds summed over the executed steps of all trials."""
     steps = [s for r in results if r.ok for s in r.value["steps"]]
     return sum(s["sim_time_s"] for s in steps), sum(s["wall_time_s"] for s in steps)
+
+
+# --- pool workers that execute one fixed action sequence from many start poses ------------------------------
+_SEQUENCE_WORKER: dict = {}
+
+
+def init_sequence_worker(part_name: str, actions: tuple, prior: tuple[list, list], options: SimOptions) -> None:
+    """Pool initializer: the part, the action sequence ``(kind, X_WG, label)`` and the world-frame prior belief."""
+    from uamp_drake.belief import PoseBelief
+    from uamp_drake.planner import Action
+
+    _SEQUENCE_WORKER.update(part=part_name, actions=[Action(k, np.asarray(X), label) for k, X, label in actions],
+                            prior=PoseBelief(np.asarray(prior[0]), np.asarray(prior[1]), "W"), options=options)
+
+
+def run_sequence_trial(task: tuple[int, list]) -> dict:
+    """One start pose ``(seed, X_WO_start)``: the whole sequence closed loop (per-step true poses and beliefs)."""
+    seed, X_WO_start = task
+    w = _SEQUENCE_WORKER
+    return execute(w["part"], w["options"], w["actions"], w["prior"], np.asarray(X_WO_start), seed=seed)

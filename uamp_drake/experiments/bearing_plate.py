@@ -147,20 +147,6 @@ def plan_sequence(part, prior: PoseBelief, *, method: str = "planner", seed: int
 
 
 # ------------------------------------------------------------------------------------------------ workers
-_WORKER: dict = {}
-
-
-def _init(part_name: str, actions: tuple[tuple[str, list, str], ...], prior: tuple[list, list],
-          options: _trials.SimOptions) -> None:
-    _WORKER.update(part=part_name, actions=[Action(k, np.asarray(X), label) for k, X, label in actions],
-                   prior=PoseBelief(np.asarray(prior[0]), np.asarray(prior[1]), "W"), options=options)
-
-
-def _trial(task: tuple[int, list]) -> dict:
-    """One start pose: the whole planned sequence closed loop (per-step true poses and estimator beliefs)."""
-    seed, X_WO_start = task
-    w = _WORKER
-    return _trials.execute(w["part"], w["options"], w["actions"], w["prior"], np.asarray(X_WO_start), seed=seed)
 
 
 def hole_positions(part, X_WO: np.ndarray, holes: tuple[str, ...] = HOLES) -> np.ndarray:
@@ -218,9 +204,10 @@ def run(*, trials: int = 100, seed: int = 0, workers: int = 2, method: str = "pl
     _trials.prepare_part_assets(PART)
     actions = tuple((a.kind, a.X_WG.tolist(), a.label) for a in sequence.actions)
     tasks = [(i, (seed * 100_003 + i, X.tolist())) for i, X in enumerate(starts)]
-    results, pool = _trials.run_trials(_trial, tasks, workers=workers, desc="bearing-plate", progress=progress,
-                                       init=_init, initargs=(PART, actions, (prior.mean.tolist(), prior.cov.tolist()),
-                                                             options))
+    prior_lists = (prior.mean.tolist(), prior.cov.tolist())
+    results, pool = _trials.run_trials(_trials.run_sequence_trial, tasks, workers=workers, desc="bearing-plate",
+                                       progress=progress, init=_trials.init_sequence_worker,
+                                       initargs=(PART, actions, prior_lists, options))
     last = len(sequence.actions) - 1
     planned = _evaluate_arm(part, results, last, sequence.predicted[last])
     control = _evaluate_arm(part, results, 1, sequence.predicted[1])

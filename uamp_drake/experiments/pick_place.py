@@ -199,18 +199,6 @@ def _lowest_score_steps(planner, root: PlannerState, depth: int, goal) -> tuple 
     return best[1] if best else None
 
 
-_WORKER: dict = {}
-
-
-def _init(part_name: str, actions: tuple, prior: tuple[list, list], options: _trials.SimOptions) -> None:
-    _WORKER.update(part=part_name, actions=[Action(k, np.asarray(X), label) for k, X, label in actions],
-                   prior=PoseBelief(np.asarray(prior[0]), np.asarray(prior[1]), "W"), options=options)
-
-
-def _trial(task: tuple[int, list]) -> dict:
-    seed, X_WO_start = task
-    w = _WORKER
-    return _trials.execute(w["part"], w["options"], w["actions"], w["prior"], np.asarray(X_WO_start), seed=seed)
 
 
 @dataclass
@@ -243,8 +231,9 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
     _trials.prepare_part_assets(part_name)
     actions = tuple((a.kind, a.X_WG.tolist(), a.label) for a in sequence.actions)
     tasks = [(i, (seed * 100_003 + i, X.tolist())) for i, X in enumerate(starts)]
-    results, pool = _trials.run_trials(_trial, tasks, workers=workers, desc=f"pick-place {part_name}",
-                                       progress=progress, init=_init,
+    results, pool = _trials.run_trials(_trials.run_sequence_trial, tasks, workers=workers,
+                                       desc=f"pick-place {part_name}", progress=progress,
+                                       init=_trials.init_sequence_worker,
                                        initargs=(part_name, actions, (prior.mean.tolist(), prior.cov.tolist()),
                                                  options))
     keys = KEY_POINTS[part_name]

@@ -106,6 +106,17 @@ def test_lplate_candidate_counts_and_stable_faces():
     assert released == {"touch": 0, "look": 0, "place": 0, "grasp": 2, "push": 4}
 
 
+def test_a_grasp_turned_by_pi_about_the_approach_axis_is_not_a_second_candidate():
+    part = cube_part()
+    top = part.grasps["top"]
+    turned = top @ se3.make_pose(se3.rot_x(np.pi), np.zeros(3))  # same pads, swapped
+    shifted = top @ se3.make_pose(se3.rot_x(np.pi), [0.0, 0.0, 0.005])  # turned and moved along the pads: distinct
+    part.grasps.update({"top_turned": turned, "top_turned_shifted": shifted})
+    planner = Planner(part, fake_models(), looked_point=LOOK_AT)
+    labels = [a.label for a in planner.candidates(released_root(part)) if a.kind == "grasp"]
+    assert labels == ["top", "top_turned_shifted"]
+
+
 def test_place_candidates_put_the_face_on_the_support_with_horizontal_closing_axis():
     part = lplate_part()
     planner = Planner(part, fake_models(), looked_point=LOOK_AT, support_z=0.01)

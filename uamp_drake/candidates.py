@@ -281,8 +281,34 @@ def look_poses(
 # --------------------------------------------------------------------------------------------------------------
 
 
-def grasp_poses(part, X_WO: np.ndarray) -> list[tuple[str, np.ndarray]]:
+_ROLL_PI = np.diag([1.0, -1.0, -1.0])
+"""Rotation by π about the approach axis x_G: it swaps the two pads and maps the gripper onto itself."""
+
+
+def roll_duplicate_grasps(grasps: dict[str, np.ndarray], tol: float = 1e-9) -> frozenset[str]:
+    """Names of grasps equal to an earlier grasp turned by π about the approach axis.
+
+    The flat-pad gripper is symmetric under that turn (pads at ±y_G, pad width centred on z_G), so such a grasp
+    has the same physical outcome as the earlier one; only the gripper frame's labels differ. The first of each
+    pair in the part's grasp order is kept. Poses ``X_OG`` compare within ``tol`` [m] and ``tol`` (rotation).
+    """
+    kept: list[np.ndarray] = []
+    duplicates: set[str] = set()
+    for name, X_OG in grasps.items():
+        X = np.asarray(X_OG, dtype=float)
+        turned = X[:3, :3] @ _ROLL_PI
+        if any(np.allclose(K[:3, 3], X[:3, 3], rtol=0.0, atol=tol)
+               and np.allclose(K[:3, :3], turned, rtol=0.0, atol=tol) for K in kept):
+            duplicates.add(name)
+        else:
+            kept.append(X)
+    return frozenset(duplicates)
+
+
+def grasp_poses(part, X_WO: np.ndarray, *, skip: frozenset[str] = frozenset()) -> list[tuple[str, np.ndarray]]:
     """Gripper poses ``X_WO · X_OG`` for the part's grasps whose closing axis is horizontal (§6.3 step 4).
+
+    ``skip`` names grasps to leave out (e.g. :func:`roll_duplicate_grasps`).
 
     Returns
     -------
@@ -290,6 +316,8 @@ def grasp_poses(part, X_WO: np.ndarray) -> list[tuple[str, np.ndarray]]:
     """
     out: list[tuple[str, np.ndarray]] = []
     for name, X_OG in part.grasps.items():
+        if name in skip:
+            continue
         X_WG = X_WO @ np.asarray(X_OG, dtype=float)
         if closing_axis_horizontal(X_WG):
             out.append((name, X_WG))

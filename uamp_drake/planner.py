@@ -22,10 +22,11 @@ evaluated, not on the order of the search. Identical evaluations are memoised (k
 states reached by different paths hit), and the three action sets of Table I see common random numbers: "all" is
 never worse than "extrinsic" or "static".
 
-Cost cuts that keep the enumeration exhaustive: branches that cannot end held are not evaluated; the validity
-check runs before the action model; place/grasp/push are :class:`ScreenedModel` s that stop after the first
-failing particle of a 10-particle screen (valid results are bit-identical); :meth:`Planner.best_per_depth` can
-split the root's subtrees over forked processes.
+Cost cuts that keep the enumeration exhaustive: a grasp equal to an earlier one turned by π about the approach axis
+is not a separate candidate (the gripper is symmetric under that turn, so the outcome is the same); branches that
+cannot end held are not evaluated; the validity check runs before the action model; place/grasp/push are
+:class:`ScreenedModel` s that stop after the first failing particle of a 10-particle screen (valid results are bit-
+identical); :meth:`Planner.best_per_depth` can split the root's subtrees over forked processes.
 """
 
 from __future__ import annotations
@@ -324,6 +325,7 @@ class Planner:
         self.seed = int(seed)
         self.n_touch, self.n_push, self.n_look = int(n_touch), int(n_push), int(n_look)
         self.faces = cand.stable_faces(part)
+        self._roll_duplicates = cand.roll_duplicate_grasps(part.grasps)
         self._down = cand.vertex_down_directions(part)
         self.stats = PlannerStats()
         self._memo: dict[tuple[bytes, bytes], Transition] = {}
@@ -377,7 +379,7 @@ class Planner:
                     out.append(Action("look", X, f"roll {k}"))
         else:
             if "grasp" in self.models:
-                for name, X in cand.grasp_poses(self.part, mean):
+                for name, X in cand.grasp_poses(self.part, mean, skip=self._roll_duplicates):
                     out.append(Action("grasp", X, name))
             if "push" in self.models:
                 for edge, X in cand.push_poses(

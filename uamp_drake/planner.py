@@ -25,8 +25,8 @@ never worse than "extrinsic" or "static".
 Cost cuts that keep the enumeration exhaustive: a grasp equal to an earlier one turned by π about the approach axis
 is not a separate candidate (the gripper is symmetric under that turn, so the outcome is the same); branches that
 cannot end held are not evaluated; the validity check runs before the action model; place/grasp/push are
-:class:`ScreenedModel` s that stop after the first failing particle of a 10-particle screen (valid results are bit-
-identical); :meth:`Planner.best_per_depth` can split the root's subtrees over forked processes.
+:class:`ScreenedModel` s that stop after the first failing particle of a 10-particle screen (valid results are
+bit-identical); :meth:`Planner.best_per_depth` can split the root's subtrees over forked processes.
 """
 
 from __future__ import annotations

@@ -8,10 +8,11 @@ one from a BGR/RGB/grey photo (grey <= 100 is the dark object, as in the referen
 observation (soft weights in [0, 1], the reference's choice; ``sharpness`` > 1 raises them to a power),
 then the Gaussian is refitted (paper eq. 2–4).
 
-Rendering: :func:`render_silhouettes` is a vectorised numpy rasteriser (every mesh triangle of every
-particle is scan-converted at once; a pixel is set when its centre lies in a triangle; no depth test is
-needed for a silhouette). :class:`DrakeSilhouetteRenderer` renders the same silhouettes with Drake's
-``RenderEngineVtk`` label images and validates the numpy path in the tests.
+Rendering: :func:`render_silhouettes` is a compiled (numba) scanline rasteriser of the camera-facing
+triangles of each particle (a pixel is set when its centre lies in a triangle; no depth test is needed
+for a silhouette). :func:`look_update` uses the same row fill but counts each particle's intersection and
+union with the observation directly, without building the (N,H,W) masks. :class:`DrakeSilhouetteRenderer`
+renders the same silhouettes with Drake's ``RenderEngineVtk`` label images and validates ours in the tests.
 
 Deliberate difference from the reference (§10.1 item 6): look candidates present the part *in front of*
 the camera (the reference put it 10 cm behind and relied on the mirrored projection). Particles with a
@@ -23,6 +24,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from uamp_drake import se3
@@ -110,15 +112,117 @@ def silhouette_from_image(
 
 
 def _camera_points(part, X_WO: np.ndarray, camera: PinholeCamera) -> np.ndarray:
-    """(N, V, 3) mesh vertices in the camera frame."""
+    """(N, V, 3) mesh vertices in the camera frame [m]."""
     X_CO = camera.X_CW @ np.asarray(X_WO, dtype=float).reshape(-1, 4, 4)
     return np.einsum("nij,vj->nvi", X_CO[:, :3, :3], part.vertices) + X_CO[:, None, :3, 3]
+
+
+def _mesh_faces(part) -> np.ndarray:
+    """(F, 3) int64 triangle indices of ``part``, checked against its vertex count (the kernels do not)."""
+    faces = np.ascontiguousarray(part.faces, dtype=np.int64)
+    n_vertices = len(part.vertices)
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise ValueError(f"part.faces must be (F,3) triangle indices, got shape {faces.shape}")
+    if faces.size and (faces.min() < 0 or faces.max() >= n_vertices):
+        raise ValueError(f"part.faces index outside 0..{n_vertices - 1} (the part has {n_vertices} vertices)")
+    return faces
+
+
+def _kernel_inputs(p_C: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Contiguous float64 camera-frame points (N,V,3) [m] and their pixels (N,V,2) [px] for the kernels."""
+    uv, _ = camera.project_camera_frame(p_C)
+    return np.ascontiguousarray(p_C, dtype=float), np.ascontiguousarray(uv, dtype=float)
+
+
+@numba.njit(cache=True)
+def _fill_silhouette(p_C, uv, faces, top, left, mask):  # pragma: no cover - compiled
+    """Scan-convert the camera-facing triangles of one particle into ``mask`` (H, W) bool (ROI pixels).
+
+    ``p_C`` (V,3) vertices in the camera frame [m], ``uv`` (V,2) their image pixels (column, row), ``top``,
+    ``left`` the ROI origin [px]. A pixel (r, c) is set when its centre (c, r) lies in a triangle (edges
+    included): rows ceil(min v)..floor(max v) and, per row, columns ceil(x_lo)..floor(x_hi) of the span
+    between the triangle's edge crossings, all clipped to the ROI. Triangles with a NaN pixel are skipped.
+    Returns the bounding box (row_lo, row_hi, col_lo, col_hi) of the pixels set (empty: row_lo > row_hi).
+    """
+    H, W = mask.shape
+    r_min, r_max, c_min, c_max = H, -1, W, -1
+    tu = np.empty(3)
+    tv = np.empty(3)
+    for f in range(faces.shape[0]):
+        i, j, k = faces[f, 0], faces[f, 1], faces[f, 2]
+        ax, ay, az = p_C[j, 0] - p_C[i, 0], p_C[j, 1] - p_C[i, 1], p_C[j, 2] - p_C[i, 2]
+        bx, by, bz = p_C[k, 0] - p_C[i, 0], p_C[k, 1] - p_C[i, 1], p_C[k, 2] - p_C[i, 2]
+        nx, ny, nz = ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx
+        # The silhouette of a closed mesh is the union of its camera-facing triangles.
+        if not nx * p_C[i, 0] + ny * p_C[i, 1] + nz * p_C[i, 2] <= 0.0:
+            continue
+        finite = True
+        for e in range(3):
+            vertex = faces[f, e]
+            tu[e] = uv[vertex, 0] - left
+            tv[e] = uv[vertex, 1] - top
+            finite = finite and not (np.isnan(tu[e]) or np.isnan(tv[e]))
+        if not finite:
+            continue
+        y_lo = min(max(np.ceil(min(tv[0], tv[1], tv[2])), 0.0), float(H))
+        y_hi = min(max(np.floor(max(tv[0], tv[1], tv[2])), -1.0), float(H - 1))
+        for r in range(int(y_lo), int(y_hi) + 1):
+            y = float(r)
+            x_lo, x_hi = np.inf, -np.inf
+            for e in range(3):  # the directed edges 0->1, 1->2, 2->0
+                px, py, qx, qy = tu[e], tv[e], tu[(e + 1) % 3], tv[(e + 1) % 3]
+                if min(py, qy) <= y <= max(py, qy):
+                    dy = qy - py
+                    if dy == 0.0:
+                        x_lo, x_hi = min(x_lo, px, qx), max(x_hi, px, qx)
+                    else:
+                        x = px + (y - py) * (qx - px) / dy
+                        x_lo, x_hi = min(x_lo, x), max(x_hi, x)
+            c0 = int(min(max(np.ceil(x_lo), 0.0), float(W)))
+            c1 = int(min(max(np.floor(x_hi), -1.0), float(W - 1)))
+            if c0 > c1:
+                continue
+            mask[r, c0 : c1 + 1] = True
+            r_min, r_max, c_min, c_max = min(r_min, r), max(r_max, r), min(c_min, c0), max(c_max, c1)
+    return r_min, r_max, c_min, c_max
+
+
+@numba.njit(cache=True)
+def _render_kernel(p_C, uv, faces, top, left, masks):  # pragma: no cover - compiled
+    """Fill ``masks`` (N, H, W) with the silhouette of each particle (see :func:`_fill_silhouette`)."""
+    for n in range(masks.shape[0]):
+        _fill_silhouette(p_C[n], uv[n], faces, top, left, masks[n])
+
+
+@numba.njit(cache=True)
+def _overlap_kernel(p_C, uv, faces, top, left, observed):  # pragma: no cover - compiled
+    """(N, 2) int64 (intersection, union) pixel counts of each particle's silhouette with ``observed``
+    (H, W) bool, rendered one at a time into a scratch mask that is cleared inside its bounding box."""
+    H, W = observed.shape
+    n_observed = 0
+    for r in range(H):
+        for c in range(W):
+            n_observed += observed[r, c]
+    scratch = np.zeros((H, W), dtype=np.bool_)
+    counts = np.zeros((p_C.shape[0], 2), dtype=np.int64)
+    for n in range(p_C.shape[0]):
+        r0, r1, c0, c1 = _fill_silhouette(p_C[n], uv[n], faces, top, left, scratch)
+        inter, area = 0, 0
+        for r in range(r0, r1 + 1):
+            for c in range(c0, c1 + 1):
+                if scratch[r, c]:
+                    area += 1
+                    inter += observed[r, c]
+                    scratch[r, c] = False
+        counts[n, 0] = inter
+        counts[n, 1] = n_observed + area - inter
+    return counts
 
 
 def render_silhouettes(
     part, X_WO: np.ndarray, camera: PinholeCamera, roi: Roi | None = None
 ) -> np.ndarray:
-    """Numpy silhouettes of the part at each pose (vectorised over particles and triangles).
+    """Silhouettes of the part at each pose (compiled scanline fill, one particle at a time).
 
     Parameters
     ----------
@@ -133,48 +237,16 @@ def render_silhouettes(
     Poses with a vertex behind the camera plane are not meaningful (see :func:`look_update`).
     """
     top, bottom, left, right = _check_roi(camera.full_roi if roi is None else roi, camera)
-    H, W = bottom - top, right - left
-    p_C = _camera_points(part, X_WO, camera)
-    uv, _ = camera.project_camera_frame(p_C)
-    uv = uv - np.array([left, top], dtype=float)
-    N = len(uv)
-    faces = np.asarray(part.faces, dtype=np.int64)
-    # The silhouette of a closed mesh is the union of its camera-facing triangles (half the work).
-    corners = p_C[:, faces]  # (N, F, 3, 3)
-    normals = np.cross(corners[:, :, 1] - corners[:, :, 0], corners[:, :, 2] - corners[:, :, 0])
-    facing = np.einsum("nfi,nfi->nf", normals, corners[:, :, 0]) <= 0
-    owner = np.nonzero(facing)[0]
-    tri = uv[:, faces][facing]  # (T, 3, 2)
-    y_lo = np.clip(np.ceil(tri[:, :, 1].min(axis=1)), 0, H)
-    y_hi = np.clip(np.floor(tri[:, :, 1].max(axis=1)), -1, H - 1)
-    counts = np.maximum(y_hi - y_lo + 1, 0).astype(np.int64)
-    keep = counts > 0
-    tri, owner, y_lo, counts = tri[keep], owner[keep], y_lo[keep].astype(np.int64), counts[keep]
-    if len(tri) == 0:
-        return np.zeros((N, H, W), dtype=bool)
-    span_tri = np.repeat(np.arange(len(tri)), counts)
-    starts = np.cumsum(counts) - counts
-    rows = y_lo[span_tri] + (np.arange(len(span_tri)) - starts[span_tri])
-    t = tri[span_tri]  # (S, 3, 2)
-    p, q = t, np.roll(t, -1, axis=1)  # the 3 directed edges p -> q
-    y = rows[:, None].astype(float)
-    dy = q[..., 1] - p[..., 1]
-    crosses = (np.minimum(p[..., 1], q[..., 1]) <= y) & (y <= np.maximum(p[..., 1], q[..., 1]))
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = p[..., 0] + (y - p[..., 1]) * (q[..., 0] - p[..., 0]) / dy
-    flat = dy == 0
-    x_lo = np.where(flat, np.minimum(p[..., 0], q[..., 0]), x)
-    x_hi = np.where(flat, np.maximum(p[..., 0], q[..., 0]), x)
-    x_lo = np.where(crosses, x_lo, np.inf).min(axis=1)
-    x_hi = np.where(crosses, x_hi, -np.inf).max(axis=1)
-    c0 = np.clip(np.ceil(x_lo), 0, W)
-    c1 = np.clip(np.floor(x_hi), -1, W - 1)
-    ok = c0 <= c1
-    base = (owner[span_tri] * H + rows) * (W + 1)
-    base, c0, c1 = base[ok], c0[ok].astype(np.int64), c1[ok].astype(np.int64)
-    size = N * H * (W + 1)
-    diff = np.bincount(base + c0, minlength=size) - np.bincount(base + c1 + 1, minlength=size)
-    return np.cumsum(diff.reshape(N, H, W + 1), axis=2)[:, :, :W] > 0
+    faces = _mesh_faces(part)
+    p_C, uv = _kernel_inputs(_camera_points(part, X_WO, camera), camera)
+    masks = np.zeros((len(p_C), bottom - top, right - left), dtype=bool)
+    _render_kernel(p_C, uv, faces, top, left, masks)
+    return masks
+
+
+def _iou_from_counts(inter: np.ndarray, union: np.ndarray) -> np.ndarray:
+    """Intersection over union from pixel counts; 1 where both masks are empty (union 0)."""
+    return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
 
 
 def iou(masks: np.ndarray, observed: np.ndarray) -> np.ndarray:
@@ -183,7 +255,16 @@ def iou(masks: np.ndarray, observed: np.ndarray) -> np.ndarray:
     observed = np.asarray(observed, dtype=bool)
     inter = np.logical_and(masks, observed).sum(axis=(1, 2))
     union = np.logical_or(masks, observed).sum(axis=(1, 2))
-    return np.where(union > 0, inter / np.maximum(union, 1), 1.0)
+    return _iou_from_counts(inter, union)
+
+
+def _silhouette_iou(p_C: np.ndarray, faces: np.ndarray, camera: PinholeCamera, observation: Silhouette) -> np.ndarray:
+    """(N,) IoU of the silhouettes of vertices ``p_C`` (N,V,3) [m, camera frame] with ``observation``,
+    without materialising the (N,H,W) masks (same pixels as :func:`render_silhouettes`)."""
+    top, _, left, _ = observation.roi
+    p_C, uv = _kernel_inputs(p_C, camera)
+    counts = _overlap_kernel(p_C, uv, faces, top, left, np.ascontiguousarray(observation.mask))
+    return _iou_from_counts(counts[:, 0], counts[:, 1])
 
 
 def auto_roi(
@@ -327,15 +408,15 @@ def look_update(
     else:
         _check_roi(observation.roi, camera)
 
+    faces = _mesh_faces(part)
     n = int(n_particles)
     while True:
         X_GO = belief_GO.sample(n, rng)
-        X_WO = X_WG @ X_GO
-        in_front = _camera_points(part, X_WO, camera)[..., 2].min(axis=1) >= min_depth
+        p_C = _camera_points(part, X_WG @ X_GO, camera)
+        in_front = p_C[..., 2].min(axis=1) >= min_depth
         weights = np.zeros(n)
         if np.any(in_front):
-            masks = render_silhouettes(part, X_WO[in_front], camera, observation.roi)
-            weights[in_front] = iou(masks, observation.mask) ** sharpness
+            weights[in_front] = _silhouette_iou(p_C[in_front], faces, camera, observation) ** sharpness
         try:
             belief = fit_belief(X_GO, weights, initial_mean=belief_GO.mean, frame="G")
         except (LikelihoodSumZeroError, SingleParticleError):

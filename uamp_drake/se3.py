@@ -7,14 +7,383 @@ Every function accepts arrays with arbitrary leading (batch) axes: a twist is ``
 
 No generic ``expm``/``logm`` is used: exp and log are closed forms (Rodrigues and the SE(3) left Jacobian)
 with Taylor branches for small angles and a dedicated branch for rotation angles near pi.
+
+The group maps are compiled numba kernels over a flat batch ``(M, ...)``: the public functions reshape their
+input to ``(M, ...)``, call the kernel and reshape back. The per-element helpers (``_*_into``) are the single
+implementation of each formula; :mod:`uamp_drake.belief` calls them from its own fused kernels. NaN inputs
+propagate to NaN outputs (every branch test is false for NaN, so the generic closed form runs).
+
+Numba caches a kernel per file and does not notice edits to helpers it calls from *other* files: after
+changing a helper here, delete ``uamp_drake/__pycache__/belief*.nb*`` (or the whole ``__pycache__``).
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 _SMALL_ANGLE = 1e-3  # rad; below this the Taylor series (to 4th order) are exact to double precision
 _NEAR_PI = 0.1  # rad; within this of pi the rotation axis is read from R + R^T (better conditioned)
+_Q_SERIES = 1e-2  # rad; below this the Q-block series are exact to ~1e-17, the closed forms cancel badly
+
+
+# --- per-element helpers (the one implementation of each closed form) -------------------------------------
+
+
+@numba.njit(cache=True)
+def _angle_coefficients(theta: float) -> tuple[float, float, float]:
+    """A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3, Taylor series below ``_SMALL_ANGLE``."""
+    if theta < _SMALL_ANGLE:
+        t2 = theta * theta
+        return (
+            1.0 - t2 / 6.0 + t2 * t2 / 120.0,
+            0.5 - t2 / 24.0 + t2 * t2 / 720.0,
+            1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0,
+        )
+    s = np.sin(theta)
+    h = np.sin(theta / 2.0)
+    return s / theta, 2.0 * h * h / (theta * theta), (theta - s) / (theta * theta * theta)
+
+
+@numba.njit(cache=True)
+def _jl_inv_coefficient(theta: float) -> float:
+    """D of ``J_l^-1 = I - [phi]x / 2 + D [phi]x^2``: ``(1 - t sin t / (4 sin^2(t/2))) / t^2``."""
+    if theta < _SMALL_ANGLE:
+        t2 = theta * theta
+        return 1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+    h = np.sin(theta / 2.0)
+    return (1.0 - theta * np.sin(theta) / (4.0 * h * h)) / (theta * theta)
+
+
+@numba.njit(cache=True)
+def _q_coefficients(theta: float) -> tuple[float, float, float]:
+    """The three scalar coefficients of the SE(3) Q block, series below ``_Q_SERIES``."""
+    if theta < _Q_SERIES:
+        q2 = theta * theta
+        q4 = q2 * q2
+        return (
+            1.0 / 6.0 - q2 / 120.0 + q4 / 5040.0,
+            1.0 / 24.0 - q2 / 720.0 + q4 / 40320.0,
+            1.0 / 120.0 - q2 / 2520.0 + q4 / 120960.0,
+        )
+    s, c = np.sin(theta), np.cos(theta)
+    t2 = theta * theta
+    t3 = t2 * theta
+    return (theta - s) / t3, (t2 + 2.0 * c - 2.0) / (2.0 * t2 * t2), (2.0 * theta - 3.0 * s + theta * c) / (
+        2.0 * t3 * t2
+    )
+
+
+@numba.njit(cache=True)
+def _norm3(v: np.ndarray) -> float:
+    return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+
+
+@numba.njit(cache=True)
+def _rodrigues_into(phi: np.ndarray, c1: float, c2: float, out: np.ndarray) -> None:
+    """``out (3, 3) = I + c1 [phi]x + c2 [phi]x^2`` (``[phi]x^2 = phi phi^T - |phi|^2 I``)."""
+    x, y, z = phi[0], phi[1], phi[2]
+    out[0, 0] = 1.0 - c2 * (y * y + z * z)
+    out[1, 1] = 1.0 - c2 * (x * x + z * z)
+    out[2, 2] = 1.0 - c2 * (x * x + y * y)
+    out[0, 1] = -c1 * z + c2 * x * y
+    out[1, 0] = c1 * z + c2 * x * y
+    out[0, 2] = c1 * y + c2 * x * z
+    out[2, 0] = -c1 * y + c2 * x * z
+    out[1, 2] = -c1 * x + c2 * y * z
+    out[2, 1] = c1 * x + c2 * y * z
+
+
+@numba.njit(cache=True)
+def _rodrigues_apply(phi: np.ndarray, c1: float, c2: float, v: np.ndarray, out: np.ndarray) -> None:
+    """``out (3,) = (I + c1 [phi]x + c2 [phi]x^2) v`` via cross products (``out`` must not alias ``v``)."""
+    a0 = phi[1] * v[2] - phi[2] * v[1]
+    a1 = phi[2] * v[0] - phi[0] * v[2]
+    a2 = phi[0] * v[1] - phi[1] * v[0]
+    b0 = phi[1] * a2 - phi[2] * a1
+    b1 = phi[2] * a0 - phi[0] * a2
+    b2 = phi[0] * a1 - phi[1] * a0
+    out[0] = v[0] + c1 * a0 + c2 * b0
+    out[1] = v[1] + c1 * a1 + c2 * b1
+    out[2] = v[2] + c1 * a2 + c2 * b2
+
+
+@numba.njit(cache=True)
+def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for 3x3 views (``out`` must not alias ``a`` or ``b``)."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+
+
+@numba.njit(cache=True)
+def _skew_into(v: np.ndarray, out: np.ndarray) -> None:
+    out[0, 0] = 0.0
+    out[1, 1] = 0.0
+    out[2, 2] = 0.0
+    out[0, 1] = -v[2]
+    out[0, 2] = v[1]
+    out[1, 0] = v[2]
+    out[1, 2] = -v[0]
+    out[2, 0] = -v[1]
+    out[2, 1] = v[0]
+
+
+@numba.njit(cache=True)
+def _exp_into(xi: np.ndarray, out: np.ndarray) -> None:
+    """``out (4, 4) = exp(xi^)``: ``R = exp([phi]x)``, ``t = J_l(phi) rho``."""
+    phi = xi[3:]
+    a, b, c = _angle_coefficients(_norm3(phi))
+    _rodrigues_into(phi, a, b, out[:3, :3])
+    _rodrigues_apply(phi, b, c, xi[:3], out[:3, 3])
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+@numba.njit(cache=True)
+def _so3_log_into(rot: np.ndarray, out: np.ndarray) -> None:
+    """``out (3,) = log(R)``, angle in [0, pi]; near pi the axis comes from ``(R + R^T) / 2``."""
+    cos_t = (rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0) / 2.0
+    if cos_t > 1.0:  # written as two tests so that NaN passes through unchanged
+        cos_t = 1.0
+    elif cos_t < -1.0:
+        cos_t = -1.0
+    w0 = (rot[2, 1] - rot[1, 2]) / 2.0  # w = sin(theta) * axis
+    w1 = (rot[0, 2] - rot[2, 0]) / 2.0
+    w2 = (rot[1, 0] - rot[0, 1]) / 2.0
+    theta = np.arctan2(np.sqrt(w0 * w0 + w1 * w1 + w2 * w2), cos_t)  # well conditioned at 0 and pi
+    if theta > np.pi - _NEAR_PI:
+        # (R + R^T)/2 = cos t I + (1 - cos t) a a^T: take the column of a a^T with the largest diagonal.
+        c = np.cos(theta)
+        inv = 1.0 / (1.0 - c)
+        col = 0
+        best = (rot[0, 0] - c) * inv
+        for k in range(1, 3):
+            d = (rot[k, k] - c) * inv
+            if d > best:
+                best = d
+                col = k
+        for i in range(3):
+            sym = (rot[i, col] + rot[col, i]) / 2.0
+            out[i] = (sym - c) * inv if i == col else sym * inv
+        n = _norm3(out)
+        sign = -1.0 if out[0] * w0 + out[1] * w1 + out[2] * w2 < 0.0 else 1.0
+        scale = sign * theta / n
+    elif theta < _SMALL_ANGLE:
+        scale = 1.0 + theta * theta / 6.0 + 7.0 * theta**4 / 360.0  # series of theta / sin(theta)
+        out[0], out[1], out[2] = w0, w1, w2
+    else:
+        scale = theta / np.sin(theta)
+        out[0], out[1], out[2] = w0, w1, w2
+    out[0] *= scale
+    out[1] *= scale
+    out[2] *= scale
+
+
+@numba.njit(cache=True)
+def _log_into(pose: np.ndarray, out: np.ndarray) -> None:
+    """``out (6,) = log(pose)``: ``phi = log(R)``, ``rho = J_l^-1(phi) t``."""
+    phi = out[3:]
+    _so3_log_into(pose[:3, :3], phi)
+    _rodrigues_apply(phi, -0.5, _jl_inv_coefficient(_norm3(phi)), pose[:3, 3], out[:3])
+
+
+@numba.njit(cache=True)
+def _q_block_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+    """The 3x3 block ``Q(rho, phi)`` of the SE(3) left Jacobian (Barfoot & Furgale eq. 102).
+
+    ``work`` is scratch of shape (≥ 9, 3, 3).
+    """
+    c1, c2, c3 = _q_coefficients(_norm3(xi[3:]))
+    px, rx, pr, rp, prp, ppr, rpp, pprp, prpp = (
+        work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7], work[8]
+    )
+    _skew_into(xi[3:], px)
+    _skew_into(xi[:3], rx)
+    _mm3(px, rx, pr)
+    _mm3(rx, px, rp)
+    _mm3(pr, px, prp)
+    _mm3(px, pr, ppr)
+    _mm3(rp, px, rpp)
+    _mm3(px, prp, pprp)
+    _mm3(prp, px, prpp)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = (
+                0.5 * rx[i, j]
+                + c1 * (pr[i, j] + rp[i, j] + prp[i, j])
+                + c2 * (ppr[i, j] + rpp[i, j] - 3.0 * prp[i, j])
+                + c3 * (pprp[i, j] + prpp[i, j])
+            )
+
+
+@numba.njit(cache=True)
+def _left_jacobian_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+    """``out (6, 6) = [[J, Q], [0, J]]``; ``work`` is scratch of shape (≥ 9, 3, 3)."""
+    _, b, c = _angle_coefficients(_norm3(xi[3:]))
+    _rodrigues_into(xi[3:], b, c, out[:3, :3])
+    out[3:, 3:] = out[:3, :3]
+    out[3:, :3] = 0.0
+    _q_block_into(xi, out[:3, 3:], work)
+
+
+@numba.njit(cache=True)
+def _left_jacobian_inv_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+    """``out (6, 6) = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]``; ``work`` is scratch of shape (≥ 11, 3, 3)."""
+    j_inv = out[:3, :3]
+    _rodrigues_into(xi[3:], -0.5, _jl_inv_coefficient(_norm3(xi[3:])), j_inv)
+    out[3:, 3:] = j_inv
+    out[3:, :3] = 0.0
+    q, tmp = work[9], work[10]
+    _q_block_into(xi, q, work)
+    _mm3(j_inv, q, tmp)
+    _mm3(tmp, j_inv, q)
+    for i in range(3):
+        for j in range(3):
+            out[i, 3 + j] = -q[i, j]
+
+
+@numba.njit(cache=True)
+def _inverse_into(pose: np.ndarray, out: np.ndarray) -> None:
+    """``out (4, 4) = pose^-1 = [[R^T, -R^T t], [0, 1]]``."""
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = pose[j, i]
+        out[i, 3] = -(pose[0, i] * pose[0, 3] + pose[1, i] * pose[1, 3] + pose[2, i] * pose[2, 3])
+        out[3, i] = 0.0
+    out[3, 3] = 1.0
+
+
+@numba.njit(cache=True)
+def _adjoint_into(pose: np.ndarray, out: np.ndarray) -> None:
+    """``out (6, 6) = Ad(T) = [[R, [t]x R], [0, R]]``."""
+    t0, t1, t2 = pose[0, 3], pose[1, 3], pose[2, 3]
+    for j in range(3):
+        r0, r1, r2 = pose[0, j], pose[1, j], pose[2, j]
+        for i in range(3):
+            out[i, j] = pose[i, j]
+            out[3 + i, 3 + j] = pose[i, j]
+            out[3 + i, j] = 0.0
+        out[0, 3 + j] = t1 * r2 - t2 * r1  # column j of [t]x R is t x R[:, j]
+        out[1, 3 + j] = t2 * r0 - t0 * r2
+        out[2, 3 + j] = t0 * r1 - t1 * r0
+
+
+# --- batched kernels over a flat batch (M, ...) -------------------------------------------------------------
+# Explicit signatures compile (or load from the cache) at import, not inside the first (possibly timed) call.
+
+
+@numba.njit("f8[:, :, ::1](f8[:, ::1])", cache=True)
+def _so3_exp_kernel(phi: np.ndarray) -> np.ndarray:
+    out = np.empty((phi.shape[0], 3, 3))
+    for i in range(phi.shape[0]):
+        a, b, _ = _angle_coefficients(_norm3(phi[i]))
+        _rodrigues_into(phi[i], a, b, out[i])
+    return out
+
+
+@numba.njit("f8[:, ::1](f8[:, :, ::1])", cache=True)
+def _so3_log_kernel(rot: np.ndarray) -> np.ndarray:
+    out = np.empty((rot.shape[0], 3))
+    for i in range(rot.shape[0]):
+        _so3_log_into(rot[i], out[i])
+    return out
+
+
+@numba.njit("f8[:, :, ::1](f8[:, ::1], b1)", cache=True)
+def _so3_left_jacobian_kernel(phi: np.ndarray, inverse: bool) -> np.ndarray:
+    out = np.empty((phi.shape[0], 3, 3))
+    for i in range(phi.shape[0]):
+        theta = _norm3(phi[i])
+        if inverse:
+            _rodrigues_into(phi[i], -0.5, _jl_inv_coefficient(theta), out[i])
+        else:
+            _, b, c = _angle_coefficients(theta)
+            _rodrigues_into(phi[i], b, c, out[i])
+    return out
+
+
+@numba.njit("f8[:, :, ::1](f8[:, ::1])", cache=True)
+def _exp_kernel(xi: np.ndarray) -> np.ndarray:
+    out = np.empty((xi.shape[0], 4, 4))
+    for i in range(xi.shape[0]):
+        _exp_into(xi[i], out[i])
+    return out
+
+
+@numba.njit("f8[:, ::1](f8[:, :, ::1])", cache=True)
+def _log_kernel(pose: np.ndarray) -> np.ndarray:
+    out = np.empty((pose.shape[0], 6))
+    for i in range(pose.shape[0]):
+        _log_into(pose[i], out[i])
+    return out
+
+
+@numba.njit("f8[:, :, ::1](f8[:, ::1], b1)", cache=True)
+def _left_jacobian_kernel(xi: np.ndarray, inverse: bool) -> np.ndarray:
+    out = np.empty((xi.shape[0], 6, 6))
+    work = np.empty((11, 3, 3))
+    for i in range(xi.shape[0]):
+        if inverse:
+            _left_jacobian_inv_into(xi[i], out[i], work)
+        else:
+            _left_jacobian_into(xi[i], out[i], work)
+    return out
+
+
+@numba.njit("f8[:, :, ::1](f8[:, :, ::1])", cache=True)
+def _inverse_kernel(pose: np.ndarray) -> np.ndarray:
+    out = np.empty((pose.shape[0], 4, 4))
+    for i in range(pose.shape[0]):
+        _inverse_into(pose[i], out[i])
+    return out
+
+
+@numba.njit("f8[:, :, ::1](f8[:, :, ::1])", cache=True)
+def _adjoint_kernel(pose: np.ndarray) -> np.ndarray:
+    out = np.empty((pose.shape[0], 6, 6))
+    for i in range(pose.shape[0]):
+        _adjoint_into(pose[i], out[i])
+    return out
+
+
+@numba.njit("b1[::1](f8[:, :, ::1], f8)", cache=True)
+def _is_rotation_kernel(rot: np.ndarray, tol: float) -> np.ndarray:
+    """``max |R R^T - I| < tol`` and ``|det R - 1| < tol`` per matrix (False for NaN)."""
+    out = np.empty(rot.shape[0], dtype=np.bool_)
+    for k in range(rot.shape[0]):
+        r = rot[k]
+        ok = True
+        for i in range(3):
+            for j in range(3):
+                dot = r[i, 0] * r[j, 0] + r[i, 1] * r[j, 1] + r[i, 2] * r[j, 2]
+                if not abs(dot - (1.0 if i == j else 0.0)) < tol:
+                    ok = False
+        det = (
+            r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
+            - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
+            + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0])
+        )
+        out[k] = ok and abs(det - 1.0) < tol
+    return out
+
+
+def _flat(x: np.ndarray, tail: tuple[int, ...], name: str) -> tuple[np.ndarray, tuple[int, ...]]:
+    """``x`` as a contiguous float ``(M, *tail)`` array and its batch shape; clear error on a bad shape."""
+    x = np.asarray(x, dtype=float)
+    k = len(tail)
+    if x.ndim < k or x.shape[x.ndim - k :] != tail:
+        raise ValueError(f"{name} must have shape (..., {', '.join(map(str, tail))}), got {x.shape}")
+    batch = x.shape[: x.ndim - k]
+    flat = x.reshape((-1,) + tail)
+    if not (flat.flags.c_contiguous and flat.flags.writeable):  # the kernels take writeable C arrays
+        flat = np.array(flat, order="C")
+    return flat, batch
+
+
+# --- public API ---------------------------------------------------------------------------------------------
 
 
 def skew(v: np.ndarray) -> np.ndarray:
@@ -51,119 +420,52 @@ def vee(m: np.ndarray) -> np.ndarray:
     return np.concatenate([m[..., :3, 3], unskew(m[..., :3, :3])], axis=-1)
 
 
-def _angle_coefficients(theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3 with small-angle series."""
-    small = theta < _SMALL_ANGLE
-    t = np.where(small, 1.0, theta)
-    t2 = theta * theta
-    a = np.where(small, 1.0 - t2 / 6.0 + t2 * t2 / 120.0, np.sin(t) / t)
-    b = np.where(small, 0.5 - t2 / 24.0 + t2 * t2 / 720.0, 2.0 * np.sin(t / 2.0) ** 2 / (t * t))
-    c = np.where(small, 1.0 / 6.0 - t2 / 120.0 + t2 * t2 / 5040.0, (t - np.sin(t)) / (t * t * t))
-    return a, b, c
-
-
 def so3_exp(phi: np.ndarray) -> np.ndarray:
     """Rotation vector ``(..., 3)`` -> rotation matrix ``(..., 3, 3)`` (Rodrigues)."""
-    phi = np.asarray(phi, dtype=float)
-    theta = np.linalg.norm(phi, axis=-1)
-    a, b, _ = _angle_coefficients(theta)
-    k = skew(phi)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + a[..., None, None] * k + b[..., None, None] * (k @ k)
+    flat, batch = _flat(phi, (3,), "rotation vector")
+    return _so3_exp_kernel(flat).reshape(batch + (3, 3))
 
 
 def so3_log(rot: np.ndarray) -> np.ndarray:
     """Rotation matrix ``(..., 3, 3)`` -> rotation vector ``(..., 3)`` with angle in [0, pi]."""
-    rot = np.asarray(rot, dtype=float)
-    cos_t = np.clip((np.trace(rot, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0)
-    w = unskew(rot - np.swapaxes(rot, -1, -2)) / 2.0  # = sin(theta) * axis
-    theta = np.arctan2(np.linalg.norm(w, axis=-1), cos_t)  # well conditioned at 0 and pi
-    small = theta < _SMALL_ANGLE
-    near_pi = theta > np.pi - _NEAR_PI
-    sin_t = np.sin(np.where(small | near_pi, 1.0, theta))
-    # Generic: phi = theta / sin(theta) * w; small angles: series of theta / sin(theta).
-    scale = np.where(small, 1.0 + theta**2 / 6.0 + 7.0 * theta**4 / 360.0, theta / sin_t)
-    phi = scale[..., None] * w
-    if np.any(near_pi):
-        phi = np.where(near_pi[..., None], _so3_log_near_pi(rot, theta, w), phi)
-    return phi
-
-
-def _so3_log_near_pi(rot: np.ndarray, theta: np.ndarray, w: np.ndarray) -> np.ndarray:
-    """Axis from the symmetric part ``(R + R^T)/2 = cos t I + (1 - cos t) a a^T`` near t = pi."""
-    cos_t = np.cos(theta)
-    sym = (rot + np.swapaxes(rot, -1, -2)) / 2.0
-    aat = (sym - cos_t[..., None, None] * np.eye(3)) / (1.0 - cos_t)[..., None, None]
-    diag = np.diagonal(aat, axis1=-2, axis2=-1)
-    col = np.argmax(diag, axis=-1)
-    axis = np.take_along_axis(aat, col[..., None, None], axis=-1)[..., 0]
-    axis = axis / np.linalg.norm(axis, axis=-1, keepdims=True)
-    # Fix the sign with the (tiny but informative) antisymmetric part.
-    sign = np.where(np.sum(axis * w, axis=-1) < 0.0, -1.0, 1.0)
-    return (sign * theta)[..., None] * axis
+    flat, batch = _flat(rot, (3, 3), "rotation matrix")
+    return _so3_log_kernel(flat).reshape(batch + (3,))
 
 
 def so3_left_jacobian(phi: np.ndarray) -> np.ndarray:
     """Left Jacobian of SO(3), ``J = I + B [phi]x + C [phi]x^2``, shape ``(..., 3, 3)``."""
-    phi = np.asarray(phi, dtype=float)
-    theta = np.linalg.norm(phi, axis=-1)
-    _, b, c = _angle_coefficients(theta)
-    k = skew(phi)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye + b[..., None, None] * k + c[..., None, None] * (k @ k)
+    flat, batch = _flat(phi, (3,), "rotation vector")
+    return _so3_left_jacobian_kernel(flat, False).reshape(batch + (3, 3))
 
 
 def so3_left_jacobian_inv(phi: np.ndarray) -> np.ndarray:
     """Inverse left Jacobian of SO(3), ``I - [phi]x/2 + D [phi]x^2`` (valid for angles < 2 pi)."""
-    phi = np.asarray(phi, dtype=float)
-    theta = np.linalg.norm(phi, axis=-1)
-    small = theta < _SMALL_ANGLE
-    t = np.where(small, 1.0, theta)
-    d_generic = (1.0 - t * np.sin(t) / (4.0 * np.sin(t / 2.0) ** 2)) / (t * t)
-    d = np.where(small, 1.0 / 12.0 + theta**2 / 720.0 + theta**4 / 30240.0, d_generic)
-    k = skew(phi)
-    eye = np.broadcast_to(np.eye(3), k.shape)
-    return eye - 0.5 * k + d[..., None, None] * (k @ k)
+    flat, batch = _flat(phi, (3,), "rotation vector")
+    return _so3_left_jacobian_kernel(flat, True).reshape(batch + (3, 3))
 
 
 def exp(xi: np.ndarray) -> np.ndarray:
     """Twist ``(..., 6)`` -> pose ``(..., 4, 4)``: ``R = exp([phi]x)``, ``t = J_l(phi) rho``."""
-    xi = np.asarray(xi, dtype=float)
-    out = np.zeros(xi.shape[:-1] + (4, 4))
-    out[..., :3, :3] = so3_exp(xi[..., 3:])
-    out[..., :3, 3] = np.einsum("...ij,...j->...i", so3_left_jacobian(xi[..., 3:]), xi[..., :3])
-    out[..., 3, 3] = 1.0
-    return out
+    flat, batch = _flat(xi, (6,), "twist")
+    return _exp_kernel(flat).reshape(batch + (4, 4))
 
 
 def log(pose: np.ndarray) -> np.ndarray:
     """Pose ``(..., 4, 4)`` -> twist ``(..., 6)`` (principal branch, rotation angle in [0, pi])."""
-    pose = np.asarray(pose, dtype=float)
-    phi = so3_log(pose[..., :3, :3])
-    rho = np.einsum("...ij,...j->...i", so3_left_jacobian_inv(phi), pose[..., :3, 3])
-    return np.concatenate([rho, phi], axis=-1)
+    flat, batch = _flat(pose, (4, 4), "pose")
+    return _log_kernel(flat).reshape(batch + (6,))
 
 
 def inverse(pose: np.ndarray) -> np.ndarray:
     """Inverse of homogeneous transforms ``(..., 4, 4)`` using ``R^T``."""
-    pose = np.asarray(pose, dtype=float)
-    rot_t = np.swapaxes(pose[..., :3, :3], -1, -2)
-    out = np.zeros_like(pose)
-    out[..., :3, :3] = rot_t
-    out[..., :3, 3] = -np.einsum("...ij,...j->...i", rot_t, pose[..., :3, 3])
-    out[..., 3, 3] = 1.0
-    return out
+    flat, batch = _flat(pose, (4, 4), "pose")
+    return _inverse_kernel(flat).reshape(batch + (4, 4))
 
 
 def adjoint(pose: np.ndarray) -> np.ndarray:
     """Large adjoint ``Ad(T) = [[R, [t]x R], [0, R]]`` so that ``(Ad(T) u)^ = T u^ T^-1``."""
-    pose = np.asarray(pose, dtype=float)
-    rot = pose[..., :3, :3]
-    out = np.zeros(pose.shape[:-2] + (6, 6))
-    out[..., :3, :3] = rot
-    out[..., 3:, 3:] = rot
-    out[..., :3, 3:] = skew(pose[..., :3, 3]) @ rot
-    return out
+    flat, batch = _flat(pose, (4, 4), "pose")
+    return _adjoint_kernel(flat).reshape(batch + (6, 6))
 
 
 def ad(xi: np.ndarray) -> np.ndarray:
@@ -177,54 +479,16 @@ def ad(xi: np.ndarray) -> np.ndarray:
     return out
 
 
-def _q_block(xi: np.ndarray) -> np.ndarray:
-    """The 3x3 block ``Q(rho, phi)`` of the SE(3) left Jacobian (Barfoot & Furgale eq. 102)."""
-    rho, phi = xi[..., :3], xi[..., 3:]
-    theta = np.linalg.norm(phi, axis=-1)
-    small = theta < 1e-2  # the series below are exact to ~1e-17 there; the closed forms cancel badly
-    t = np.where(small, 1.0, theta)
-    t2, t3, t4, t5 = t * t, t**3, t**4, t**5
-    s, c = np.sin(t), np.cos(t)
-    q2, q4 = theta**2, theta**4
-    c1 = np.where(small, 1.0 / 6.0 - q2 / 120.0 + q4 / 5040.0, (t - s) / t3)
-    c2 = np.where(small, 1.0 / 24.0 - q2 / 720.0 + q4 / 40320.0, (t2 + 2.0 * c - 2.0) / (2.0 * t4))
-    c3 = np.where(
-        small, 1.0 / 120.0 - q2 / 2520.0 + q4 / 120960.0, (2.0 * t - 3.0 * s + t * c) / (2.0 * t5)
-    )
-    px, rx = skew(phi), skew(rho)
-    pr = px @ rx
-    rp = rx @ px
-    prp = pr @ px
-    ppr = px @ pr
-    rpp = rp @ px
-    return (
-        0.5 * rx
-        + c1[..., None, None] * (pr + rp + prp)
-        + c2[..., None, None] * (ppr + rpp - 3.0 * prp)
-        + c3[..., None, None] * (prp @ px + px @ prp)
-    )
-
-
 def left_jacobian(xi: np.ndarray) -> np.ndarray:
     """Left Jacobian of SE(3), ``(..., 6, 6)``: ``exp((xi + d)^) ~ exp((J d)^) exp(xi^)``."""
-    xi = np.asarray(xi, dtype=float)
-    j = so3_left_jacobian(xi[..., 3:])
-    out = np.zeros(xi.shape[:-1] + (6, 6))
-    out[..., :3, :3] = j
-    out[..., 3:, 3:] = j
-    out[..., :3, 3:] = _q_block(xi)
-    return out
+    flat, batch = _flat(xi, (6,), "twist")
+    return _left_jacobian_kernel(flat, False).reshape(batch + (6, 6))
 
 
 def left_jacobian_inv(xi: np.ndarray) -> np.ndarray:
     """Inverse of :func:`left_jacobian` in closed form, ``[[J^-1, -J^-1 Q J^-1], [0, J^-1]]``."""
-    xi = np.asarray(xi, dtype=float)
-    j_inv = so3_left_jacobian_inv(xi[..., 3:])
-    out = np.zeros(xi.shape[:-1] + (6, 6))
-    out[..., :3, :3] = j_inv
-    out[..., 3:, 3:] = j_inv
-    out[..., :3, 3:] = -j_inv @ _q_block(xi) @ j_inv
-    return out
+    flat, batch = _flat(xi, (6,), "twist")
+    return _left_jacobian_kernel(flat, True).reshape(batch + (6, 6))
 
 
 def rotation_about_axis(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -279,7 +543,6 @@ def matrix_to_xyzrpy(pose: np.ndarray) -> np.ndarray:
 
 
 def is_rotation(rot: np.ndarray, tol: float = 1e-6) -> np.ndarray:
-    """True where ``rot (..., 3, 3)`` is orthonormal with determinant +1 (within ``tol``)."""
-    rot = np.asarray(rot, dtype=float)
-    ortho = np.abs(rot @ np.swapaxes(rot, -1, -2) - np.eye(3)).max(axis=(-2, -1)) < tol
-    return ortho & (np.abs(np.linalg.det(rot) - 1.0) < tol)
+    """True where ``rot (..., 3, 3)`` is orthonormal with determinant +1 (within ``tol``); False for NaN."""
+    flat, batch = _flat(rot, (3, 3), "rotation matrix")
+    return _is_rotation_kernel(flat, float(tol)).reshape(batch)[()]

@@ -117,19 +117,6 @@ def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def _skew_into(v: np.ndarray, out: np.ndarray) -> None:
-    out[0, 0] = 0.0
-    out[1, 1] = 0.0
-    out[2, 2] = 0.0
-    out[0, 1] = -v[2]
-    out[0, 2] = v[1]
-    out[1, 0] = v[2]
-    out[1, 2] = -v[0]
-    out[2, 0] = -v[1]
-    out[2, 1] = v[0]
-
-
-@numba.njit(cache=True)
 def _exp_into(xi: np.ndarray, out: np.ndarray) -> None:
     """``out (4, 4) = exp(xi^)``: ``R = exp([phi]x)``, ``t = J_l(phi) rho``."""
     phi = xi[3:]
@@ -191,53 +178,61 @@ def _log_into(pose: np.ndarray, out: np.ndarray) -> None:
 
 
 @numba.njit(cache=True)
-def _q_block_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
+def _q_block_into(xi: np.ndarray, out: np.ndarray) -> None:
     """The 3x3 block ``Q(rho, phi)`` of the SE(3) left Jacobian (Barfoot & Furgale eq. 102).
 
-    ``work`` is scratch of shape (≥ 9, 3, 3).
+    ``Q = [rho]x / 2 + c1 (PR + RP + PRP) + c2 (PPR + RPP - 3 PRP) + c3 (PRPP + PPRP)`` with ``P = [phi]x``,
+    ``R = [rho]x``, evaluated without matrix products through ``[a]x [b]x = b a^T - (a.b) I``: with
+    ``s = phi.rho`` and ``u = phi x rho``, ``PRP = -s P``, ``PPR = u phi^T - s P``, ``RPP = -phi u^T - s P``.
     """
     c1, c2, c3 = _q_coefficients(_norm3(xi[3:]))
-    px, rx, pr, rp, prp, ppr, rpp, pprp, prpp = (
-        work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7], work[8]
-    )
-    _skew_into(xi[3:], px)
-    _skew_into(xi[:3], rx)
-    _mm3(px, rx, pr)
-    _mm3(rx, px, rp)
-    _mm3(pr, px, prp)
-    _mm3(px, pr, ppr)
-    _mm3(rp, px, rpp)
-    _mm3(px, prp, pprp)
-    _mm3(prp, px, prpp)
+    r0, r1, r2 = xi[0], xi[1], xi[2]
+    p0, p1, p2 = xi[3], xi[4], xi[5]
+    s = p0 * r0 + p1 * r1 + p2 * r2
+    u0, u1, u2 = p1 * r2 - p2 * r1, p2 * r0 - p0 * r2, p0 * r1 - p1 * r0
+    theta2 = p0 * p0 + p1 * p1 + p2 * p2
+    rho = (r0, r1, r2)
+    phi = (p0, p1, p2)
+    u = (u0, u1, u2)
+    # Non-skew terms: c1 (rho phi^T + phi rho^T - 2 s I) + c2 (u phi^T - phi u^T) - 2 c3 s (phi phi^T - |phi|^2 I).
     for i in range(3):
         for j in range(3):
             out[i, j] = (
-                0.5 * rx[i, j]
-                + c1 * (pr[i, j] + rp[i, j] + prp[i, j])
-                + c2 * (ppr[i, j] + rpp[i, j] - 3.0 * prp[i, j])
-                + c3 * (pprp[i, j] + prpp[i, j])
+                c1 * (rho[i] * phi[j] + phi[i] * rho[j])
+                + c2 * (u[i] * phi[j] - phi[i] * u[j])
+                - 2.0 * c3 * s * phi[i] * phi[j]
             )
+        out[i, i] += 2.0 * s * (c3 * theta2 - c1)
+    # Skew terms: R / 2 + (c2 - c1) s P = [v]x with v = rho / 2 + (c2 - c1) s phi.
+    k = (c2 - c1) * s
+    v0, v1, v2 = 0.5 * r0 + k * p0, 0.5 * r1 + k * p1, 0.5 * r2 + k * p2
+    out[0, 1] -= v2
+    out[0, 2] += v1
+    out[1, 0] += v2
+    out[1, 2] -= v0
+    out[2, 0] -= v1
+    out[2, 1] += v0
 
 
 @numba.njit(cache=True)
-def _left_jacobian_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
-    """``out (6, 6) = [[J, Q], [0, J]]``; ``work`` is scratch of shape (≥ 9, 3, 3)."""
+def _left_jacobian_into(xi: np.ndarray, out: np.ndarray) -> None:
+    """``out (6, 6) = [[J, Q], [0, J]]``."""
     _, b, c = _angle_coefficients(_norm3(xi[3:]))
     _rodrigues_into(xi[3:], b, c, out[:3, :3])
     out[3:, 3:] = out[:3, :3]
     out[3:, :3] = 0.0
-    _q_block_into(xi, out[:3, 3:], work)
+    _q_block_into(xi, out[:3, 3:])
 
 
 @numba.njit(cache=True)
 def _left_jacobian_inv_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
-    """``out (6, 6) = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]``; ``work`` is scratch of shape (≥ 11, 3, 3)."""
+    """``out (6, 6) = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]``; ``work`` is scratch of shape (2, 3, 3)."""
     j_inv = out[:3, :3]
     _rodrigues_into(xi[3:], -0.5, _jl_inv_coefficient(_norm3(xi[3:])), j_inv)
     out[3:, 3:] = j_inv
     out[3:, :3] = 0.0
-    q, tmp = work[9], work[10]
-    _q_block_into(xi, q, work)
+    q, tmp = work[0], work[1]
+    _q_block_into(xi, q)
     _mm3(j_inv, q, tmp)
     _mm3(tmp, j_inv, q)
     for i in range(3):
@@ -324,12 +319,12 @@ def _log_kernel(pose: np.ndarray) -> np.ndarray:
 @numba.njit("f8[:, :, ::1](f8[:, ::1], b1)", cache=True)
 def _left_jacobian_kernel(xi: np.ndarray, inverse: bool) -> np.ndarray:
     out = np.empty((xi.shape[0], 6, 6))
-    work = np.empty((11, 3, 3))
+    work = np.empty((2, 3, 3))
     for i in range(xi.shape[0]):
         if inverse:
             _left_jacobian_inv_into(xi[i], out[i], work)
         else:
-            _left_jacobian_into(xi[i], out[i], work)
+            _left_jacobian_into(xi[i], out[i])
     return out
 
 

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from uamp_drake import se3
+from uamp_drake.actions import look as look_module
 from uamp_drake.actions.look import (
     DrakeSilhouetteRenderer,
     Silhouette,
@@ -19,7 +20,7 @@ from uamp_drake.actions.look import (
     silhouette_from_image,
 )
 from uamp_drake.belief import BeliefError, PoseBelief
-from uamp_drake.camera import default_camera, reference_camera
+from uamp_drake.camera import PinholeCamera, default_camera, reference_camera
 from uamp_drake.part import Part
 
 SHARED = Path(__file__).resolve().parents[1].parent / "shared"
@@ -51,6 +52,67 @@ def test_numpy_silhouette_matches_drake_vtk(part, cam):
     assert ours.sum() > 5000
     scores = np.array([iou(ours[i : i + 1], drake[i])[0] for i in range(len(X_WO))])
     assert np.all(scores > 0.99), scores
+
+
+class _Triangles:
+    """A bare mesh: ``vertices`` (V,3) [m] and ``faces`` (F,3)."""
+
+    def __init__(self, vertices, faces) -> None:
+        self.vertices = np.asarray(vertices, dtype=float)
+        self.faces = np.asarray(faces)
+
+
+def _unit_camera(width: int = 8, height: int = 8) -> PinholeCamera:
+    return PinholeCamera(fx=1.0, fy=1.0, cx=0.0, cy=0.0, width=width, height=height)  # z = 1: (u, v) = (x, y)
+
+
+def test_pixel_centre_rule_edges_included_and_roi_crop():
+    # right triangle (0,0), (0,4), (4,0) in pixels, wound to face the camera: centres (c, r) with c + r <= 4
+    tri = _Triangles([[0, 0, 1], [0, 4, 1], [4, 0, 1], [0, 0, 2]], [[0, 1, 2]])
+    cam = _unit_camera()
+    r, c = np.mgrid[0:8, 0:8]
+    expected = (r + c) <= 4
+    full = render_silhouettes(tri, np.eye(4), cam)
+    assert full.shape == (1, 8, 8) and full.sum() == 15
+    np.testing.assert_array_equal(full[0], expected)
+    np.testing.assert_array_equal(render_silhouettes(tri, np.eye(4), cam, (1, 8, 2, 7))[0], expected[1:8, 2:7])
+    back = _Triangles(tri.vertices, [[0, 2, 1]])  # same triangle turned away from the camera
+    assert not render_silhouettes(back, np.eye(4), cam).any()
+    shifted = se3.make_pose(translation=[-0.5, -0.5, 0.0])  # every centre strictly inside or outside now
+    np.testing.assert_array_equal(render_silhouettes(tri, shifted, cam)[0], (r + c) <= 3)
+    nan_pose = np.eye(4)
+    nan_pose[0, 3] = np.nan
+    assert not render_silhouettes(tri, nan_pose, cam).any()
+
+
+def test_bad_faces_are_rejected():
+    cam = _unit_camera()
+    with pytest.raises(ValueError, match="index outside"):
+        render_silhouettes(_Triangles(np.eye(3) + [0, 0, 1], [[0, 1, 3]]), np.eye(4), cam)
+    with pytest.raises(ValueError, match=r"\(F,3\)"):
+        render_silhouettes(_Triangles(np.eye(3) + [0, 0, 1], [[0, 1]]), np.eye(4), cam)
+
+
+def test_fused_iou_equals_iou_of_rendered_masks(part, cam):
+    """look_update's weights (counted without masks) are iou(render_silhouettes(...)) exactly, also for
+    silhouettes cut by the ROI and for an empty observation."""
+    rng = np.random.default_rng(5)
+    X_WG = _presenting(part, cam)
+    prior = PoseBelief.from_std(np.eye(4), 0.01, 0.3, "G")
+    roi = auto_roi(part, X_WG, cam, margin=0.0)
+    cut = (roi[0] + (roi[1] - roi[0]) // 3, roi[1], roi[2], roi[3] - (roi[3] - roi[2]) // 4)
+    X_WO = X_WG @ prior.sample(12, rng)
+    p_C, uv = look_module._pixels(part, X_WO, cam)
+    faces = look_module._mesh_faces(part)
+    for r in (roi, cut):
+        masks = render_silhouettes(part, X_WO, cam, r)
+        crop = render_silhouettes(part, X_WO, cam)[:, r[0] : r[1], r[2] : r[3]]
+        np.testing.assert_array_equal(masks, crop)
+        for observed in (masks[0], np.zeros_like(masks[0])):
+            obs = Silhouette(observed, r)
+            fused = look_module._silhouette_iou(p_C, uv, faces, obs)
+            np.testing.assert_array_equal(fused, iou(masks, observed))
+        assert 0.0 < iou(masks, masks[0]).min() < 1.0
 
 
 def test_silhouette_from_image_channels_and_roi():

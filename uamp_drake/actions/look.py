@@ -128,26 +128,38 @@ def _mesh_faces(part) -> np.ndarray:
     return faces
 
 
-def _kernel_inputs(p_C: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
-    """Contiguous float64 camera-frame points (N,V,3) [m] and their pixels (N,V,2) [px] for the kernels."""
+def _pixels(part, X_WO: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
+    """Mesh vertices in the camera frame (N,V,3) [m] and their image pixels (column, row) (N,V,2) [px],
+    contiguous float64 as the kernels take them."""
+    p_C = np.ascontiguousarray(_camera_points(part, X_WO, camera), dtype=float)
     uv, _ = camera.project_camera_frame(p_C)
-    return np.ascontiguousarray(p_C, dtype=float), np.ascontiguousarray(uv, dtype=float)
+    return p_C, np.ascontiguousarray(uv, dtype=float)
 
 
 @numba.njit(cache=True)
-def _fill_silhouette(p_C, uv, faces, top, left, mask):  # pragma: no cover - compiled
+def _edge_crossing(px, py, qx, qy, y, x_lo, x_hi):  # pragma: no cover - compiled
+    """Widen the span [x_lo, x_hi] of row ``y`` by the edge p -> q where the row meets it (a horizontal
+    edge on the row contributes both of its ends)."""
+    if min(py, qy) <= y <= max(py, qy):
+        dy = qy - py
+        if dy == 0.0:
+            return min(x_lo, px, qx), max(x_hi, px, qx)
+        x = px + (y - py) * (qx - px) / dy
+        return min(x_lo, x), max(x_hi, x)
+    return x_lo, x_hi
+
+
+@numba.njit(cache=True)
+def _fill_silhouette(p_C, uv, faces, top, left, mask, row_lo, row_hi):  # pragma: no cover - compiled
     """Scan-convert the camera-facing triangles of one particle into ``mask`` (H, W) bool (ROI pixels).
 
     ``p_C`` (V,3) vertices in the camera frame [m], ``uv`` (V,2) their image pixels (column, row), ``top``,
     ``left`` the ROI origin [px]. A pixel (r, c) is set when its centre (c, r) lies in a triangle (edges
     included): rows ceil(min v)..floor(max v) and, per row, columns ceil(x_lo)..floor(x_hi) of the span
     between the triangle's edge crossings, all clipped to the ROI. Triangles with a NaN pixel are skipped.
-    Returns the bounding box (row_lo, row_hi, col_lo, col_hi) of the pixels set (empty: row_lo > row_hi).
+    ``row_lo``, ``row_hi`` (H,) int64 are widened to the columns set in each row (start them at W and -1).
     """
     H, W = mask.shape
-    r_min, r_max, c_min, c_max = H, -1, W, -1
-    tu = np.empty(3)
-    tv = np.empty(3)
     for f in range(faces.shape[0]):
         i, j, k = faces[f, 0], faces[f, 1], faces[f, 2]
         ax, ay, az = p_C[j, 0] - p_C[i, 0], p_C[j, 1] - p_C[i, 1], p_C[j, 2] - p_C[i, 2]
@@ -156,64 +168,64 @@ def _fill_silhouette(p_C, uv, faces, top, left, mask):  # pragma: no cover - com
         # The silhouette of a closed mesh is the union of its camera-facing triangles.
         if not nx * p_C[i, 0] + ny * p_C[i, 1] + nz * p_C[i, 2] <= 0.0:
             continue
-        finite = True
-        for e in range(3):
-            vertex = faces[f, e]
-            tu[e] = uv[vertex, 0] - left
-            tv[e] = uv[vertex, 1] - top
-            finite = finite and not (np.isnan(tu[e]) or np.isnan(tv[e]))
-        if not finite:
+        u0, v0 = uv[i, 0] - left, uv[i, 1] - top
+        u1, v1 = uv[j, 0] - left, uv[j, 1] - top
+        u2, v2 = uv[k, 0] - left, uv[k, 1] - top
+        if np.isnan(u0 + v0 + u1 + v1 + u2 + v2):
             continue
-        y_lo = min(max(np.ceil(min(tv[0], tv[1], tv[2])), 0.0), float(H))
-        y_hi = min(max(np.floor(max(tv[0], tv[1], tv[2])), -1.0), float(H - 1))
+        y_lo = min(max(np.ceil(min(v0, v1, v2)), 0.0), float(H))
+        y_hi = min(max(np.floor(max(v0, v1, v2)), -1.0), float(H - 1))
         for r in range(int(y_lo), int(y_hi) + 1):
             y = float(r)
-            x_lo, x_hi = np.inf, -np.inf
-            for e in range(3):  # the directed edges 0->1, 1->2, 2->0
-                px, py, qx, qy = tu[e], tv[e], tu[(e + 1) % 3], tv[(e + 1) % 3]
-                if min(py, qy) <= y <= max(py, qy):
-                    dy = qy - py
-                    if dy == 0.0:
-                        x_lo, x_hi = min(x_lo, px, qx), max(x_hi, px, qx)
-                    else:
-                        x = px + (y - py) * (qx - px) / dy
-                        x_lo, x_hi = min(x_lo, x), max(x_hi, x)
+            x_lo, x_hi = _edge_crossing(u0, v0, u1, v1, y, np.inf, -np.inf)
+            x_lo, x_hi = _edge_crossing(u1, v1, u2, v2, y, x_lo, x_hi)
+            x_lo, x_hi = _edge_crossing(u2, v2, u0, v0, y, x_lo, x_hi)
             c0 = int(min(max(np.ceil(x_lo), 0.0), float(W)))
             c1 = int(min(max(np.floor(x_hi), -1.0), float(W - 1)))
             if c0 > c1:
                 continue
-            mask[r, c0 : c1 + 1] = True
-            r_min, r_max, c_min, c_max = min(r_min, r), max(r_max, r), min(c_min, c0), max(c_max, c1)
-    return r_min, r_max, c_min, c_max
+            for c in range(c0, c1 + 1):
+                mask[r, c] = True
+            row_lo[r] = min(row_lo[r], c0)
+            row_hi[r] = max(row_hi[r], c1)
 
 
 @numba.njit(cache=True)
 def _render_kernel(p_C, uv, faces, top, left, masks):  # pragma: no cover - compiled
     """Fill ``masks`` (N, H, W) with the silhouette of each particle (see :func:`_fill_silhouette`)."""
+    H, W = masks.shape[1], masks.shape[2]
+    row_lo = np.empty(H, dtype=np.int64)
+    row_hi = np.empty(H, dtype=np.int64)
     for n in range(masks.shape[0]):
-        _fill_silhouette(p_C[n], uv[n], faces, top, left, masks[n])
+        row_lo[:] = W
+        row_hi[:] = -1
+        _fill_silhouette(p_C[n], uv[n], faces, top, left, masks[n], row_lo, row_hi)
 
 
 @numba.njit(cache=True)
 def _overlap_kernel(p_C, uv, faces, top, left, observed):  # pragma: no cover - compiled
     """(N, 2) int64 (intersection, union) pixel counts of each particle's silhouette with ``observed``
-    (H, W) bool, rendered one at a time into a scratch mask that is cleared inside its bounding box."""
+    (H, W) bool, rendered one at a time into a scratch mask that is counted and cleared row span by row span."""
     H, W = observed.shape
     n_observed = 0
     for r in range(H):
         for c in range(W):
             n_observed += observed[r, c]
     scratch = np.zeros((H, W), dtype=np.bool_)
+    row_lo = np.full(H, W, dtype=np.int64)
+    row_hi = np.full(H, -1, dtype=np.int64)
     counts = np.zeros((p_C.shape[0], 2), dtype=np.int64)
     for n in range(p_C.shape[0]):
-        r0, r1, c0, c1 = _fill_silhouette(p_C[n], uv[n], faces, top, left, scratch)
+        _fill_silhouette(p_C[n], uv[n], faces, top, left, scratch, row_lo, row_hi)
         inter, area = 0, 0
-        for r in range(r0, r1 + 1):
-            for c in range(c0, c1 + 1):
-                if scratch[r, c]:
-                    area += 1
-                    inter += observed[r, c]
-                    scratch[r, c] = False
+        for r in range(H):
+            for c in range(row_lo[r], row_hi[r] + 1):
+                s = scratch[r, c]
+                area += s
+                inter += s & observed[r, c]
+                scratch[r, c] = False
+            row_lo[r] = W
+            row_hi[r] = -1
         counts[n, 0] = inter
         counts[n, 1] = n_observed + area - inter
     return counts
@@ -236,9 +248,14 @@ def render_silhouettes(
     facing the camera (for a closed mesh their union is the silhouette).
     Poses with a vertex behind the camera plane are not meaningful (see :func:`look_update`).
     """
-    top, bottom, left, right = _check_roi(camera.full_roi if roi is None else roi, camera)
+    roi = _check_roi(camera.full_roi if roi is None else roi, camera)
     faces = _mesh_faces(part)
-    p_C, uv = _kernel_inputs(_camera_points(part, X_WO, camera), camera)
+    return _render_masks(*_pixels(part, X_WO, camera), faces, roi)
+
+
+def _render_masks(p_C: np.ndarray, uv: np.ndarray, faces: np.ndarray, roi: Roi) -> np.ndarray:
+    """(N, H, W) silhouettes from :func:`_pixels` output inside a checked ``roi``."""
+    top, bottom, left, right = roi
     masks = np.zeros((len(p_C), bottom - top, right - left), dtype=bool)
     _render_kernel(p_C, uv, faces, top, left, masks)
     return masks
@@ -258,11 +275,10 @@ def iou(masks: np.ndarray, observed: np.ndarray) -> np.ndarray:
     return _iou_from_counts(inter, union)
 
 
-def _silhouette_iou(p_C: np.ndarray, faces: np.ndarray, camera: PinholeCamera, observation: Silhouette) -> np.ndarray:
-    """(N,) IoU of the silhouettes of vertices ``p_C`` (N,V,3) [m, camera frame] with ``observation``,
-    without materialising the (N,H,W) masks (same pixels as :func:`render_silhouettes`)."""
+def _silhouette_iou(p_C: np.ndarray, uv: np.ndarray, faces: np.ndarray, observation: Silhouette) -> np.ndarray:
+    """(N,) IoU with ``observation`` of the silhouettes given by :func:`_pixels` output, without
+    materialising the (N,H,W) masks (same pixels as :func:`render_silhouettes`)."""
     top, _, left, _ = observation.roi
-    p_C, uv = _kernel_inputs(p_C, camera)
     counts = _overlap_kernel(p_C, uv, faces, top, left, np.ascontiguousarray(observation.mask))
     return _iou_from_counts(counts[:, 0], counts[:, 1])
 
@@ -271,7 +287,13 @@ def auto_roi(
     part, X_WO: np.ndarray, camera: PinholeCamera, *, margin: float = 0.5, min_margin_px: int = 16
 ) -> Roi:
     """ROI around the projected part at pose X_WO, grown by ``margin`` x its size, clipped to the image."""
-    uv, depth = camera.project_camera_frame(_camera_points(part, X_WO, camera)[0])
+    p_C, uv = _pixels(part, X_WO, camera)
+    return _roi_around(p_C[0, :, 2], uv[0], camera, margin=margin, min_margin_px=min_margin_px)
+
+
+def _roi_around(depth: np.ndarray, uv: np.ndarray, camera: PinholeCamera, *, margin: float = 0.5,
+                min_margin_px: int = 16) -> Roi:
+    """:func:`auto_roi` from the vertex depths (V,) [m] and pixels (V,2) [px] of one pose."""
     if np.any(depth <= 0):
         raise ValueError("the part is not in front of the camera: a vertex has depth <= 0")
     (u0, v0), (u1, v1) = uv.min(axis=0), uv.max(axis=0)
@@ -393,30 +415,32 @@ def look_update(
     X_WG = validate_inputs(belief_GO, X_WG, "particles", n_particles, rng)
     if not sharpness > 0:
         raise ValueError(f"sharpness must be positive, got {sharpness}")
+    faces = _mesh_faces(part)
     if observation is None:
-        X_WO_mean = X_WG @ belief_GO.mean
-        depth = _camera_points(part, X_WO_mean, camera)[0, :, 2]
+        p_C, uv = _pixels(part, X_WG @ belief_GO.mean, camera)
+        depth = p_C[0, :, 2]
         if np.min(depth) < min_depth:
             raise ValueError(
                 f"the part at the mean pose is not in front of the camera (nearest vertex depth "
                 f"{np.min(depth):.3f} m < {min_depth} m)"
             )
-        roi = auto_roi(part, X_WO_mean, camera) if roi is None else _check_roi(roi, camera)
-        observation = Silhouette(render_silhouettes(part, X_WO_mean, camera, roi)[0], roi)
+        roi = _roi_around(depth, uv[0], camera) if roi is None else _check_roi(roi, camera)
+        observation = Silhouette(_render_masks(p_C, uv, faces, roi)[0], roi)
     elif not isinstance(observation, Silhouette):
         raise TypeError(f"observation must be a Silhouette, got {type(observation).__name__}")
     else:
         _check_roi(observation.roi, camera)
 
-    faces = _mesh_faces(part)
     n = int(n_particles)
     while True:
         X_GO = belief_GO.sample(n, rng)
-        p_C = _camera_points(part, X_WG @ X_GO, camera)
+        p_C, uv = _pixels(part, X_WG @ X_GO, camera)
         in_front = p_C[..., 2].min(axis=1) >= min_depth
         weights = np.zeros(n)
-        if np.any(in_front):
-            weights[in_front] = _silhouette_iou(p_C[in_front], faces, camera, observation) ** sharpness
+        if in_front.all():
+            weights = _silhouette_iou(p_C, uv, faces, observation) ** sharpness
+        elif in_front.any():
+            weights[in_front] = _silhouette_iou(p_C[in_front], uv[in_front], faces, observation) ** sharpness
         try:
             belief = fit_belief(X_GO, weights, initial_mean=belief_GO.mean, frame="G")
         except (LikelihoodSumZeroError, SingleParticleError):

@@ -12,15 +12,34 @@ Deliberate choices (see ``../shared/design/README.md``):
 * The mean is the fixed point of ``Σ wᵢ log(Xᵢ X̄⁻¹) = 0`` (eq. 2), found by Newton's method with the exact
   Jacobian ``Σ wᵢ J_r⁻¹(ξᵢ)`` of eq. (3); the update is ``X̄ ← exp(η^) X̄``.
 * Sampling uses an eigen-decomposition, so singular covariances (collapsed dimensions) are allowed.
+
+The hot paths (the Newton fit, sampling, the body-frame covariance) are numba kernels built on the per-element
+SE(3) helpers of :mod:`uamp_drake.se3`. Beliefs the library computes itself (a fit) skip the re-validation that
+``PoseBelief(...)`` applies to user input (:meth:`PoseBelief._trusted`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from uamp_drake import se3
+from uamp_drake.se3 import (
+    _IN1,
+    _IN2,
+    _IN3,
+    _JIT,
+    _OUT2,
+    _OUT3,
+    _adjoint_into,
+    _exp_into,
+    _inverse_into,
+    _is_rotation_one,
+    _left_jacobian_inv_into,
+    _log_into,
+)
 
 #: Score coefficients of paper §IV-A, applied element-wise to the body-frame covariance [m⁻², rad⁻²].
 SCORE_PRESETS: dict[str, np.ndarray] = {
@@ -65,11 +84,12 @@ def validate_pose(pose: np.ndarray, name: str = "pose") -> np.ndarray:
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (4, 4):
         raise BeliefError(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
-    if not np.all(np.isfinite(pose)):
+    defect = _pose_defect(np.ascontiguousarray(pose))
+    if defect == _NOT_FINITE:
         raise BeliefError(f"{name} contains NaN or infinite entries")
-    if not np.allclose(pose[3], [0.0, 0.0, 0.0, 1.0]):
+    if defect == _BAD_LAST_ROW:
         raise BeliefError(f"{name} has a last row {pose[3]} instead of [0, 0, 0, 1]")
-    if not se3.is_rotation(pose[:3, :3]):
+    if defect == _NOT_ROTATION:
         raise BeliefError(f"{name} rotation is not orthonormal with determinant +1")
     return pose
 
@@ -111,19 +131,35 @@ class PoseBelief:
     cov: np.ndarray
     frame: str = "W"
     _body_cov: np.ndarray = field(init=False, repr=False, compare=False)
+    _root: np.ndarray | None = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
-        mean = validate_pose(self.mean, "belief mean")
-        cov = validate_covariance(self.cov, "belief covariance")
-        mean.setflags(write=False)
-        cov.setflags(write=False)
+        mean = np.array(validate_pose(self.mean, "belief mean"), order="C")  # a copy: the caller's stays writeable
+        cov = np.ascontiguousarray(validate_covariance(self.cov, "belief covariance"))
+        self._freeze(mean, cov, self.frame)
+
+    @classmethod
+    def _trusted(cls, mean: np.ndarray, cov: np.ndarray, frame: str) -> PoseBelief:
+        """Belief from values the library has just computed and guarantees, skipping the checks of ``__init__``.
+
+        ``mean`` must be a C-contiguous float (4, 4) rigid transform (rotation orthonormal to rounding) and
+        ``cov`` a C-contiguous, exactly symmetric (6, 6) matrix that is PSD up to rounding; both are taken
+        over (frozen), not copied. Used by :func:`fit_belief`, whose Newton kernel produces exactly that.
+        """
+        belief = object.__new__(cls)
+        belief._freeze(mean, cov, frame)
+        return belief
+
+    def _freeze(self, mean: np.ndarray, cov: np.ndarray, frame: str) -> None:
+        """Store the (validated) fields read-only with the body-frame covariance; the sampling root is lazy."""
+        body = _body_covariance(mean, cov)
+        for array in (mean, cov, body):
+            array.setflags(write=False)
         object.__setattr__(self, "mean", mean)
         object.__setattr__(self, "cov", cov)
-        ad_inv = se3.adjoint(se3.inverse(mean))
-        body = ad_inv @ cov @ ad_inv.T
-        body = (body + body.T) / 2.0
-        body.setflags(write=False)
+        object.__setattr__(self, "frame", frame)
         object.__setattr__(self, "_body_cov", body)
+        object.__setattr__(self, "_root", None)
 
     @classmethod
     def from_std(
@@ -138,13 +174,20 @@ class PoseBelief:
         """``n`` perturbations ``ξ ~ N(0, cov)``, shape (n, 6), via ``cov = V Λ Vᵀ``."""
         if n < 1:
             raise BeliefError(f"number of particles must be >= 1, got {n}")
-        eigval, eigvec = np.linalg.eigh(self.cov)
-        root = eigvec * np.sqrt(np.clip(eigval, 0.0, None))
-        return rng.standard_normal((n, 6)) @ root.T
+        return rng.standard_normal((n, 6)) @ self._sampling_root().T
 
     def sample(self, n: int, rng: np.random.Generator) -> np.ndarray:
         """``n`` particle poses ``exp(ξᵢ^) X̄`` in ``frame``, shape (n, 4, 4)."""
-        return se3.exp(self.sample_twists(n, rng)) @ self.mean
+        return _perturbed_poses(self.sample_twists(n, rng), self.mean)
+
+    def _sampling_root(self) -> np.ndarray:
+        """``V Λ^½`` with ``cov = V Λ Vᵀ`` (negative rounding eigenvalues clipped), computed once per belief."""
+        if self._root is None:
+            eigval, eigvec = np.linalg.eigh(self.cov)
+            root = eigvec * np.sqrt(np.clip(eigval, 0.0, None))
+            root.setflags(write=False)
+            object.__setattr__(self, "_root", root)
+        return self._root
 
     # --- frames -----------------------------------------------------------------------------
     def transformed(self, X_AF: np.ndarray, frame: str) -> PoseBelief:
@@ -235,7 +278,7 @@ def fit_belief(
         Frame label of the result.
     max_iterations, tol
         Newton stops when ``‖s‖ < tol`` with ``s = Σ wᵢ log(Xᵢ X̄⁻¹)``; raises
-        :class:`MeanNotFoundError` after ``max_iterations`` updates.
+        :class:`MeanNotFoundError` after ``max_iterations`` updates (or on a singular Newton Jacobian).
 
     Raises
     ------
@@ -246,35 +289,214 @@ def fit_belief(
         raise BeliefError(f"poses must have shape (N, 4, 4), got {poses.shape}")
     if not np.all(np.isfinite(poses)):
         raise BeliefError("particle poses contain NaN or infinite entries")
+    if int(max_iterations) != max_iterations or max_iterations < 0:
+        raise BeliefError(f"max_iterations must be an integer >= 0, got {max_iterations}")
     w = _normalised_weights(len(poses), weights)
     if 1.0 - np.sum(w * w) <= _WEIGHT_EPS:
         raise SingleParticleError()
     active = w >= _WEIGHT_EPS
-    poses, w = poses[active], w[active]
+    if not active.all():
+        poses, w = poses[active], w[active]
     mean = poses[np.argmax(w)] if initial_mean is None else validate_pose(initial_mean, "initial mean")
+    mean, cov, iterations, residual, converged = _newton_fit(
+        _c_array(poses), _c_array(w), _c_array(mean), int(max_iterations), float(tol)
+    )
+    if not converged:
+        raise MeanNotFoundError(iterations, residual)
+    if not se3.is_rotation(mean[:3, :3]):  # particles that are not rigid transforms (e.g. reflections)
+        validate_pose(mean, "fitted belief mean")
+    return PoseBelief._trusted(mean, cov, frame)
 
+
+def _c_array(x: np.ndarray) -> np.ndarray:
+    """``x`` as a C-contiguous float array (the kernels' argument type), copied only if needed."""
+    return np.ascontiguousarray(x, dtype=float)
+
+
+# --- compiled kernels ----------------------------------------------------------------------------------------
+# Explicit signatures compile (or load from the cache) at import, not inside the first (possibly timed) call.
+
+_NOT_FINITE, _BAD_LAST_ROW, _NOT_ROTATION = 1, 2, 3
+
+
+@numba.njit(numba.int64(_IN2), **_JIT)
+def _pose_defect(pose: np.ndarray) -> int:
+    """0 for a rigid transform; else the first defect: non-finite entries, a last row other than [0, 0, 0, 1]
+    (``np.allclose`` tolerances), or a rotation block not in SO(3) within 1e-6 (:func:`se3.is_rotation`)."""
+    for i in range(4):
+        for j in range(4):
+            if not np.isfinite(pose[i, j]):
+                return _NOT_FINITE
+    for j in range(3):
+        if not abs(pose[3, j]) <= 1e-8:
+            return _BAD_LAST_ROW
+    if not abs(pose[3, 3] - 1.0) <= 1e-8 + 1e-5:
+        return _BAD_LAST_ROW
+    if not _is_rotation_one(pose[:3, :3], 1e-6):
+        return _NOT_ROTATION
+    return 0
+
+
+@numba.njit(**_JIT)
+def _mul44(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for rigid transforms (last rows [0, 0, 0, 1]); ``out`` must not alias ``a`` or ``b``."""
+    for i in range(3):
+        for j in range(4):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
+        out[i, 3] += a[i, 3]
+        out[3, i] = 0.0
+    out[3, 3] = 1.0
+
+
+@numba.njit(**_JIT)
+def _solve6(a: np.ndarray, b: np.ndarray, x: np.ndarray) -> bool:
+    """Solve ``a x = b`` (6x6) by Gaussian elimination with partial pivoting; False if ``a`` is singular."""
+    m = a.copy()
+    r = b.copy()
+    n = 6
+    for col in range(n):
+        pivot = col
+        for row in range(col + 1, n):
+            if abs(m[row, col]) > abs(m[pivot, col]):
+                pivot = row
+        if not abs(m[pivot, col]) > 1e-300:  # also catches NaN
+            return False
+        if pivot != col:
+            for j in range(n):
+                m[col, j], m[pivot, j] = m[pivot, j], m[col, j]
+            r[col], r[pivot] = r[pivot], r[col]
+        for row in range(col + 1, n):
+            f = m[row, col] / m[col, col]
+            for j in range(col, n):
+                m[row, j] -= f * m[col, j]
+            r[row] -= f * r[col]
+    for row in range(n - 1, -1, -1):
+        acc = r[row]
+        for j in range(row + 1, n):
+            acc -= m[row, j] * x[j]
+        x[row] = acc / m[row, row]
+    return True
+
+
+@numba.njit(**_JIT)
+def _orthonormalise(pose: np.ndarray) -> None:
+    """Project the rotation block onto O(3) in place (removes accumulated rounding).
+
+    Newton–Schulz iteration ``R ← R (3I − RᵀR) / 2`` for the polar factor (the nearest orthogonal matrix, as
+    ``U Vᵀ`` of an SVD); it converges quadratically from any rotation that is orthonormal to ~1e-3.
+    """
+    rot = pose[:3, :3]
+    gram = np.empty((3, 3))
+    new = np.empty((3, 3))
+    for _ in range(8):
+        worst = 0.0
+        for i in range(3):
+            for j in range(3):
+                gram[i, j] = rot[0, i] * rot[0, j] + rot[1, i] * rot[1, j] + rot[2, i] * rot[2, j]
+                worst = max(worst, abs(gram[i, j] - (1.0 if i == j else 0.0)))
+        if worst <= 1e-15:
+            return
+        for i in range(3):
+            for j in range(3):
+                new[i, j] = 1.5 * rot[i, j] - 0.5 * (
+                    rot[i, 0] * gram[0, j] + rot[i, 1] * gram[1, j] + rot[i, 2] * gram[2, j]
+                )
+        rot[:, :] = new
+
+
+@numba.njit(numba.types.Tuple((_OUT2, _OUT2, numba.int64, numba.float64, numba.boolean))(
+    _IN3, _IN1, _IN2, numba.int64, numba.float64), **_JIT)
+def _newton_fit(
+    poses: np.ndarray, w: np.ndarray, mean0: np.ndarray, max_iterations: int, tol: float
+) -> tuple[np.ndarray, np.ndarray, int, float, bool]:
+    """Newton iteration for ``Σ wᵢ log(Xᵢ X̄⁻¹) = 0`` and the covariance ``Σ wᵢ ξᵢ ξᵢᵀ / (1 − Σ wᵢ²)``.
+
+    Returns ``(mean, cov, iterations, residual, converged)``; ``mean`` has its rotation projected back onto
+    SO(3). Each step solves ``(Σ wᵢ J_r⁻¹(ξᵢ)) η = s`` (``J_r⁻¹(ξ) = J_l⁻¹(−ξ)``, the exact Jacobian of
+    ``η ↦ Σ wᵢ log(exp(ξᵢ^) exp(−η^))``) and updates ``X̄ ← exp(η^) X̄``. Not converged: after
+    ``max_iterations`` updates, or when the Jacobian is singular (or NaN).
+    """
+    k = poses.shape[0]
+    mean = mean0.copy()
+    inv = np.empty((4, 4))
+    rel = np.empty((4, 4))
+    step = np.empty((4, 4))
+    xi = np.empty((k, 6))
+    neg = np.empty(6)
+    s = np.empty(6)
+    eta = np.empty(6)
+    jl = np.empty((6, 6))
+    jac = np.empty((6, 6))
+    work = np.empty((2, 3, 3))
+    cov = np.empty((6, 6))
+    residual = np.inf
     for iteration in range(max_iterations + 1):
-        xi = se3.log(poses @ se3.inverse(mean))
-        s = w @ xi
-        residual = float(np.linalg.norm(s))
+        _inverse_into(mean, inv)
+        s[:] = 0.0
+        for i in range(k):
+            _mul44(poses[i], inv, rel)
+            _log_into(rel, xi[i])
+            for a in range(6):
+                s[a] += w[i] * xi[i, a]
+        residual = np.sqrt(np.sum(s * s))
         if residual < tol:
             break
         if iteration == max_iterations:
-            raise MeanNotFoundError(max_iterations, residual)
-        # d/dη Σ wᵢ log(exp(ξᵢ^) exp(-η^)) = -Σ wᵢ J_r⁻¹(ξᵢ), with J_r⁻¹(ξ) = J_l⁻¹(-ξ).
-        jac = np.einsum("i,ijk->jk", w, se3.left_jacobian_inv(-xi))
-        eta = np.linalg.solve(jac, s)
-        mean = se3.exp(eta) @ mean
-    cov = np.einsum("i,ij,ik->jk", w, xi, xi) / (1.0 - float(np.sum(w * w)))
-    mean = _orthonormalise(mean)
-    return PoseBelief(mean, (cov + cov.T) / 2.0, frame)
+            return mean, cov, iteration, residual, False
+        jac[:] = 0.0
+        for i in range(k):
+            for a in range(6):
+                neg[a] = -xi[i, a]
+            _left_jacobian_inv_into(neg, jl, work)
+            for a in range(6):
+                for b in range(6):
+                    jac[a, b] += w[i] * jl[a, b]
+        if not _solve6(jac, s, eta):
+            return mean, cov, iteration, residual, False
+        _exp_into(eta, step)
+        _mul44(step, mean, rel)
+        mean[:] = rel
+    bessel = 1.0 - np.sum(w * w)
+    for a in range(6):
+        for b in range(a, 6):
+            acc = 0.0
+            for i in range(k):
+                acc += w[i] * xi[i, a] * xi[i, b]
+            cov[a, b] = acc / bessel
+            cov[b, a] = cov[a, b]
+    _orthonormalise(mean)
+    return mean, cov, iteration, residual, True
 
 
-def _orthonormalise(pose: np.ndarray) -> np.ndarray:
-    """Project the rotation block back onto SO(3) (removes accumulated rounding)."""
-    u, _, vt = np.linalg.svd(pose[:3, :3])
-    out = pose.copy()
-    out[:3, :3] = u @ vt
+@numba.njit(_OUT2(_IN2, _IN2), **_JIT)
+def _body_covariance(mean: np.ndarray, cov: np.ndarray) -> np.ndarray:
+    """``Ad(X̄⁻¹) Σ Ad(X̄⁻¹)ᵀ``, exactly symmetric (the covariance of the right perturbation, object frame)."""
+    inv = np.empty((4, 4))
+    ad_inv = np.empty((6, 6))
+    _inverse_into(mean, inv)
+    _adjoint_into(inv, ad_inv)
+    tmp = ad_inv @ cov
+    out = np.empty((6, 6))
+    for a in range(6):
+        for b in range(a, 6):
+            acc = 0.0
+            for c in range(6):
+                acc += tmp[a, c] * ad_inv[b, c]
+            out[a, b] = acc
+    for a in range(6):
+        for b in range(a):
+            out[a, b] = out[b, a]
+    return out
+
+
+@numba.njit(_OUT3(_IN2, _IN2), **_JIT)
+def _perturbed_poses(xi: np.ndarray, mean: np.ndarray) -> np.ndarray:
+    """``exp(ξᵢ^) X̄`` for twists ``ξ (n, 6)`` and a mean ``X̄ (4, 4)``, shape (n, 4, 4)."""
+    out = np.empty((xi.shape[0], 4, 4))
+    step = np.empty((4, 4))
+    for i in range(xi.shape[0]):
+        _exp_into(xi[i], step)
+        _mul44(step, mean, out[i])
     return out
 
 

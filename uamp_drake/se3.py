@@ -26,11 +26,17 @@ _SMALL_ANGLE = 1e-3  # rad; below this the Taylor series (to 4th order) are exac
 _NEAR_PI = 0.1  # rad; within this of pi the rotation axis is read from R + R^T (better conditioned)
 _Q_SERIES = 1e-2  # rad; below this the Q-block series are exact to ~1e-17, the closed forms cancel badly
 
+#: numba options of every kernel: cached on disk; numpy's float semantics (x / 0 -> inf, no exception check).
+_JIT = {"cache": True, "error_model": "numpy"}
+#: Kernel argument types: inputs are C-contiguous float64 arrays, read-only allowed (writeable ones convert).
+_IN1, _IN2, _IN3 = (numba.types.Array(numba.float64, n, "C", readonly=True) for n in (1, 2, 3))
+_OUT2, _OUT3 = numba.float64[:, ::1], numba.float64[:, :, ::1]
+
 
 # --- per-element helpers (the one implementation of each closed form) -------------------------------------
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _angle_coefficients(theta: float) -> tuple[float, float, float]:
     """A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3, Taylor series below ``_SMALL_ANGLE``."""
     if theta < _SMALL_ANGLE:
@@ -45,7 +51,7 @@ def _angle_coefficients(theta: float) -> tuple[float, float, float]:
     return s / theta, 2.0 * h * h / (theta * theta), (theta - s) / (theta * theta * theta)
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _jl_inv_coefficient(theta: float) -> float:
     """D of ``J_l^-1 = I - [phi]x / 2 + D [phi]x^2``: ``(1 - t sin t / (4 sin^2(t/2))) / t^2``."""
     if theta < _SMALL_ANGLE:
@@ -55,7 +61,7 @@ def _jl_inv_coefficient(theta: float) -> float:
     return (1.0 - theta * np.sin(theta) / (4.0 * h * h)) / (theta * theta)
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _q_coefficients(theta: float) -> tuple[float, float, float]:
     """The three scalar coefficients of the SE(3) Q block, series below ``_Q_SERIES``."""
     if theta < _Q_SERIES:
@@ -74,12 +80,12 @@ def _q_coefficients(theta: float) -> tuple[float, float, float]:
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _norm3(v: np.ndarray) -> float:
     return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _rodrigues_into(phi: np.ndarray, c1: float, c2: float, out: np.ndarray) -> None:
     """``out (3, 3) = I + c1 [phi]x + c2 [phi]x^2`` (``[phi]x^2 = phi phi^T - |phi|^2 I``)."""
     x, y, z = phi[0], phi[1], phi[2]
@@ -94,7 +100,7 @@ def _rodrigues_into(phi: np.ndarray, c1: float, c2: float, out: np.ndarray) -> N
     out[2, 1] = c1 * x + c2 * y * z
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _rodrigues_apply(phi: np.ndarray, c1: float, c2: float, v: np.ndarray, out: np.ndarray) -> None:
     """``out (3,) = (I + c1 [phi]x + c2 [phi]x^2) v`` via cross products (``out`` must not alias ``v``)."""
     a0 = phi[1] * v[2] - phi[2] * v[1]
@@ -108,7 +114,7 @@ def _rodrigues_apply(phi: np.ndarray, c1: float, c2: float, v: np.ndarray, out: 
     out[2] = v[2] + c1 * a2 + c2 * b2
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a @ b`` for 3x3 views (``out`` must not alias ``a`` or ``b``)."""
     for i in range(3):
@@ -116,7 +122,7 @@ def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _exp_into(xi: np.ndarray, out: np.ndarray) -> None:
     """``out (4, 4) = exp(xi^)``: ``R = exp([phi]x)``, ``t = J_l(phi) rho``."""
     phi = xi[3:]
@@ -129,7 +135,7 @@ def _exp_into(xi: np.ndarray, out: np.ndarray) -> None:
     out[3, 3] = 1.0
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _so3_log_into(rot: np.ndarray, out: np.ndarray) -> None:
     """``out (3,) = log(R)``, angle in [0, pi]; near pi the axis comes from ``(R + R^T) / 2``."""
     cos_t = (rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0) / 2.0
@@ -169,7 +175,7 @@ def _so3_log_into(rot: np.ndarray, out: np.ndarray) -> None:
     out[2] *= scale
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _log_into(pose: np.ndarray, out: np.ndarray) -> None:
     """``out (6,) = log(pose)``: ``phi = log(R)``, ``rho = J_l^-1(phi) t``."""
     phi = out[3:]
@@ -177,7 +183,7 @@ def _log_into(pose: np.ndarray, out: np.ndarray) -> None:
     _rodrigues_apply(phi, -0.5, _jl_inv_coefficient(_norm3(phi)), pose[:3, 3], out[:3])
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _q_block_into(xi: np.ndarray, out: np.ndarray) -> None:
     """The 3x3 block ``Q(rho, phi)`` of the SE(3) left Jacobian (Barfoot & Furgale eq. 102).
 
@@ -214,23 +220,30 @@ def _q_block_into(xi: np.ndarray, out: np.ndarray) -> None:
     out[2, 1] += v0
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
+def _repeat_diagonal_block(out: np.ndarray) -> None:
+    """Copy the top-left 3x3 block of ``out (6, 6)`` to the bottom right and zero the bottom left."""
+    for i in range(3):
+        for j in range(3):
+            out[3 + i, 3 + j] = out[i, j]
+            out[3 + i, j] = 0.0
+
+
+@numba.njit(**_JIT)
 def _left_jacobian_into(xi: np.ndarray, out: np.ndarray) -> None:
     """``out (6, 6) = [[J, Q], [0, J]]``."""
     _, b, c = _angle_coefficients(_norm3(xi[3:]))
     _rodrigues_into(xi[3:], b, c, out[:3, :3])
-    out[3:, 3:] = out[:3, :3]
-    out[3:, :3] = 0.0
+    _repeat_diagonal_block(out)
     _q_block_into(xi, out[:3, 3:])
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _left_jacobian_inv_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     """``out (6, 6) = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]``; ``work`` is scratch of shape (2, 3, 3)."""
     j_inv = out[:3, :3]
     _rodrigues_into(xi[3:], -0.5, _jl_inv_coefficient(_norm3(xi[3:])), j_inv)
-    out[3:, 3:] = j_inv
-    out[3:, :3] = 0.0
+    _repeat_diagonal_block(out)
     q, tmp = work[0], work[1]
     _q_block_into(xi, q)
     _mm3(j_inv, q, tmp)
@@ -240,7 +253,7 @@ def _left_jacobian_inv_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -
             out[i, 3 + j] = -q[i, j]
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _inverse_into(pose: np.ndarray, out: np.ndarray) -> None:
     """``out (4, 4) = pose^-1 = [[R^T, -R^T t], [0, 1]]``."""
     for i in range(3):
@@ -251,7 +264,7 @@ def _inverse_into(pose: np.ndarray, out: np.ndarray) -> None:
     out[3, 3] = 1.0
 
 
-@numba.njit(cache=True)
+@numba.njit(**_JIT)
 def _adjoint_into(pose: np.ndarray, out: np.ndarray) -> None:
     """``out (6, 6) = Ad(T) = [[R, [t]x R], [0, R]]``."""
     t0, t1, t2 = pose[0, 3], pose[1, 3], pose[2, 3]
@@ -266,11 +279,32 @@ def _adjoint_into(pose: np.ndarray, out: np.ndarray) -> None:
         out[2, 3 + j] = t0 * r1 - t1 * r0
 
 
+@numba.njit(**_JIT)
+def _det3(r: np.ndarray) -> float:
+    """Determinant of a 3x3 (view) by cofactors."""
+    return (
+        r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
+        - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
+        + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0])
+    )
+
+
+@numba.njit(**_JIT)
+def _is_rotation_one(r: np.ndarray, tol: float) -> bool:
+    """``max |R R^T - I| < tol`` and ``|det R - 1| < tol`` for one 3x3 (view); False for NaN."""
+    for i in range(3):
+        for j in range(3):
+            dot = r[i, 0] * r[j, 0] + r[i, 1] * r[j, 1] + r[i, 2] * r[j, 2]
+            if not abs(dot - (1.0 if i == j else 0.0)) < tol:
+                return False
+    return abs(_det3(r) - 1.0) < tol
+
+
 # --- batched kernels over a flat batch (M, ...) -------------------------------------------------------------
 # Explicit signatures compile (or load from the cache) at import, not inside the first (possibly timed) call.
 
 
-@numba.njit("f8[:, :, ::1](f8[:, ::1])", cache=True)
+@numba.njit(_OUT3(_IN2), **_JIT)
 def _so3_exp_kernel(phi: np.ndarray) -> np.ndarray:
     out = np.empty((phi.shape[0], 3, 3))
     for i in range(phi.shape[0]):
@@ -279,7 +313,7 @@ def _so3_exp_kernel(phi: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, ::1](f8[:, :, ::1])", cache=True)
+@numba.njit(_OUT2(_IN3), **_JIT)
 def _so3_log_kernel(rot: np.ndarray) -> np.ndarray:
     out = np.empty((rot.shape[0], 3))
     for i in range(rot.shape[0]):
@@ -287,7 +321,7 @@ def _so3_log_kernel(rot: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, :, ::1](f8[:, ::1], b1)", cache=True)
+@numba.njit(_OUT3(_IN2, numba.boolean), **_JIT)
 def _so3_left_jacobian_kernel(phi: np.ndarray, inverse: bool) -> np.ndarray:
     out = np.empty((phi.shape[0], 3, 3))
     for i in range(phi.shape[0]):
@@ -300,7 +334,7 @@ def _so3_left_jacobian_kernel(phi: np.ndarray, inverse: bool) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, :, ::1](f8[:, ::1])", cache=True)
+@numba.njit(_OUT3(_IN2), **_JIT)
 def _exp_kernel(xi: np.ndarray) -> np.ndarray:
     out = np.empty((xi.shape[0], 4, 4))
     for i in range(xi.shape[0]):
@@ -308,7 +342,7 @@ def _exp_kernel(xi: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, ::1](f8[:, :, ::1])", cache=True)
+@numba.njit(_OUT2(_IN3), **_JIT)
 def _log_kernel(pose: np.ndarray) -> np.ndarray:
     out = np.empty((pose.shape[0], 6))
     for i in range(pose.shape[0]):
@@ -316,7 +350,7 @@ def _log_kernel(pose: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, :, ::1](f8[:, ::1], b1)", cache=True)
+@numba.njit(_OUT3(_IN2, numba.boolean), **_JIT)
 def _left_jacobian_kernel(xi: np.ndarray, inverse: bool) -> np.ndarray:
     out = np.empty((xi.shape[0], 6, 6))
     work = np.empty((2, 3, 3))
@@ -328,7 +362,7 @@ def _left_jacobian_kernel(xi: np.ndarray, inverse: bool) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, :, ::1](f8[:, :, ::1])", cache=True)
+@numba.njit(_OUT3(_IN3), **_JIT)
 def _inverse_kernel(pose: np.ndarray) -> np.ndarray:
     out = np.empty((pose.shape[0], 4, 4))
     for i in range(pose.shape[0]):
@@ -336,7 +370,7 @@ def _inverse_kernel(pose: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit("f8[:, :, ::1](f8[:, :, ::1])", cache=True)
+@numba.njit(_OUT3(_IN3), **_JIT)
 def _adjoint_kernel(pose: np.ndarray) -> np.ndarray:
     out = np.empty((pose.shape[0], 6, 6))
     for i in range(pose.shape[0]):
@@ -344,24 +378,11 @@ def _adjoint_kernel(pose: np.ndarray) -> np.ndarray:
     return out
 
 
-@numba.njit("b1[::1](f8[:, :, ::1], f8)", cache=True)
+@numba.njit(numba.boolean[::1](_IN3, numba.float64), **_JIT)
 def _is_rotation_kernel(rot: np.ndarray, tol: float) -> np.ndarray:
-    """``max |R R^T - I| < tol`` and ``|det R - 1| < tol`` per matrix (False for NaN)."""
     out = np.empty(rot.shape[0], dtype=np.bool_)
     for k in range(rot.shape[0]):
-        r = rot[k]
-        ok = True
-        for i in range(3):
-            for j in range(3):
-                dot = r[i, 0] * r[j, 0] + r[i, 1] * r[j, 1] + r[i, 2] * r[j, 2]
-                if not abs(dot - (1.0 if i == j else 0.0)) < tol:
-                    ok = False
-        det = (
-            r[0, 0] * (r[1, 1] * r[2, 2] - r[1, 2] * r[2, 1])
-            - r[0, 1] * (r[1, 0] * r[2, 2] - r[1, 2] * r[2, 0])
-            + r[0, 2] * (r[1, 0] * r[2, 1] - r[1, 1] * r[2, 0])
-        )
-        out[k] = ok and abs(det - 1.0) < tol
+        out[k] = _is_rotation_one(rot[k], tol)
     return out
 
 
@@ -372,10 +393,7 @@ def _flat(x: np.ndarray, tail: tuple[int, ...], name: str) -> tuple[np.ndarray, 
     if x.ndim < k or x.shape[x.ndim - k :] != tail:
         raise ValueError(f"{name} must have shape (..., {', '.join(map(str, tail))}), got {x.shape}")
     batch = x.shape[: x.ndim - k]
-    flat = x.reshape((-1,) + tail)
-    if not (flat.flags.c_contiguous and flat.flags.writeable):  # the kernels take writeable C arrays
-        flat = np.array(flat, order="C")
-    return flat, batch
+    return np.ascontiguousarray(x.reshape((-1,) + tail)), batch
 
 
 # --- public API ---------------------------------------------------------------------------------------------

@@ -2,10 +2,12 @@
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.belief import BeliefError, MeanNotFoundError, PoseBelief, fit_belief, validate_pose
+from uamp_drake.se3 import _IN3, _JIT, _OUT2, _det3
 
 MODES = ("particles", "linear")
 
@@ -37,13 +39,33 @@ def validate_inputs(
 
 def chordal_mean(poses: np.ndarray) -> np.ndarray:
     """Mean translation and the rotation nearest (Frobenius) to the mean rotation matrix of ``poses (N, 4, 4)``."""
-    u, _, vt = np.linalg.svd(poses[:, :3, :3].mean(axis=0))
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or len(poses) == 0:
+        raise ValueError(f"poses must have shape (N, 4, 4) with N >= 1, got {poses.shape}")
+    return _chordal_mean(np.ascontiguousarray(poses))
+
+
+@numba.njit(_OUT2(_IN3), **_JIT)
+def _chordal_mean(poses: np.ndarray) -> np.ndarray:
+    """``[[U diag(1, 1, det(U Vᵀ)) Vᵀ, mean t], [0, 1]]`` with ``U S Vᵀ`` the SVD of the mean rotation matrix."""
+    n = poses.shape[0]
+    m = np.zeros((3, 3))
+    out = np.zeros((4, 4))
+    for k in range(n):
+        for i in range(3):
+            for j in range(3):
+                m[i, j] += poses[k, i, j]
+            out[i, 3] += poses[k, i, 3]
+    m /= n
+    u, _, vt = np.linalg.svd(m)
     rot = u @ vt
-    if np.linalg.det(rot) < 0.0:
-        rot = u @ np.diag([1.0, 1.0, -1.0]) @ vt
-    out = np.eye(4)
+    if _det3(rot) < 0.0:  # the nearest orthogonal matrix is a reflection: flip the weakest direction
+        for i in range(3):
+            u[i, 2] = -u[i, 2]
+        rot = u @ vt
     out[:3, :3] = rot
-    out[:3, 3] = poses[:, :3, 3].mean(axis=0)
+    out[:3, 3] /= n
+    out[3, 3] = 1.0
     return out
 
 
@@ -59,11 +81,12 @@ def fit_result(poses_GO: np.ndarray, reasons: np.ndarray, initial_mean: np.ndarr
     ok = ~failed
     belief = None
     if ok.sum() >= 2:
+        kept = poses_GO if not failed.any() else poses_GO[ok]
         try:
             try:
-                belief = fit_belief(poses_GO[ok], initial_mean=chordal_mean(poses_GO[ok]), frame="G")
+                belief = fit_belief(kept, initial_mean=chordal_mean(kept), frame="G")
             except MeanNotFoundError:
-                belief = fit_belief(poses_GO[ok], initial_mean=initial_mean, frame="G")
+                belief = fit_belief(kept, initial_mean=initial_mean, frame="G")
         except BeliefError as err:
             result = ActionResult.from_failures(None, failed, reasons)
             return ActionResult(None, failed, result.reasons + (str(err),))

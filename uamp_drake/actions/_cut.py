@@ -1,4 +1,4 @@
-"""Per-particle cut of a mesh by the gripper's half-spaces, vectorised (ALGORITHMS.md §4.2, §5.2).
+"""Per-particle cut of a mesh by the gripper's half-spaces, compiled (ALGORITHMS.md §4.2, §5.2).
 
 The reference cuts the mesh triangle by triangle, three planes in turn, for every particle, and keeps the vertex
 list of the result. Downstream (grasp, push) only the **convex hull** of that vertex set matters, so we compute a
@@ -16,16 +16,18 @@ contain empty space of the hull, which a pad cannot push on.
 
 Cost control: the planes are fixed in the gripper frame and particles differ by small motions, so only edges and
 triangles that straddle a plane for *some* particle (by the per-vertex range of the signed distances over the
-particles) are examined, only the (particle, edge) pairs that really cross are evaluated (sparse), and vertices
-inside the region for *every* particle are replaced by their convex-hull vertices (exact: it does not change the
-hull of the union). Mesh vertices strictly inside the hull of that common core are inside the cut's hull for
-every particle; they, and the edges and triangles made only of them, are skipped (only the hull of the cut
-matters downstream, see the grasp and push models). The output is gathered per particle (ragged rows padded to
-the longest).
+particles) are examined, and vertices inside the region for *every* particle are replaced by their convex-hull
+vertices (exact: it does not change the hull of the union). Mesh vertices strictly inside the hull of that common
+core are inside the cut's hull for every particle; they, and the edges and triangles made only of them, are
+skipped (only the hull of the cut matters downstream, see the grasp and push models). The per-particle work is a
+compiled kernel (numba) over the particles and the remaining candidates; its output is gathered per particle
+(ragged rows padded to the longest) in a fixed order: core, vertices, edge crossings plane by plane, corners pair
+of planes by pair.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
@@ -47,13 +49,32 @@ def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.n
         hull = ConvexHull(vertices[core])
     except (QhullError, ValueError):
         return core, deep
-    margin = 1e-9 * float(np.ptp(vertices, axis=0).max())
-    eq = hull.equations
-    # Only vertices strictly inside the core's bounding box can be strictly inside its hull.
-    box = vertices[core]
-    near = np.flatnonzero(np.all((vertices > box.min(axis=0)) & (vertices < box.max(axis=0)), axis=1))
-    deep[near] = np.all(vertices[near] @ eq[:, :3].T + eq[:, 3] < -margin, axis=1)
+    _mark_deep(vertices, core, np.ascontiguousarray(hull.equations), 1e-9, deep)
     return core[np.sort(hull.vertices)], deep
+
+
+@numba.njit(cache=True)
+def _mark_deep(vertices: np.ndarray, core: np.ndarray, eq: np.ndarray, rel_margin: float, deep: np.ndarray) -> None:
+    """Set ``deep[v]`` for the vertices strictly inside the bounding box of ``vertices[core]`` and below every
+    facet ``eq (H, 4)`` of their hull (``n·x + d <= 0`` inside) by more than ``rel_margin`` times the part size."""
+    lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
+    for c in core:
+        for k in range(3):
+            lo[k], hi[k] = min(lo[k], vertices[c, k]), max(hi[k], vertices[c, k])
+    size = 0.0
+    for k in range(3):
+        size = max(size, np.max(vertices[:, k]) - np.min(vertices[:, k]))
+    margin = rel_margin * size
+    for v in range(vertices.shape[0]):
+        x, y, z = vertices[v, 0], vertices[v, 1], vertices[v, 2]
+        if not (lo[0] < x < hi[0] and lo[1] < y < hi[1] and lo[2] < z < hi[2]):
+            continue
+        inside = True
+        for h in range(eq.shape[0]):
+            if eq[h, 0] * x + eq[h, 1] * y + eq[h, 2] * z + eq[h, 3] >= -margin:
+                inside = False
+                break
+        deep[v] = inside
 
 
 def edge_faces(faces: np.ndarray, edges: np.ndarray) -> np.ndarray:
@@ -125,7 +146,7 @@ def cut_points(
     faces : (F, 3) int array
         Mesh triangles.
     planes : (N, P, 4) array
-        Per particle, P half-spaces ``n·v + d >= 0`` in the object frame (``n`` unit).
+        Per particle, P half-spaces ``n·v + d >= 0`` in the object frame (``n`` unit, ``d`` in metres).
     outline : (vertex_keep (V,), edge_keep (E,), parallel (P,)), optional
         When only the hull of the cut's projection along some direction matters (push): the vertices and edges
         that can be on the outline (:func:`silhouette_candidates`) and which planes are parallel to the
@@ -134,126 +155,323 @@ def cut_points(
     Returns
     -------
     points : (N, K, 3) array
-        Candidate points (object frame), gathered to the front of each row.
+        Candidate points (object frame) [m], gathered to the front of each row (K >= 1).
     mask : (N, K) bool
         Which candidates exist for each particle. A particle with no point has an empty cut.
 
-    Work is sparse: only (particle, edge) pairs that actually cross a plane are evaluated, and candidate edges
-    are first narrowed with the per-vertex range of the signed distances over the particles.
+    Candidate edges and triangles are first narrowed with the per-vertex range of the signed distances over the
+    particles; the compiled kernel then evaluates only those, particle by particle.
     """
-    n_part, n_planes = planes.shape[:2]
-    dist = planes[..., :3] @ vertices.T + planes[..., 3:4]  # (N, P, V)
-    dmin, dmax = dist.min(axis=0), dist.max(axis=0)  # (P, V)
-    inside = np.all(dist >= 0.0, axis=1)  # (N, V)
+    vertices, edges, faces, planes = _checked_mesh(vertices, edges, faces, planes)
+    vertex_keep, edge_keep, parallel = _checked_outline(outline, len(vertices), len(edges), planes.shape[1])
+    if len(planes) == 0:
+        return np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool)
+    dmin, dmax = _distance_ranges(vertices, planes)
     always = np.all(dmin >= 0.0, axis=0)
-    vertex_keep = np.ones(len(vertices), dtype=bool) if outline is None else outline[0]
-    core = np.flatnonzero(always & vertex_keep)
-    core, deep = _core_hull(vertices, core)
-    rows_list = [np.repeat(np.arange(n_part), len(core))]
-    pts_list = [np.tile(vertices[core], (n_part, 1))]
-    sometimes = np.flatnonzero(np.all(dmax >= 0.0, axis=0) & ~always & ~deep & vertex_keep)
-    r, c = np.nonzero(inside[:, sometimes])
-    rows_list.append(r)
-    pts_list.append(vertices[sometimes[c]])
+    core, deep = _core_hull(vertices, np.flatnonzero(always & vertex_keep))
+    return _cut_kernel(
+        vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
+        vertex_keep, edge_keep, parallel,
+    )  # fmt: skip
 
-    # Edge crossings: plane p changes sign along the edge, the point satisfies the other planes.
-    ea, eb = edges[:, 0], edges[:, 1]
-    shallow_edge = ~(deep[ea] & deep[eb])
+
+def _checked_mesh(vertices, edges, faces, planes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The mesh and planes as contiguous float64 / int64 arrays, or a ValueError naming the bad input."""
+    vertices = np.ascontiguousarray(vertices, dtype=np.float64)
+    planes = np.ascontiguousarray(planes, dtype=np.float64)
+    if vertices.ndim != 2 or vertices.shape[1] != 3:
+        raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
+    if planes.ndim != 3 or planes.shape[2] != 4:
+        raise ValueError(f"planes must have shape (N, P, 4), got {planes.shape}")
+    if not (np.isfinite(vertices).all() and np.isfinite(planes).all()):
+        raise ValueError("vertices and planes must be finite")
+    out = []
+    for name, idx, width in (("edges", edges, 2), ("faces", faces, 3)):
+        idx = np.asarray(idx)
+        if idx.ndim != 2 or idx.shape[1] != width or (idx.size and idx.dtype.kind not in "iu"):
+            raise ValueError(f"{name} must be an integer array of shape (M, {width}), got {idx.dtype} {idx.shape}")
+        idx = np.ascontiguousarray(idx, dtype=np.int64)
+        if idx.size and (idx.min() < 0 or idx.max() >= len(vertices)):
+            raise ValueError(f"{name} index a vertex outside 0..{len(vertices) - 1}")
+        out.append(idx)
+    return vertices, out[0], out[1], planes
+
+
+def _checked_outline(outline, n_vertices: int, n_edges: int, n_planes: int) -> tuple[np.ndarray, ...]:
+    """``(vertex_keep (V,), edge_keep (E,), parallel (P,))`` bool arrays; keep-everything when ``outline`` is None."""
+    if outline is None:
+        return np.ones(n_vertices, dtype=bool), np.ones(n_edges, dtype=bool), np.zeros(n_planes, dtype=bool)
+    if len(outline) != 3:
+        raise ValueError("outline must be (vertex_keep, edge_keep, parallel)")
+    out = []
+    for name, mask, size in zip(("vertex_keep", "edge_keep", "parallel"), outline, (n_vertices, n_edges, n_planes),
+                                strict=True):
+        mask = np.ascontiguousarray(mask)
+        if mask.dtype != np.bool_ or mask.shape != (size,):
+            raise ValueError(f"outline {name} must be a bool array of shape ({size},), got {mask.dtype} {mask.shape}")
+        out.append(mask)
+    return tuple(out)
+
+
+@numba.njit(cache=True)
+def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per plane and vertex, the min and max over the particles of the signed distance, ``(P, V)`` each [m].
+
+    The distance is ``a*x + b*y + c*z + d`` in this order here and in :func:`_evaluate` (bitwise consistent).
+    """
+    n_part, n_planes, n_vert = planes.shape[0], planes.shape[1], vertices.shape[0]
+    x, y, z = vertices[:, 0].copy(), vertices[:, 1].copy(), vertices[:, 2].copy()
+    dmin = np.full((n_planes, n_vert), np.inf)
+    dmax = np.full((n_planes, n_vert), -np.inf)
+    for i in range(n_part):
+        for p in range(n_planes):
+            a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
+            lo, hi = dmin[p], dmax[p]
+            for v in range(n_vert):
+                dist = a * x[v] + b * y[v] + c * z[v] + d
+                lo[v] = min(lo[v], dist)
+                hi[v] = max(hi[v], dist)
+    return dmin, dmax
+
+
+@numba.njit(cache=True)
+def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel):
+    """Candidate selection and per-particle evaluation of :func:`cut_points`; returns ``(points, mask)``."""
+    xyz, some, edge_loc, n_edge, face_loc, n_face = _select(
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel
+    )
+    buf, counts = _evaluate(planes, vertices[core], xyz, some, edge_loc, n_edge, face_loc, n_face)
+    return _gather(buf, counts)
+
+
+@numba.njit(cache=True)
+def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel):
+    """The candidates that can contribute for some particle, over a compact table of the vertices they use.
+
+    Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
+    plane the straddling edges ``(P, E', 2)`` and per pair of planes the straddling triangles ``(P(P-1)/2, F', 3)``
+    (local indices into ``xyz``, with their counts).
+    """
+    n_planes, n_vert = dmin.shape[0], vertices.shape[0]
+    local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
+    used = np.empty(n_vert, dtype=np.int64)  # and back
+    n_local = 0
+
+    # Vertices inside for some particle (not all), outside the core's hull.
+    some = np.empty(n_vert, dtype=np.int64)
+    n_some = 0
+    for v in range(n_vert):
+        ok = not (always[v] or deep[v]) and vertex_keep[v]
+        for p in range(n_planes):
+            ok = ok and dmax[p, v] >= 0.0
+        if ok:
+            n_local = _use(v, local, used, n_local)
+            some[n_some] = local[v]
+            n_some += 1
+
+    # Edges crossing plane p for some particle whose points can satisfy the other planes.
+    n_edges = edges.shape[0]
+    edge_loc = np.empty((n_planes, n_edges, 2), dtype=np.int64)
+    n_edge = np.zeros(n_planes, dtype=np.int64)
     for p in range(n_planes):
-        cand = (np.minimum(dmin[p, ea], dmin[p, eb]) < 0.0) & (np.maximum(dmax[p, ea], dmax[p, eb]) > 0.0)
-        cand &= shallow_edge
-        if outline is not None and outline[2][p]:
-            cand &= outline[1]
-        for q in range(n_planes):
-            if q != p:
-                cand &= np.maximum(dmax[q, ea], dmax[q, eb]) >= -_INSIDE_EPS
-        cand = np.flatnonzero(cand)
-        if not len(cand):
-            continue
-        da, db = dist[:, p, ea[cand]], dist[:, p, eb[cand]]
-        r, c = np.nonzero(da * db < 0.0)
-        if not len(r):
-            continue
-        da, db = da[r, c], db[r, c]
-        t = (da / (da - db))[:, None]
-        va, vb = vertices[ea[cand[c]]], vertices[eb[cand[c]]]
-        pts = va + t * (vb - va)
-        ok = _inside_others(pts, planes[r], p)
-        rows_list.append(r[ok])
-        pts_list.append(pts[ok])
+        for e in range(n_edges):
+            a, b = edges[e, 0], edges[e, 1]
+            ok = not (deep[a] and deep[b]) and (not parallel[p] or edge_keep[e])
+            ok = ok and min(dmin[p, a], dmin[p, b]) < 0.0 and max(dmax[p, a], dmax[p, b]) > 0.0
+            for q in range(n_planes):
+                ok = ok and (q == p or max(dmax[q, a], dmax[q, b]) >= -_INSIDE_EPS)
+            if ok:
+                n_local = _use(a, local, used, n_local)
+                n_local = _use(b, local, used, n_local)
+                edge_loc[p, n_edge[p], 0] = local[a]
+                edge_loc[p, n_edge[p], 1] = local[b]
+                n_edge[p] += 1
 
-    # Corners: triangle ∩ (plane p = 0) ∩ (plane q = 0). Per plane, which triangles straddle it for some particle.
-    straddles = (dmin[:, faces].min(axis=2) < 0.0) & (dmax[:, faces].max(axis=2) > 0.0)  # (P, F)
-    shallow_face = ~deep[faces].all(axis=1)
+    # Triangles straddling both planes of a pair for some particle.
+    n_faces = faces.shape[0]
+    straddles = np.zeros((n_planes, n_faces), dtype=np.bool_)
+    for p in range(n_planes):
+        for f in range(n_faces):
+            u, v, w = faces[f, 0], faces[f, 1], faces[f, 2]
+            lo = min(dmin[p, u], dmin[p, v], dmin[p, w])
+            hi = max(dmax[p, u], dmax[p, v], dmax[p, w])
+            straddles[p, f] = lo < 0.0 and hi > 0.0
+    face_loc = np.empty((n_planes * (n_planes - 1) // 2, n_faces, 3), dtype=np.int64)
+    n_face = np.zeros(face_loc.shape[0], dtype=np.int64)
+    pair = 0
     for p in range(n_planes):
         for q in range(p + 1, n_planes):
-            cand = np.flatnonzero(straddles[p] & straddles[q] & shallow_face)
-            r, pts = _corner_points(vertices, faces, dist, planes, (p, q), cand)
-            rows_list.append(r)
-            pts_list.append(pts)
-    rows = np.concatenate(rows_list)
-    pts = np.concatenate(pts_list)
-    order = np.argsort(rows, kind="stable")
-    rows, pts = rows[order], pts[order]
-    counts = np.bincount(rows, minlength=n_part)
-    k = max(int(counts.max(initial=0)), 1)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    slot = np.arange(len(rows)) - starts[rows]
-    out = np.zeros((n_part, k, 3))
-    out[rows, slot] = pts
-    mask = np.arange(k)[None, :] < counts[:, None]
-    return out, mask
+            for f in range(n_faces):
+                if straddles[p, f] and straddles[q, f] and not (deep[faces[f, 0]] and deep[faces[f, 1]] and deep[
+                    faces[f, 2]
+                ]):
+                    for k in range(3):
+                        n_local = _use(faces[f, k], local, used, n_local)
+                        face_loc[pair, n_face[pair], k] = local[faces[f, k]]
+                    n_face[pair] += 1
+            pair += 1
+    return vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face
 
 
-def _inside_others(pts: np.ndarray, planes: np.ndarray, *skip: int) -> np.ndarray:
-    """Whether ``pts (B, 3)`` satisfy every half-space of their ``planes (B, P, 4)`` except those in ``skip``."""
-    ok = np.ones(len(pts), dtype=bool)
+@numba.njit(cache=True)
+def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
+    """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
+    of planes by pair. Returns the points of all particles back to back ``(M, 3)`` and the count per particle."""
+    n_part, n_planes, n_local = planes.shape[0], planes.shape[1], xyz.shape[0]
+    buf = np.empty((max(16, n_part * (core_xyz.shape[0] + 16)), 3))
+    counts = np.zeros(n_part, dtype=np.int64)
+    dist = np.empty((n_planes, max(n_local, 1)))
+    x_l, y_l, z_l = xyz[:, 0].copy(), xyz[:, 1].copy(), xyz[:, 2].copy()
+    total = 0
+    for i in range(n_part):
+        start = total
+        for p in range(n_planes):
+            a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
+            row = dist[p]
+            for j in range(n_local):
+                row[j] = a * x_l[j] + b * y_l[j] + c * z_l[j] + d
+        for c in range(core_xyz.shape[0]):
+            buf = _append(buf, total, core_xyz[c, 0], core_xyz[c, 1], core_xyz[c, 2])
+            total += 1
+        for j in some:
+            ok = True
+            for p in range(n_planes):
+                ok = ok and dist[p, j] >= 0.0
+            if ok:
+                buf = _append(buf, total, xyz[j, 0], xyz[j, 1], xyz[j, 2])
+                total += 1
+        for p in range(n_planes):
+            for k in range(n_edge[p]):
+                a, b = edge_loc[p, k, 0], edge_loc[p, k, 1]
+                da, db = dist[p, a], dist[p, b]
+                if not da * db < 0.0:
+                    continue
+                t = da / (da - db)
+                x = xyz[a, 0] + t * (xyz[b, 0] - xyz[a, 0])
+                y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
+                z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
+                if _inside_others(planes, i, x, y, z, p, p):
+                    buf = _append(buf, total, x, y, z)
+                    total += 1
+        pair = 0
+        for p in range(n_planes):
+            for q in range(p + 1, n_planes):
+                for k in range(n_face[pair]):
+                    ok, x, y, z = _corner(xyz, face_loc[pair, k, 0], face_loc[pair, k, 1], face_loc[pair, k, 2],
+                                          dist, p, q)
+                    if ok and _inside_others(planes, i, x, y, z, p, q):
+                        buf = _append(buf, total, x, y, z)
+                        total += 1
+                pair += 1
+        counts[i] = total - start
+    return buf, counts
+
+
+@numba.njit(cache=True)
+def _gather(buf: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``(N, K, 3)`` and mask ``(N, K)`` (K >= 1) from back-to-back points ``buf`` and their ``counts``."""
+    n_part = counts.shape[0]
+    width = 1
+    for i in range(n_part):
+        width = max(width, counts[i])
+    points = np.empty((n_part, width, 3))
+    mask = np.empty((n_part, width), dtype=np.bool_)
+    row = 0
+    for i in range(n_part):
+        for k in range(width):
+            inside = k < counts[i]
+            for r in range(3):
+                points[i, k, r] = buf[row, r] if inside else 0.0
+            mask[i, k] = inside
+            row += inside
+    return points, mask
+
+
+@numba.njit(cache=True, inline="always")
+def _use(v: int, local: np.ndarray, used: np.ndarray, n_local: int) -> int:
+    """Give vertex ``v`` a column of the distance table if it has none; returns the new column count."""
+    if local[v] >= 0:
+        return n_local
+    local[v] = n_local
+    used[n_local] = v
+    return n_local + 1
+
+
+@numba.njit(cache=True, inline="always")
+def _append(buf: np.ndarray, n: int, x: float, y: float, z: float) -> np.ndarray:
+    """``buf (M, 3)`` with row ``n`` set to (x, y, z); a copy twice as long when it is full."""
+    if n == buf.shape[0]:
+        grown = np.empty((2 * n, 3))
+        grown[:n] = buf
+        buf = grown
+    buf[n, 0] = x
+    buf[n, 1] = y
+    buf[n, 2] = z
+    return buf
+
+
+@numba.njit(cache=True, inline="always")
+def _inside_others(planes: np.ndarray, i: int, x: float, y: float, z: float, p: int, q: int) -> bool:
+    """Whether (x, y, z) satisfies (to 1e-12 m) every half-space of particle ``i`` except planes ``p`` and ``q``."""
     for r in range(planes.shape[1]):
-        if r in skip:
+        if r != p and r != q and x * planes[i, r, 0] + y * planes[i, r, 1] + z * planes[i, r, 2] + planes[
+            i, r, 3
+        ] < -_INSIDE_EPS:
+            return False
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _corner(xyz, u, v, w, dist, p, q) -> tuple[bool, float, float, float]:
+    """Where the triangle ``u, v, w`` (rows of ``xyz``) meets the line {plane p = 0} ∩ {plane q = 0}:
+    (found, x, y, z).
+
+    The triangle's segment on plane p runs between its two crossings of p: edge crossings in edge order (u-v,
+    v-w, w-u), or the vertex lying exactly on p and the crossing of the opposite edge; the point is where plane q
+    changes sign along that segment.
+    """
+    pu, pv, pw = dist[p, u], dist[p, v], dist[p, w]
+    qu, qv, qw = dist[q, u], dist[q, v], dist[q, w]
+    if not (min(pu, pv, pw) < 0.0 < max(pu, pv, pw) and min(qu, qv, qw) < 0.0 < max(qu, qv, qw)):
+        return False, 0.0, 0.0, 0.0
+    n_end = 0
+    ax = ay = az = aq = 0.0  # first end of the segment and its distance to plane q
+    bx = by = bz = bq = 0.0  # second end
+    for k in range(3):
+        if k == 0:
+            ok, x, y, z, dq = _segment_end(xyz, u, v, pu, pv, qu, qv, pw)
+        elif k == 1:
+            ok, x, y, z, dq = _segment_end(xyz, v, w, pv, pw, qv, qw, pu)
+        else:
+            ok, x, y, z, dq = _segment_end(xyz, w, u, pw, pu, qw, qu, pv)
+        if not ok:
             continue
-        d = np.einsum("bk,bk->b", pts, planes[:, r, :3]) + planes[:, r, 3]
-        ok &= d >= -_INSIDE_EPS
-    return ok
+        if n_end == 0:
+            ax, ay, az, aq = x, y, z, dq
+        else:
+            bx, by, bz, bq = x, y, z, dq
+        n_end += 1
+    if n_end != 2 or not aq * bq < 0.0:
+        return False, 0.0, 0.0, 0.0
+    s = aq / (aq - bq)
+    return True, ax + s * (bx - ax), ay + s * (by - ay), az + s * (bz - az)
 
 
-def _corner_points(vertices, faces, dist, planes, pq, cand):
-    """(rows, points) where the triangles ``cand`` meet the line {plane p = 0} ∩ {plane q = 0} inside the other
-    planes (``cand``: the triangles straddling both planes for some particle)."""
-    p, q = pq
-    empty = (np.zeros(0, dtype=np.int64), np.zeros((0, 3)))
-    if not len(cand):
-        return empty
-    fp = dist[:, p][:, faces[cand]]  # (N, C, 3)
-    fq = dist[:, q][:, faces[cand]]
-    straddle = (fp.min(axis=-1) < 0.0) & (fp.max(axis=-1) > 0.0) & (fq.min(axis=-1) < 0.0) & (fq.max(axis=-1) > 0.0)
-    r, c = np.nonzero(straddle)
-    if not len(r):
-        return empty
-    tri = vertices[faces[cand[c]]]  # (B, 3, 3)
-    fp, fq = fp[r, c], fq[r, c]  # (B, 3)
-    ends = []
-    # The segment of the triangle on plane p: crossings of its three edges with plane p.
-    for a, b in ((0, 1), (1, 2), (2, 0)):
-        da, db = fp[:, a], fp[:, b]
-        cross = (da * db) < 0.0
-        t = da / np.where(cross, da - db, 1.0)
-        point = tri[:, a] + t[:, None] * (tri[:, b] - tri[:, a])
-        qv = fq[:, a] + t * (fq[:, b] - fq[:, a])
-        ends.append((cross, point, qv))
-    # Take the (at most two) crossing points in edge order.
-    first = np.where(ends[0][0], 0, np.where(ends[1][0], 1, 2))
-    second = np.where(ends[2][0], 2, np.where(ends[1][0] & (first == 0), 1, 2))
-    stack_pt = np.stack([e[1] for e in ends], axis=1)  # (B, 3 edges, 3)
-    stack_q = np.stack([e[2] for e in ends], axis=1)
-    n_cross = np.stack([e[0] for e in ends], axis=1).sum(axis=1)
-    b = np.arange(len(r))
-    p0, p1 = stack_pt[b, first], stack_pt[b, second]
-    q0, q1 = stack_q[b, first], stack_q[b, second]
-    ok = (n_cross == 2) & (q0 * q1 < 0.0)
-    s = q0 / np.where(ok, q0 - q1, 1.0)
-    pts = p0 + s[:, None] * (p1 - p0)
-    ok &= _inside_others(pts, planes[r], p, q)
-    return r[ok], pts[ok]
+@numba.njit(cache=True, inline="always")
+def _segment_end(xyz, a, b, pa, pb, qa, qb, p_other) -> tuple[bool, float, float, float, float]:
+    """An end of a straddling triangle's segment on plane p from its edge ``a``-``b``: the crossing when the
+    edge's distances ``pa``, ``pb`` to p have opposite signs, or vertex ``a`` when it lies exactly on p and the
+    other two vertices do not (``p_other``: the third vertex's distance). Returns (found, x, y, z, distance to q).
+    """
+    if pa == 0.0 and pb != 0.0 and p_other != 0.0:
+        return True, xyz[a, 0], xyz[a, 1], xyz[a, 2], qa
+    if not pa * pb < 0.0:
+        return False, 0.0, 0.0, 0.0, 0.0
+    t = pa / (pa - pb)
+    x = xyz[a, 0] + t * (xyz[b, 0] - xyz[a, 0])
+    y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
+    z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
+    return True, x, y, z, qa + t * (qb - qa)
 
 
 def mesh_edges(faces: np.ndarray) -> np.ndarray:

@@ -180,3 +180,97 @@ def test_rpy_conversion_round_trip_and_first_order_agreement():
     fitted = fit_belief(se3.xyzrpy_to_matrix(samples), initial_mean=belief.mean)
     rel = np.abs(fitted.cov - belief.cov) / np.sqrt(np.outer(np.diag(belief.cov), np.diag(belief.cov)))
     assert rel.max() < 0.06
+
+
+# --- the compiled fit, the trusted construction path, sampling ---------------------------------------------
+
+
+def _reference_fit(poses, w, mean, tol=1e-9, max_iterations=20):
+    """Plain numpy Newton of eq. (2)-(4) on the public se3 functions (the specification of the kernel)."""
+    for _ in range(max_iterations + 1):
+        xi = se3.log(poses @ se3.inverse(mean))
+        s = w @ xi
+        if np.linalg.norm(s) < tol:
+            return mean, np.einsum("i,ij,ik->jk", w, xi, xi) / (1.0 - w @ w)
+        jac = np.einsum("i,ijk->jk", w, se3.left_jacobian_inv(-xi))
+        mean = se3.exp(np.linalg.solve(jac, s)) @ mean
+    raise AssertionError("reference Newton did not converge")
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_compiled_fit_matches_the_numpy_specification(seed):
+    rng = np.random.default_rng(seed)
+    poses = PoseBelief(MEAN, _random_spd(rng, 1e-2, 3e-1)).sample(50, rng)
+    weights = rng.uniform(0.0, 1.0, 50)
+    start = se3.exp(rng.normal(size=6) * 0.1) @ MEAN
+    fitted = fit_belief(poses, weights, initial_mean=start, frame="G")
+    mean, cov = _reference_fit(poses, weights / weights.sum(), start)
+    assert np.allclose(fitted.mean, mean, rtol=0, atol=1e-12)
+    assert np.allclose(fitted.cov, cov, rtol=1e-9, atol=1e-18)
+
+
+def test_fitted_belief_is_as_valid_as_a_user_built_one():
+    rng = np.random.default_rng(9)
+    fitted = fit_belief(PoseBelief(MEAN, _random_spd(rng)).sample(100, rng), initial_mean=MEAN, frame="G")
+    rot = fitted.mean[:3, :3]
+    assert np.abs(rot.T @ rot - np.eye(3)).max() < 1e-15
+    assert np.linalg.det(rot) == pytest.approx(1.0, abs=1e-15)
+    assert np.array_equal(fitted.mean[3], [0.0, 0.0, 0.0, 1.0])
+    assert np.array_equal(fitted.cov, fitted.cov.T)
+    assert np.linalg.eigvalsh(fitted.cov)[0] > -1e-9 * np.linalg.eigvalsh(fitted.cov)[-1]
+    rebuilt = PoseBelief(fitted.mean, fitted.cov, "G")  # the validated path accepts it unchanged
+    assert np.array_equal(rebuilt.mean, fitted.mean) and np.array_equal(rebuilt.cov, fitted.cov)
+    assert np.allclose(rebuilt.body_cov, fitted.body_cov, rtol=0, atol=1e-18)
+    assert fitted.frame == "G"
+    for array in (fitted.mean, fitted.cov, fitted.body_cov):
+        assert not array.flags.writeable
+
+
+def test_body_cov_is_ad_inverse_congruence():
+    rng = np.random.default_rng(12)
+    cov = _random_spd(rng)
+    belief = PoseBelief(MEAN, cov)
+    ad_inv = se3.adjoint(se3.inverse(MEAN))
+    assert np.allclose(belief.body_cov, ad_inv @ cov @ ad_inv.T, rtol=0, atol=1e-15)
+    assert np.array_equal(belief.body_cov, belief.body_cov.T)
+
+
+def test_user_arrays_are_copied_not_frozen():
+    mean, cov = MEAN.copy(), np.eye(6) * 1e-4
+    belief = PoseBelief(mean, cov)
+    assert mean.flags.writeable and cov.flags.writeable
+    mean[0, 3] += 1.0
+    assert belief.mean[0, 3] == MEAN[0, 3]
+    assert not belief.mean.flags.writeable
+    again = PoseBelief(belief.mean, belief.cov)  # read-only arrays are valid input
+    assert np.array_equal(again.mean, belief.mean)
+
+
+def test_sample_is_exp_of_eigen_root_twists_times_mean():
+    cov = _random_spd(np.random.default_rng(6))
+    belief = PoseBelief(MEAN, cov)
+    eigval, eigvec = np.linalg.eigh(cov)
+    z = np.random.default_rng(21).standard_normal((7, 6))
+    expected = se3.exp(z @ (eigvec * np.sqrt(np.clip(eigval, 0.0, None))).T) @ MEAN
+    for _ in range(2):  # the eigen-root is computed once and reused
+        assert np.allclose(belief.sample(7, np.random.default_rng(21)), expected, rtol=0, atol=1e-15)
+    with pytest.raises(BeliefError, match=">= 1"):
+        belief.sample(0, np.random.default_rng(0))
+
+
+def test_fit_rejects_bad_iteration_bounds_and_reflections():
+    poses = se3.exp(np.random.default_rng(0).normal(size=(4, 6)) * 1e-2)
+    with pytest.raises(BeliefError, match="max_iterations"):
+        fit_belief(poses, max_iterations=-1)
+    mirrored = poses @ np.diag([1.0, 1.0, -1.0, 1.0])  # rotations with determinant -1
+    with pytest.raises(BeliefError, match="initial mean rotation is not orthonormal with determinant"):
+        fit_belief(mirrored, initial_mean=mirrored[0])
+    with pytest.raises(BeliefError, match="fitted belief mean rotation is not orthonormal with determinant"):
+        fit_belief(mirrored)  # starts at a particle: the fit itself must not return a reflection
+
+
+def test_invalid_last_row_is_named():
+    bad = np.eye(4)
+    bad[3, 0] = 0.1
+    with pytest.raises(BeliefError, match="last row"):
+        PoseBelief(bad, np.eye(6))

@@ -146,3 +146,82 @@ def test_xyzrpy_convention_is_trans_rz_ry_rx():
 def test_nan_propagates_instead_of_hiding():
     out = se3.exp(np.array([np.nan, 0, 0, 0, 0, 0]))
     assert np.isnan(out).any()
+
+
+# --- compiled kernels: branch boundaries against independent references -----------------------------------
+
+# Each branch threshold of the closed forms (Taylor below 1e-3 rad, Q-block series below 1e-2 rad, the axis
+# from R + R^T within 0.1 rad of pi), approached from both sides.
+BOUNDARY_ANGLES = [t * (1.0 + s) for t in (1e-3, 1e-2, np.pi - 0.1) for s in (-1e-9, 1e-9)]
+AXIS = np.array([0.36, -0.48, 0.8])  # unit
+RHO = np.array([0.3, -0.7, 0.2])
+
+
+def _series_left_jacobian(xi: np.ndarray, terms: int = 60) -> np.ndarray:
+    """``J_l(xi) = sum_n ad(xi)^n / (n + 1)!``, branch-free (converges for every xi)."""
+    a = se3.ad(xi)
+    term = np.eye(6)
+    total = np.eye(6)
+    for n in range(1, terms):
+        term = term @ a / (n + 1)
+        total = total + term
+    return total
+
+
+@pytest.mark.parametrize("theta", BOUNDARY_ANGLES)
+def test_kernels_match_branch_free_references_at_branch_boundaries(theta):
+    xi = np.concatenate([RHO, AXIS * theta])
+    assert np.allclose(se3.exp(xi), expm(se3.hat(xi)), rtol=0, atol=1e-13)
+    assert np.allclose(se3.so3_exp(xi[3:]), expm(se3.skew(xi[3:])), rtol=0, atol=1e-13)
+    series = _series_left_jacobian(xi)
+    # Just above 1e-2 rad the Q-block closed forms (e.g. (2t - 3 sin t + t cos t) / 2t^5) lose ~5 digits to
+    # cancellation: that is where the series branch ends, so the Q block is good to ~1e-12 there, 1e-13 elsewhere.
+    q_atol = 3e-12 if 1e-2 < theta < 1.1e-2 else 1e-13
+    assert np.allclose(se3.left_jacobian(xi), series, rtol=0, atol=q_atol)
+    assert np.allclose(se3.left_jacobian_inv(xi), np.linalg.inv(series), rtol=0, atol=q_atol)
+    assert np.allclose(se3.so3_left_jacobian(xi[3:]), series[:3, :3], rtol=0, atol=1e-13)
+    assert np.allclose(se3.so3_left_jacobian_inv(xi[3:]), np.linalg.inv(series[:3, :3]), rtol=0, atol=1e-12)
+    assert np.allclose(se3.log(expm(se3.hat(xi))), xi, rtol=0, atol=1e-12)
+    assert np.allclose(se3.so3_log(expm(se3.skew(xi[3:]))), xi[3:], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("threshold", [1e-3, 1e-2, np.pi - 0.1])
+def test_kernels_are_continuous_across_branch_thresholds(threshold):
+    below, above = (np.concatenate([RHO, AXIS * (threshold + d)]) for d in (-1e-14, 1e-14))
+    for f in (se3.exp, se3.left_jacobian, se3.left_jacobian_inv):
+        assert np.abs(f(below) - f(above)).max() < 3e-12
+    assert np.abs(se3.log(se3.exp(below)) - se3.log(se3.exp(above))).max() < 3e-12
+
+
+def test_batched_kernels_equal_elementwise_calls_for_any_layout():
+    rng = np.random.default_rng(3)
+    xi = rng.normal(size=(6, 4, 6))[:, ::2]  # a non-contiguous (6, 2, 6) view
+    poses = se3.exp(xi)
+    poses.setflags(write=False)  # read-only input (a belief's mean is frozen)
+    for i in range(6):
+        for j in range(2):
+            assert np.array_equal(se3.exp(xi[i, j]), poses[i, j])
+            assert np.array_equal(se3.log(poses)[i, j], se3.log(poses[i, j]))
+    assert se3.inverse(poses).shape == (6, 2, 4, 4)
+    assert np.allclose(se3.inverse(poses) @ poses, np.eye(4), atol=1e-12)
+    assert se3.is_rotation(poses[..., :3, :3]).shape == (6, 2)
+    assert se3.exp(np.zeros((0, 6))).shape == (0, 4, 4)
+
+
+def test_wrong_trailing_shapes_are_rejected_by_name():
+    with pytest.raises(ValueError, match=r"twist must have shape \(\.\.\., 6\), got \(5,\)"):
+        se3.exp(np.zeros(5))
+    with pytest.raises(ValueError, match="pose must have shape"):
+        se3.log(np.eye(3))
+    with pytest.raises(ValueError, match="rotation matrix must have shape"):
+        se3.is_rotation(np.eye(4))
+
+
+def test_nan_propagates_through_log_and_jacobians():
+    pose = np.eye(4)
+    pose[0, 0] = np.nan
+    assert np.isnan(se3.log(pose)).all()
+    bad = np.array([0.1, 0.2, 0.3, np.nan, 0.0, 0.0])
+    assert np.isnan(se3.left_jacobian_inv(bad)).any()
+    assert np.isnan(se3.left_jacobian(bad)).any()
+    assert not se3.is_rotation(np.full((3, 3), np.nan))

@@ -104,3 +104,110 @@ def test_pruned_cut_gives_the_same_grasp_and_push_as_the_unpruned_path(name, mon
         ref, ref_reasons, _ = poses(geom, X_WG, X_GO, GripperModel(), tol)
         assert list(reasons) == list(ref_reasons), action
         assert np.max(np.abs(out - ref)) <= 1e-9, action
+
+
+def _tetrahedron():
+    v = np.array([[0.0, 0.0, 0.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+    f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]])
+    return v, f
+
+
+def _convex_cut_volume(vertices, planes_i):
+    """Volume of conv(vertices) ∩ {n·v + d >= 0}, by half-space intersection (an independent reference for a
+    convex mesh)."""
+    from scipy.spatial import HalfspaceIntersection
+
+    hull = ConvexHull(vertices)
+    halfspaces = np.vstack([hull.equations, np.hstack([-planes_i[:, :3], -planes_i[:, 3:]])])
+    # An interior point: the Chebyshev centre by a tiny LP.
+    from scipy.optimize import linprog
+
+    norm = np.linalg.norm(halfspaces[:, :3], axis=1)
+    res = linprog([0, 0, 0, -1], A_ub=np.hstack([halfspaces[:, :3], norm[:, None]]), b_ub=-halfspaces[:, 3],
+                  bounds=[(None, None)] * 3 + [(0, None)])
+    assert res.status == 0 and res.x[3] > 1e-6
+    return ConvexHull(HalfspaceIntersection(halfspaces, res.x[:3]).intersections).volume
+
+
+def test_planes_through_vertices_exactly():
+    # Plane p passes exactly through vertex A = 0 (x - y + z/2 >= 0), with B and C on either side: the corner of
+    # the cut on face ABC lies inside that triangle, on the segment from A to the crossing of BC.
+    v, f = _tetrahedron()
+    planes = np.array([[[1.0, -1.0, 0.5, 0.0], [-1.0, -1.0, 0.0, 0.3]]])
+    planes[..., :3] /= np.linalg.norm(planes[..., :3], axis=-1, keepdims=True)
+    planes[0, 1, 3] = 0.3 / np.sqrt(2.0)
+    pts, mask = cut_points(v, mesh_edges(f), f, planes)
+    got = pts[0][mask[0]]
+    assert np.min(np.linalg.norm(got - [0.15, 0.15, 0.0], axis=1)) < 1e-12  # the corner on face ABC
+    assert abs(ConvexHull(got).volume - _convex_cut_volume(v, planes[0])) < 1e-12
+    # Box with axis-aligned planes through its vertices and edges: the cut is the box itself, or half of it.
+    box = trimesh.creation.box((2.0, 2.0, 2.0))
+    edges = mesh_edges(box.faces)
+    on_faces = np.array([[[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, -1.0, 1.0]], [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 1.0]]])
+    pts, mask = cut_points(box.vertices, edges, box.faces, on_faces)
+    assert abs(ConvexHull(pts[0][mask[0]]).volume - 8.0) < 1e-12
+    assert abs(ConvexHull(pts[1][mask[1]]).volume - 4.0) < 1e-12
+
+
+def test_empty_cut_and_particles_with_different_counts():
+    mesh = _mesh()
+    edges = mesh_edges(mesh.faces)
+    _, planes = _planes(np.random.default_rng(2), 6)
+    planes[2, 0, 3] = -1.0  # particle 2: a half-space 1 m beyond the part, nothing inside
+    planes[4, 2, 3] += 0.006  # particle 4: a deeper slab than the others
+    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, planes)
+    counts = mask.sum(axis=1)
+    assert counts[2] == 0 and len(set(counts.tolist())) > 2
+    assert np.array_equal(mask, np.arange(mask.shape[1])[None] < counts[:, None])  # gathered to the front
+    assert mask.shape[1] == counts.max() and np.all(pts[~mask] == 0.0)
+    # Rows do not depend on the other particles' order, and the output is deterministic.
+    perm = np.array([5, 3, 0, 2, 4, 1])
+    pts_p, mask_p = cut_points(mesh.vertices, edges, mesh.faces, planes[perm])
+    assert np.array_equal(mask_p, mask[perm]) and np.array_equal(pts_p, pts[perm])
+    again, mask_again = cut_points(mesh.vertices, edges, mesh.faces, planes)
+    assert np.array_equal(again, pts) and np.array_equal(mask_again, mask)
+    # Each particle alone gives a point set with the same hull.
+    for i in np.flatnonzero(counts):
+        alone, m = cut_points(mesh.vertices, edges, mesh.faces, planes[i : i + 1])
+        assert abs(ConvexHull(alone[0][m[0]]).volume - ConvexHull(pts[i][mask[i]]).volume) < 1e-18
+    # Every particle empty: one padded column, nothing set.
+    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, np.tile([[[0.0, 0.0, 1.0, -1.0]]], (3, 1, 1)))
+    assert pts.shape == (3, 1, 3) and not mask.any()
+    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, np.zeros((0, 3, 4)))
+    assert pts.shape == (0, 1, 3) and mask.shape == (0, 1)
+
+
+def test_all_vertices_inside():
+    # A region containing the whole part for every particle: the core is reduced to the hull vertices.
+    mesh = _mesh()
+    edges = mesh_edges(mesh.faces)
+    far = np.tile([[[0.0, 0.0, 1.0, 1.0], [1.0, 0.0, 0.0, 1.0]]], (4, 1, 1))
+    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, far)
+    hull_idx = np.sort(ConvexHull(mesh.vertices).vertices)
+    for i in range(4):
+        assert np.allclose(pts[i][mask[i]], mesh.vertices[hull_idx], atol=0.0)
+    # One particle with everything inside among particles that cut: its hull is the part's hull.
+    _, planes = _planes(np.random.default_rng(3), 5)
+    planes[1] = [[0.0, 0.0, 1.0, 1.0]] * 3
+    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, planes)
+    assert abs(ConvexHull(pts[1][mask[1]]).volume - ConvexHull(mesh.vertices).volume) < 1e-18
+    assert all(ConvexHull(pts[i][mask[i]]).volume < 0.9 * ConvexHull(mesh.vertices).volume for i in (0, 2, 3, 4))
+
+
+def test_bad_input_is_named():
+    v, f = _tetrahedron()
+    e = mesh_edges(f)
+    planes = np.zeros((2, 1, 4))
+    planes[..., 2] = 1.0
+    with pytest.raises(ValueError, match="planes"):
+        cut_points(v, e, f, planes[..., :3])
+    with pytest.raises(ValueError, match="vertices"):
+        cut_points(v[:, :2], e, f, planes)
+    with pytest.raises(ValueError, match="faces"):
+        cut_points(v, e, f + 1, planes)
+    with pytest.raises(ValueError, match="edges"):
+        cut_points(v, e.astype(float), f, planes)
+    with pytest.raises(ValueError, match="finite"):
+        cut_points(v, e, f, np.full((2, 1, 4), np.nan))
+    with pytest.raises(ValueError, match="edge_keep"):
+        cut_points(v, e, f, planes, (np.ones(4, bool), np.ones(3, bool), np.zeros(1, bool)))

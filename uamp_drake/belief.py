@@ -105,12 +105,14 @@ def validate_covariance(cov: np.ndarray, name: str = "covariance") -> np.ndarray
     if not np.all(np.isfinite(cov)):
         raise BeliefError(f"{name} contains NaN or infinite entries")
     scale = max(np.abs(cov).max(), 1e-300)
-    if np.abs(cov - cov.T).max() > 1e-9 * scale:
-        raise BeliefError(f"{name} is not symmetric (max asymmetry {np.abs(cov - cov.T).max():.3g})")
-    eig = np.linalg.eigvalsh((cov + cov.T) / 2.0)
+    asymmetry = np.abs(cov - cov.T).max()
+    if asymmetry > 1e-9 * scale:
+        raise BeliefError(f"{name} is not symmetric (max asymmetry {asymmetry:.3g})")
+    sym = (cov + cov.T) / 2.0
+    eig = np.linalg.eigvalsh(sym)
     if eig[0] < -_PSD_TOL * max(eig[-1], 0.0) - 1e-300:
         raise BeliefError(f"{name} is not positive semi-definite (smallest eigenvalue {eig[0]:.3g})")
-    return (cov + cov.T) / 2.0
+    return sym
 
 
 @dataclass(frozen=True)
@@ -298,12 +300,12 @@ def fit_belief(
     if not active.all():
         poses, w = poses[active], w[active]
     mean = poses[np.argmax(w)] if initial_mean is None else validate_pose(initial_mean, "initial mean")
-    mean, cov, iterations, residual, converged = _newton_fit(
+    mean, cov, iterations, residual, status = _newton_fit(
         _c_array(poses), _c_array(w), _c_array(mean), int(max_iterations), float(tol)
     )
-    if not converged:
+    if status == _NO_CONVERGENCE:
         raise MeanNotFoundError(iterations, residual)
-    if not se3.is_rotation(mean[:3, :3]):  # particles that are not rigid transforms (e.g. reflections)
+    if status == _NOT_ROTATION:  # particles that are not rigid transforms (e.g. reflections)
         validate_pose(mean, "fitted belief mean")
     return PoseBelief._trusted(mean, cov, frame)
 
@@ -316,7 +318,7 @@ def _c_array(x: np.ndarray) -> np.ndarray:
 # --- compiled kernels ----------------------------------------------------------------------------------------
 # Explicit signatures compile (or load from the cache) at import, not inside the first (possibly timed) call.
 
-_NOT_FINITE, _BAD_LAST_ROW, _NOT_ROTATION = 1, 2, 3
+_NOT_FINITE, _BAD_LAST_ROW, _NOT_ROTATION, _NO_CONVERGENCE = 1, 2, 3, 4  # kernel status codes (0: fine)
 
 
 @numba.njit(numba.int64(_IN2), **_JIT)
@@ -337,7 +339,7 @@ def _pose_defect(pose: np.ndarray) -> int:
     return 0
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _mul44(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a @ b`` for rigid transforms (last rows [0, 0, 0, 1]); ``out`` must not alias ``a`` or ``b``."""
     for i in range(3):
@@ -404,17 +406,18 @@ def _orthonormalise(pose: np.ndarray) -> None:
         rot[:, :] = new
 
 
-@numba.njit(numba.types.Tuple((_OUT2, _OUT2, numba.int64, numba.float64, numba.boolean))(
+@numba.njit(numba.types.Tuple((_OUT2, _OUT2, numba.int64, numba.float64, numba.int64))(
     _IN3, _IN1, _IN2, numba.int64, numba.float64), **_JIT)
 def _newton_fit(
     poses: np.ndarray, w: np.ndarray, mean0: np.ndarray, max_iterations: int, tol: float
-) -> tuple[np.ndarray, np.ndarray, int, float, bool]:
+) -> tuple[np.ndarray, np.ndarray, int, float, int]:
     """Newton iteration for ``Σ wᵢ log(Xᵢ X̄⁻¹) = 0`` and the covariance ``Σ wᵢ ξᵢ ξᵢᵀ / (1 − Σ wᵢ²)``.
 
-    Returns ``(mean, cov, iterations, residual, converged)``; ``mean`` has its rotation projected back onto
-    SO(3). Each step solves ``(Σ wᵢ J_r⁻¹(ξᵢ)) η = s`` (``J_r⁻¹(ξ) = J_l⁻¹(−ξ)``, the exact Jacobian of
-    ``η ↦ Σ wᵢ log(exp(ξᵢ^) exp(−η^))``) and updates ``X̄ ← exp(η^) X̄``. Not converged: after
-    ``max_iterations`` updates, or when the Jacobian is singular (or NaN).
+    Returns ``(mean, cov, iterations, residual, status)``; ``mean`` has its rotation projected back onto
+    O(3); ``status`` is 0, ``_NO_CONVERGENCE`` or ``_NOT_ROTATION`` (the projected mean is not in SO(3),
+    e.g. for reflected particles). Each step solves ``(Σ wᵢ J_r⁻¹(ξᵢ)) η = s`` (``J_r⁻¹(ξ) = J_l⁻¹(−ξ)``, the
+    exact Jacobian of ``η ↦ Σ wᵢ log(exp(ξᵢ^) exp(−η^))``) and updates ``X̄ ← exp(η^) X̄``. Not converged:
+    after ``max_iterations`` updates, or when the Jacobian is singular (or NaN).
     """
     k = poses.shape[0]
     mean = mean0.copy()
@@ -442,7 +445,7 @@ def _newton_fit(
         if residual < tol:
             break
         if iteration == max_iterations:
-            return mean, cov, iteration, residual, False
+            return mean, cov, iteration, residual, _NO_CONVERGENCE
         jac[:] = 0.0
         for i in range(k):
             for a in range(6):
@@ -452,7 +455,7 @@ def _newton_fit(
                 for b in range(6):
                     jac[a, b] += w[i] * jl[a, b]
         if not _solve6(jac, s, eta):
-            return mean, cov, iteration, residual, False
+            return mean, cov, iteration, residual, _NO_CONVERGENCE
         _exp_into(eta, step)
         _mul44(step, mean, rel)
         mean[:] = rel
@@ -465,7 +468,8 @@ def _newton_fit(
             cov[a, b] = acc / bessel
             cov[b, a] = cov[a, b]
     _orthonormalise(mean)
-    return mean, cov, iteration, residual, True
+    status = 0 if _is_rotation_one(mean[:3, :3], 1e-6) else _NOT_ROTATION
+    return mean, cov, iteration, residual, status
 
 
 @numba.njit(_OUT2(_IN2, _IN2), **_JIT)

@@ -36,7 +36,7 @@ _OUT2, _OUT3 = numba.float64[:, ::1], numba.float64[:, :, ::1]
 # --- per-element helpers (the one implementation of each closed form) -------------------------------------
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _angle_coefficients(theta: float) -> tuple[float, float, float]:
     """A = sin t / t, B = (1 - cos t) / t^2, C = (t - sin t) / t^3, Taylor series below ``_SMALL_ANGLE``."""
     if theta < _SMALL_ANGLE:
@@ -51,7 +51,7 @@ def _angle_coefficients(theta: float) -> tuple[float, float, float]:
     return s / theta, 2.0 * h * h / (theta * theta), (theta - s) / (theta * theta * theta)
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _jl_inv_coefficient(theta: float) -> float:
     """D of ``J_l^-1 = I - [phi]x / 2 + D [phi]x^2``: ``(1 - t sin t / (4 sin^2(t/2))) / t^2``."""
     if theta < _SMALL_ANGLE:
@@ -61,7 +61,7 @@ def _jl_inv_coefficient(theta: float) -> float:
     return (1.0 - theta * np.sin(theta) / (4.0 * h * h)) / (theta * theta)
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _q_coefficients(theta: float) -> tuple[float, float, float]:
     """The three scalar coefficients of the SE(3) Q block, series below ``_Q_SERIES``."""
     if theta < _Q_SERIES:
@@ -80,12 +80,12 @@ def _q_coefficients(theta: float) -> tuple[float, float, float]:
     )
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _norm3(v: np.ndarray) -> float:
     return np.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _rodrigues_into(phi: np.ndarray, c1: float, c2: float, out: np.ndarray) -> None:
     """``out (3, 3) = I + c1 [phi]x + c2 [phi]x^2`` (``[phi]x^2 = phi phi^T - |phi|^2 I``)."""
     x, y, z = phi[0], phi[1], phi[2]
@@ -100,7 +100,7 @@ def _rodrigues_into(phi: np.ndarray, c1: float, c2: float, out: np.ndarray) -> N
     out[2, 1] = c1 * x + c2 * y * z
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _rodrigues_apply(phi: np.ndarray, c1: float, c2: float, v: np.ndarray, out: np.ndarray) -> None:
     """``out (3,) = (I + c1 [phi]x + c2 [phi]x^2) v`` via cross products (``out`` must not alias ``v``)."""
     a0 = phi[1] * v[2] - phi[2] * v[1]
@@ -114,7 +114,7 @@ def _rodrigues_apply(phi: np.ndarray, c1: float, c2: float, v: np.ndarray, out: 
     out[2] = v[2] + c1 * a2 + c2 * b2
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
     """``out = a @ b`` for 3x3 views (``out`` must not alias ``a`` or ``b``)."""
     for i in range(3):
@@ -122,7 +122,7 @@ def _mm3(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
             out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j]
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _exp_into(xi: np.ndarray, out: np.ndarray) -> None:
     """``out (4, 4) = exp(xi^)``: ``R = exp([phi]x)``, ``t = J_l(phi) rho``."""
     phi = xi[3:]
@@ -135,7 +135,7 @@ def _exp_into(xi: np.ndarray, out: np.ndarray) -> None:
     out[3, 3] = 1.0
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _so3_log_into(rot: np.ndarray, out: np.ndarray) -> None:
     """``out (3,) = log(R)``, angle in [0, pi]; near pi the axis comes from ``(R + R^T) / 2``."""
     cos_t = (rot[0, 0] + rot[1, 1] + rot[2, 2] - 1.0) / 2.0
@@ -175,7 +175,7 @@ def _so3_log_into(rot: np.ndarray, out: np.ndarray) -> None:
     out[2] *= scale
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _log_into(pose: np.ndarray, out: np.ndarray) -> None:
     """``out (6,) = log(pose)``: ``phi = log(R)``, ``rho = J_l^-1(phi) t``."""
     phi = out[3:]
@@ -183,7 +183,7 @@ def _log_into(pose: np.ndarray, out: np.ndarray) -> None:
     _rodrigues_apply(phi, -0.5, _jl_inv_coefficient(_norm3(phi)), pose[:3, 3], out[:3])
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _q_block_into(xi: np.ndarray, out: np.ndarray) -> None:
     """The 3x3 block ``Q(rho, phi)`` of the SE(3) left Jacobian (Barfoot & Furgale eq. 102).
 
@@ -220,7 +220,7 @@ def _q_block_into(xi: np.ndarray, out: np.ndarray) -> None:
     out[2, 1] += v0
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _repeat_diagonal_block(out: np.ndarray) -> None:
     """Copy the top-left 3x3 block of ``out (6, 6)`` to the bottom right and zero the bottom left."""
     for i in range(3):
@@ -229,7 +229,7 @@ def _repeat_diagonal_block(out: np.ndarray) -> None:
             out[3 + i, j] = 0.0
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _left_jacobian_into(xi: np.ndarray, out: np.ndarray) -> None:
     """``out (6, 6) = [[J, Q], [0, J]]``."""
     _, b, c = _angle_coefficients(_norm3(xi[3:]))
@@ -238,7 +238,7 @@ def _left_jacobian_into(xi: np.ndarray, out: np.ndarray) -> None:
     _q_block_into(xi, out[:3, 3:])
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _left_jacobian_inv_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -> None:
     """``out (6, 6) = [[J^-1, -J^-1 Q J^-1], [0, J^-1]]``; ``work`` is scratch of shape (2, 3, 3)."""
     j_inv = out[:3, :3]
@@ -253,7 +253,7 @@ def _left_jacobian_inv_into(xi: np.ndarray, out: np.ndarray, work: np.ndarray) -
             out[i, 3 + j] = -q[i, j]
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _inverse_into(pose: np.ndarray, out: np.ndarray) -> None:
     """``out (4, 4) = pose^-1 = [[R^T, -R^T t], [0, 1]]``."""
     for i in range(3):
@@ -264,7 +264,7 @@ def _inverse_into(pose: np.ndarray, out: np.ndarray) -> None:
     out[3, 3] = 1.0
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _adjoint_into(pose: np.ndarray, out: np.ndarray) -> None:
     """``out (6, 6) = Ad(T) = [[R, [t]x R], [0, R]]``."""
     t0, t1, t2 = pose[0, 3], pose[1, 3], pose[2, 3]
@@ -279,7 +279,7 @@ def _adjoint_into(pose: np.ndarray, out: np.ndarray) -> None:
         out[2, 3 + j] = t0 * r1 - t1 * r0
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _det3(r: np.ndarray) -> float:
     """Determinant of a 3x3 (view) by cofactors."""
     return (
@@ -289,7 +289,7 @@ def _det3(r: np.ndarray) -> float:
     )
 
 
-@numba.njit(**_JIT)
+@numba.njit(inline="always", **_JIT)
 def _is_rotation_one(r: np.ndarray, tol: float) -> bool:
     """``max |R R^T - I| < tol`` and ``|det R - 1| < tol`` for one 3x3 (view); False for NaN."""
     for i in range(3):

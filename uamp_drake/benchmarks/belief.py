@@ -1,9 +1,16 @@
-"""``uamp bench belief``: batched SE(3) exp/log and the Newton fit of a belief."""
+"""``uamp bench belief``: batched SE(3) exp/log and the Newton fit of a belief.
+
+Figures are medians over repeated calls after a warm-up (the compiled kernels load or compile on import), in
+milliseconds of wall time, or with ``--cpu`` of process CPU time (less sensitive to other jobs on a shared
+machine).
+"""
 
 from __future__ import annotations
 
 import argparse
 import json
+import time
+from collections.abc import Callable
 
 import numpy as np
 
@@ -12,24 +19,37 @@ from uamp_drake.belief import PoseBelief, fit_belief
 from uamp_drake.benchmarks._timing import median_ms
 
 
-def run(n_batch: int = 1000, n_fit: int = 100, seed: int = 0) -> dict[str, float]:
-    """Median times [ms] of exp/log over ``n_batch`` twists and of one ``n_fit``-particle fit."""
+def _median_cpu_ms(fn: Callable[[], object], repeats: int = 200, warmup: int = 2) -> float:
+    """Median process CPU time of ``fn()`` over ``repeats`` calls, in milliseconds."""
+    for _ in range(warmup):
+        fn()
+    times = np.empty(repeats)
+    for i in range(repeats):
+        start = time.process_time()
+        fn()
+        times[i] = time.process_time() - start
+    return float(np.median(times) * 1e3)
+
+
+def run(n_batch: int = 1000, n_fit: int = 100, seed: int = 0, cpu: bool = False) -> dict[str, float]:
+    """Median times [ms] of exp/log over ``n_batch`` twists and of one ``n_fit``-particle fit and sample."""
     rng = np.random.default_rng(seed)
     xi = rng.normal(size=(n_batch, 6)) * np.r_[1e-2, 1e-2, 1e-2, 0.3, 0.3, 0.3]
     poses = se3.exp(xi)
     belief = PoseBelief(se3.xyzrpy_to_matrix([0.1, 0.0, 0.2, 0.1, 0.2, 0.3]), np.diag([1e-5] * 3 + [1e-3] * 3))
     particles = belief.sample(n_fit, rng)
+    timer = _median_cpu_ms if cpu else median_ms
     return {
-        f"exp_{n_batch}_ms": median_ms(lambda: se3.exp(xi)),
-        f"log_{n_batch}_ms": median_ms(lambda: se3.log(poses)),
-        f"adjoint_{n_batch}_ms": median_ms(lambda: se3.adjoint(poses)),
-        f"fit_{n_fit}_ms": median_ms(lambda: fit_belief(particles, initial_mean=belief.mean)),
-        f"sample_{n_fit}_ms": median_ms(lambda: belief.sample(n_fit, rng)),
+        f"exp_{n_batch}_ms": timer(lambda: se3.exp(xi)),
+        f"log_{n_batch}_ms": timer(lambda: se3.log(poses)),
+        f"adjoint_{n_batch}_ms": timer(lambda: se3.adjoint(poses)),
+        f"fit_{n_fit}_ms": timer(lambda: fit_belief(particles, initial_mean=belief.mean)),
+        f"sample_{n_fit}_ms": timer(lambda: belief.sample(n_fit, rng)),
     }
 
 
 def _main(args: argparse.Namespace) -> int:
-    figures = run(args.batch, args.particles)
+    figures = run(args.batch, args.particles, cpu=args.cpu)
     if args.json:
         print(json.dumps(figures, indent=2))
     else:
@@ -42,5 +62,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("belief", help="time batched exp/log and a particle fit")
     parser.add_argument("--batch", type=int, default=1000, help="number of twists for exp/log")
     parser.add_argument("--particles", type=int, default=100, help="particles in the fit")
+    parser.add_argument("--cpu", action="store_true", help="median process CPU time instead of wall time")
     parser.add_argument("--json", action="store_true", help="print figures as JSON")
     parser.set_defaults(func=_main)

@@ -111,10 +111,25 @@ def silhouette_from_image(
     return Silhouette(np.round(grey[top:bottom, left:right]) <= threshold, (top, bottom, left, right))
 
 
+@numba.njit(cache=True)
+def _transform_kernel(X_CO, p_O):  # pragma: no cover - compiled
+    """(N, V, 3) points p_C = R_CO p_O + p_CO for poses ``X_CO`` (N,4,4) and points ``p_O`` (V,3)."""
+    p_C = np.empty((X_CO.shape[0], p_O.shape[0], 3))
+    for n in range(X_CO.shape[0]):
+        for v in range(p_O.shape[0]):
+            x, y, z = p_O[v, 0], p_O[v, 1], p_O[v, 2]
+            for i in range(3):
+                p_C[n, v, i] = X_CO[n, i, 0] * x + X_CO[n, i, 1] * y + X_CO[n, i, 2] * z + X_CO[n, i, 3]
+    return p_C
+
+
 def _camera_points(part, X_WO: np.ndarray, camera: PinholeCamera) -> np.ndarray:
-    """(N, V, 3) mesh vertices in the camera frame [m]."""
+    """(N, V, 3) mesh vertices in the camera frame [m] for part poses ``X_WO`` (N,4,4) or (4,4)."""
+    p_O = np.ascontiguousarray(part.vertices, dtype=float)
+    if p_O.ndim != 2 or p_O.shape[1] != 3:
+        raise ValueError(f"part.vertices must be (V,3) points, got shape {p_O.shape}")
     X_CO = camera.X_CW @ np.asarray(X_WO, dtype=float).reshape(-1, 4, 4)
-    return np.einsum("nij,vj->nvi", X_CO[:, :3, :3], part.vertices) + X_CO[:, None, :3, 3]
+    return _transform_kernel(X_CO, p_O)
 
 
 def _mesh_faces(part) -> np.ndarray:
@@ -131,7 +146,7 @@ def _mesh_faces(part) -> np.ndarray:
 def _pixels(part, X_WO: np.ndarray, camera: PinholeCamera) -> tuple[np.ndarray, np.ndarray]:
     """Mesh vertices in the camera frame (N,V,3) [m] and their image pixels (column, row) (N,V,2) [px],
     contiguous float64 as the kernels take them."""
-    p_C = np.ascontiguousarray(_camera_points(part, X_WO, camera), dtype=float)
+    p_C = _camera_points(part, X_WO, camera)
     uv, _ = camera.project_camera_frame(p_C)
     return p_C, np.ascontiguousarray(uv, dtype=float)
 

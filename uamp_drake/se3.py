@@ -13,8 +13,9 @@ input to ``(M, ...)``, call the kernel and reshape back. The per-element helpers
 implementation of each formula; :mod:`uamp_drake.belief` calls them from its own fused kernels. NaN inputs
 propagate to NaN outputs (every branch test is false for NaN, so the generic closed form runs).
 
-Numba caches a kernel per file and does not notice edits to helpers it calls from *other* files: after
-changing a helper here, delete ``uamp_drake/__pycache__/belief*.nb*`` (or the whole ``__pycache__``).
+Numba caches a kernel per file and does not notice edits to helpers it inlines from *other* files: after
+changing a helper here, delete the on-disk caches of the kernels that use them (``__pycache__/*.nbi`` and
+``*.nbc`` of ``uamp_drake/belief.py`` and ``uamp_drake/actions/_fit.py``); a fresh clone (CI) compiles anew.
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Look: numpy rasteriser vs Drake VTK, silhouettes, IoU filter on synthetic scenes, candidates, real photo."""
+"""Look: compiled rasteriser vs Drake VTK, pixel rule, fused IoU, IoU filter on synthetic scenes, candidates, photo."""
 
 from __future__ import annotations
 
@@ -42,7 +42,7 @@ def _presenting(part, cam) -> np.ndarray:
     return se3.make_pose(se3.rot_z(0.3), cam.point_in_front(0.35) - se3.rot_z(0.3) @ part.cog)
 
 
-def test_numpy_silhouette_matches_drake_vtk(part, cam):
+def test_silhouette_matches_drake_vtk(part, cam):
     rng = np.random.default_rng(0)
     X_WG = _presenting(part, cam)
     X_WO = se3.exp(rng.normal(size=(4, 6)) * [0.01, 0.01, 0.01, 0.5, 0.5, 0.5]) @ X_WG
@@ -85,12 +85,14 @@ def test_pixel_centre_rule_edges_included_and_roi_crop():
     assert not render_silhouettes(tri, nan_pose, cam).any()
 
 
-def test_bad_faces_are_rejected():
+def test_bad_meshes_are_rejected():
     cam = _unit_camera()
     with pytest.raises(ValueError, match="index outside"):
         render_silhouettes(_Triangles(np.eye(3) + [0, 0, 1], [[0, 1, 3]]), np.eye(4), cam)
     with pytest.raises(ValueError, match=r"\(F,3\)"):
         render_silhouettes(_Triangles(np.eye(3) + [0, 0, 1], [[0, 1]]), np.eye(4), cam)
+    with pytest.raises(ValueError, match=r"\(V,3\)"):
+        render_silhouettes(_Triangles(np.eye(3)[:, :2], [[0, 1, 2]]), np.eye(4), cam)
 
 
 def test_fused_iou_equals_iou_of_rendered_masks(part, cam):

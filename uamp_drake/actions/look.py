@@ -314,11 +314,16 @@ def _roi_around(depth: np.ndarray, uv: np.ndarray, camera: PinholeCamera, *, mar
     (u0, v0), (u1, v1) = uv.min(axis=0), uv.max(axis=0)
     mu = max(margin * (u1 - u0), min_margin_px)
     mv = max(margin * (v1 - v0), min_margin_px)
-    top = int(np.clip(np.floor(v0 - mv), 0, camera.height - 1))
-    bottom = int(np.clip(np.ceil(v1 + mv) + 1, top + 1, camera.height))
-    left = int(np.clip(np.floor(u0 - mu), 0, camera.width - 1))
-    right = int(np.clip(np.ceil(u1 + mu) + 1, left + 1, camera.width))
+    top = _clip_int(np.floor(v0 - mv), 0, camera.height - 1)
+    bottom = _clip_int(np.ceil(v1 + mv) + 1, top + 1, camera.height)
+    left = _clip_int(np.floor(u0 - mu), 0, camera.width - 1)
+    right = _clip_int(np.ceil(u1 + mu) + 1, left + 1, camera.width)
     return top, bottom, left, right
+
+
+def _clip_int(value: float, lo: int, hi: int) -> int:
+    """``value`` (an integral float) clipped to [lo, hi] as an int (scalar np.clip without its overhead)."""
+    return int(min(max(value, lo), hi))
 
 
 class DrakeSilhouetteRenderer:

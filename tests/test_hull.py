@@ -2,6 +2,8 @@
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
 from uamp_drake.actions._hull import caliper_chain, compact, hull_2d
@@ -247,3 +249,26 @@ def test_non_finite_points_outside_the_mask_are_ignored():
     xy = np.array([[[0.0, 0.0], [1.0, 0.0], [np.nan, np.inf], [0.0, 1.0]]])
     idx, count = hull_2d(xy, np.array([[True, True, False, True]]), 1e-12)
     assert count[0] == 3 and _same_ccw(idx[0], [0, 1, 3])
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.tuples(st.integers(0, 6), st.integers(0, 6)), min_size=1, max_size=40))
+def test_lattice_points_match_scipy_with_lowest_column_copies(cells):
+    # Small integer lattices: many exact copies and collinear runs. Vertices are compared as points (scipy keeps
+    # an arbitrary copy); each must be the lowest column among its copies.
+    pts = np.array(cells, dtype=float) * 1e-3
+    idx, count = hull_2d(pts[None], np.ones((1, len(pts)), dtype=bool), 1e-12)
+    mine = idx[0, : count[0]]
+    unique = np.unique(pts, axis=0)
+    first = {tuple(p): int(np.flatnonzero((pts == p).all(axis=1))[0]) for p in unique}
+    assert all(first[tuple(pts[j])] == j for j in mine)
+    if len(unique) == 1:
+        assert count[0] == 1
+        return
+    centred = unique - unique.mean(axis=0)
+    if np.linalg.matrix_rank(centred, tol=1e-9) < 2:  # collinear: the two ends along the line
+        t = centred @ np.linalg.svd(centred)[2][0]
+        assert count[0] == 2 and {tuple(pts[j]) for j in mine} == {tuple(unique[t.argmin()]), tuple(unique[t.argmax()])}
+        return
+    ref = unique[ConvexHull(unique).vertices]
+    assert count[0] == len(ref) and _same_ccw([first[tuple(p)] for p in pts[mine]], [first[tuple(p)] for p in ref])

@@ -211,3 +211,5 @@ def test_bad_input_is_named():
         cut_points(v, e, f, np.full((2, 1, 4), np.nan))
     with pytest.raises(ValueError, match="edge_keep"):
         cut_points(v, e, f, planes, (np.ones(4, bool), np.ones(3, bool), np.zeros(1, bool)))
+    with pytest.raises(ValueError, match="at most 21 planes"):
+        cut_points(v, e, f, np.tile(planes[:, :1], (1, 22, 1)))

@@ -31,6 +31,7 @@ import numba
 import numpy as np
 
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
+_MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
 
 
 def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -146,7 +147,7 @@ def cut_points(
     faces : (F, 3) int array
         Mesh triangles.
     planes : (N, P, 4) array
-        Per particle, P half-spaces ``n·v + d >= 0`` in the object frame (``n`` unit, ``d`` in metres).
+        Per particle, P <= 21 half-spaces ``n·v + d >= 0`` in the object frame (``n`` unit, ``d`` in metres).
     outline : (vertex_keep (V,), edge_keep (E,), parallel (P,)), optional
         When only the hull of the cut's projection along some direction matters (push): the vertices and edges
         that can be on the outline (:func:`silhouette_candidates`) and which planes are parallel to the
@@ -183,6 +184,8 @@ def _checked_mesh(vertices, edges, faces, planes) -> tuple[np.ndarray, np.ndarra
         raise ValueError(f"vertices must have shape (V, 3), got {vertices.shape}")
     if planes.ndim != 3 or planes.shape[2] != 4:
         raise ValueError(f"planes must have shape (N, P, 4), got {planes.shape}")
+    if planes.shape[1] > _MAX_PLANES:
+        raise ValueError(f"at most {_MAX_PLANES} planes per particle, got {planes.shape[1]}")
     if not (np.isfinite(vertices).all() and np.isfinite(planes).all()):
         raise ValueError("vertices and planes must be finite")
     out = []
@@ -269,47 +272,65 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
             some[n_some] = local[v]
             n_some += 1
 
-    # Edges crossing plane p for some particle whose points can satisfy the other planes.
-    n_edges = edges.shape[0]
-    edge_loc = np.empty((n_planes, n_edges, 2), dtype=np.int64)
-    n_edge = np.zeros(n_planes, dtype=np.int64)
+    # Per vertex, 3 bits per plane: below it for some particle, above it for some particle, within 1e-12 m of its
+    # inside for some particle. OR-ed over an edge or triangle they tell the same for the segment or triangle.
+    code = np.zeros(n_vert, dtype=np.int64)
     for p in range(n_planes):
-        for e in range(n_edges):
+        neg, pos, near = 1 << (3 * p), 2 << (3 * p), 4 << (3 * p)
+        for v in range(n_vert):
+            code[v] |= (neg if dmin[p, v] < 0.0 else 0) | (pos if dmax[p, v] > 0.0 else 0) | (
+                near if dmax[p, v] >= -_INSIDE_EPS else 0
+            )
+    cross = np.empty(n_planes, dtype=np.int64)  # edge crosses p, and can be inside the others
+    for p in range(n_planes):
+        cross[p] = 3 << (3 * p)
+        for q in range(n_planes):
+            if q != p:
+                cross[p] |= 4 << (3 * q)
+
+    # Edges crossing plane p for some particle whose points can satisfy the other planes.
+    n_edge = np.zeros(n_planes, dtype=np.int64)
+    for count_only in (True, False):
+        if not count_only:
+            edge_loc = np.empty((n_planes, np.max(n_edge) if n_planes else 0, 2), dtype=np.int64)
+            n_edge[:] = 0
+        for e in range(edges.shape[0]):
             a, b = edges[e, 0], edges[e, 1]
-            ok = not (deep[a] and deep[b]) and (not parallel[p] or edge_keep[e])
-            ok = ok and min(dmin[p, a], dmin[p, b]) < 0.0 and max(dmax[p, a], dmax[p, b]) > 0.0
-            for q in range(n_planes):
-                ok = ok and (q == p or max(dmax[q, a], dmax[q, b]) >= -_INSIDE_EPS)
-            if ok:
-                n_local = _use(a, local, used, n_local)
-                n_local = _use(b, local, used, n_local)
-                edge_loc[p, n_edge[p], 0] = local[a]
-                edge_loc[p, n_edge[p], 1] = local[b]
+            if deep[a] and deep[b]:
+                continue
+            c = code[a] | code[b]
+            for p in range(n_planes):
+                if (c & cross[p]) != cross[p] or (parallel[p] and not edge_keep[e]):
+                    continue
+                if not count_only:
+                    n_local = _use(a, local, used, n_local)
+                    n_local = _use(b, local, used, n_local)
+                    edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
                 n_edge[p] += 1
 
     # Triangles straddling both planes of a pair for some particle.
-    n_faces = faces.shape[0]
-    straddles = np.zeros((n_planes, n_faces), dtype=np.bool_)
-    for p in range(n_planes):
-        for f in range(n_faces):
+    n_pairs = n_planes * (n_planes - 1) // 2
+    n_face = np.zeros(n_pairs, dtype=np.int64)
+    for count_only in (True, False):
+        if not count_only:
+            face_loc = np.empty((n_pairs, np.max(n_face) if n_pairs else 0, 3), dtype=np.int64)
+            n_face[:] = 0
+        for f in range(faces.shape[0]):
             u, v, w = faces[f, 0], faces[f, 1], faces[f, 2]
-            lo = min(dmin[p, u], dmin[p, v], dmin[p, w])
-            hi = max(dmax[p, u], dmax[p, v], dmax[p, w])
-            straddles[p, f] = lo < 0.0 and hi > 0.0
-    face_loc = np.empty((n_planes * (n_planes - 1) // 2, n_faces, 3), dtype=np.int64)
-    n_face = np.zeros(face_loc.shape[0], dtype=np.int64)
-    pair = 0
-    for p in range(n_planes):
-        for q in range(p + 1, n_planes):
-            for f in range(n_faces):
-                if straddles[p, f] and straddles[q, f] and not (deep[faces[f, 0]] and deep[faces[f, 1]] and deep[
-                    faces[f, 2]
-                ]):
-                    for k in range(3):
-                        n_local = _use(faces[f, k], local, used, n_local)
-                        face_loc[pair, n_face[pair], k] = local[faces[f, k]]
-                    n_face[pair] += 1
-            pair += 1
+            if deep[u] and deep[v] and deep[w]:
+                continue
+            c = code[u] | code[v] | code[w]
+            pair = 0
+            for p in range(n_planes):
+                for q in range(p + 1, n_planes):
+                    both = (3 << (3 * p)) | (3 << (3 * q))
+                    if (c & both) == both:
+                        if not count_only:
+                            for k in range(3):
+                                n_local = _use(faces[f, k], local, used, n_local)
+                                face_loc[pair, n_face[pair], k] = local[faces[f, k]]
+                        n_face[pair] += 1
+                    pair += 1
     return vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face
 
 
@@ -317,29 +338,28 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
 def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
     """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
     of planes by pair. Returns the points of all particles back to back ``(M, 3)`` and the count per particle."""
-    n_part, n_planes, n_local = planes.shape[0], planes.shape[1], xyz.shape[0]
-    buf = np.empty((max(16, n_part * (core_xyz.shape[0] + 16)), 3))
+    n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
+    row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
+    row[:n_core] = core_xyz
+    buf = np.empty((n_part * (n_core + 16), 3))
     counts = np.zeros(n_part, dtype=np.int64)
-    dist = np.empty((n_planes, max(n_local, 1)))
+    dist = np.empty((n_planes, n_local))
     x_l, y_l, z_l = xyz[:, 0].copy(), xyz[:, 1].copy(), xyz[:, 2].copy()
     total = 0
     for i in range(n_part):
-        start = total
         for p in range(n_planes):
             a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
-            row = dist[p]
+            dist_p = dist[p]
             for j in range(n_local):
-                row[j] = a * x_l[j] + b * y_l[j] + c * z_l[j] + d
-        for c in range(core_xyz.shape[0]):
-            buf = _append(buf, total, core_xyz[c, 0], core_xyz[c, 1], core_xyz[c, 2])
-            total += 1
+                dist_p[j] = a * x_l[j] + b * y_l[j] + c * z_l[j] + d
+        n = n_core
         for j in some:
             ok = True
             for p in range(n_planes):
                 ok = ok and dist[p, j] >= 0.0
             if ok:
-                buf = _append(buf, total, xyz[j, 0], xyz[j, 1], xyz[j, 2])
-                total += 1
+                row[n, 0], row[n, 1], row[n, 2] = xyz[j, 0], xyz[j, 1], xyz[j, 2]
+                n += 1
         for p in range(n_planes):
             for k in range(n_edge[p]):
                 a, b = edge_loc[p, k, 0], edge_loc[p, k, 1]
@@ -351,8 +371,8 @@ def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
                 y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
                 z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
                 if _inside_others(planes, i, x, y, z, p, p):
-                    buf = _append(buf, total, x, y, z)
-                    total += 1
+                    row[n, 0], row[n, 1], row[n, 2] = x, y, z
+                    n += 1
         pair = 0
         for p in range(n_planes):
             for q in range(p + 1, n_planes):
@@ -360,10 +380,16 @@ def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
                     ok, x, y, z = _corner(xyz, face_loc[pair, k, 0], face_loc[pair, k, 1], face_loc[pair, k, 2],
                                           dist, p, q)
                     if ok and _inside_others(planes, i, x, y, z, p, q):
-                        buf = _append(buf, total, x, y, z)
-                        total += 1
+                        row[n, 0], row[n, 1], row[n, 2] = x, y, z
+                        n += 1
                 pair += 1
-        counts[i] = total - start
+        if total + n > buf.shape[0]:  # grow to the total extrapolated from the particles so far, and some
+            grown = np.empty((int(1.25 * (total + n) * n_part / (i + 1)) + n, 3))
+            grown[:total] = buf[:total]
+            buf = grown
+        buf[total : total + n] = row[:n]
+        total += n
+        counts[i] = n
     return buf, counts
 
 
@@ -395,19 +421,6 @@ def _use(v: int, local: np.ndarray, used: np.ndarray, n_local: int) -> int:
     local[v] = n_local
     used[n_local] = v
     return n_local + 1
-
-
-@numba.njit(cache=True, inline="always")
-def _append(buf: np.ndarray, n: int, x: float, y: float, z: float) -> np.ndarray:
-    """``buf (M, 3)`` with row ``n`` set to (x, y, z); a copy twice as long when it is full."""
-    if n == buf.shape[0]:
-        grown = np.empty((2 * n, 3))
-        grown[:n] = buf
-        buf = grown
-    buf[n, 0] = x
-    buf[n, 1] = y
-    buf[n, 2] = z
-    return buf
 
 
 @numba.njit(cache=True, inline="always")

@@ -196,14 +196,14 @@ def _checked_mesh(vertices, edges, faces, planes) -> tuple[np.ndarray, np.ndarra
         idx = np.ascontiguousarray(idx, dtype=np.int64)
         if idx.size and (idx.min() < 0 or idx.max() >= len(vertices)):
             raise ValueError(f"{name} index a vertex outside 0..{len(vertices) - 1}")
-        out.append(idx)
-    return vertices, out[0], out[1], planes
+        out.append(_read_only(idx))
+    return _read_only(vertices), out[0], out[1], _read_only(planes)
 
 
 def _checked_outline(outline, n_vertices: int, n_edges: int, n_planes: int) -> tuple[np.ndarray, ...]:
     """``(vertex_keep (V,), edge_keep (E,), parallel (P,))`` bool arrays; keep-everything when ``outline`` is None."""
     if outline is None:
-        return np.ones(n_vertices, dtype=bool), np.ones(n_edges, dtype=bool), np.zeros(n_planes, dtype=bool)
+        outline = (np.ones(n_vertices, dtype=bool), np.ones(n_edges, dtype=bool), np.zeros(n_planes, dtype=bool))
     if len(outline) != 3:
         raise ValueError("outline must be (vertex_keep, edge_keep, parallel)")
     out = []
@@ -212,8 +212,15 @@ def _checked_outline(outline, n_vertices: int, n_edges: int, n_planes: int) -> t
         mask = np.ascontiguousarray(mask)
         if mask.dtype != np.bool_ or mask.shape != (size,):
             raise ValueError(f"outline {name} must be a bool array of shape ({size},), got {mask.dtype} {mask.shape}")
-        out.append(mask)
+        out.append(_read_only(mask))
     return tuple(out)
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only view of ``a``: the kernels are compiled once for read-only inputs, whatever the caller's flags."""
+    view = a.view()
+    view.flags.writeable = False
+    return view
 
 
 @numba.njit(cache=True)

@@ -122,8 +122,8 @@ def _straight(ox: float, oy: float, ax: float, ay: float, bx: float, by: float, 
 
 @numba.njit(cache=True)
 def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float) -> int:
-    """Akl–Toussaint: drop (in place, order kept) the points farther than ``tie`` inside every edge of the polygon
-    of the extreme points in the eight directions k·45°; returns the new count."""
+    """Akl–Toussaint: drop (in place, order kept) the points farther than 2·``tie`` (plus rounding) inside every edge
+    of the polygon of the extreme points in the eight directions k·45°; returns the new count."""
     ext = np.zeros(8, dtype=np.int64)
     best = np.full(8, -np.inf)
     for i in range(n):
@@ -244,7 +244,9 @@ def _simplify(sx: np.ndarray, sy: np.ndarray, st: np.ndarray, h: int, tie: float
 
 
 @numba.njit(cache=True)
-def _representative(sx, sy, sc, n, st, h, k, tie) -> int:
+def _representative(
+    sx: np.ndarray, sy: np.ndarray, sc: np.ndarray, n: int, st: np.ndarray, h: int, k: int, tie: float
+) -> int:
     """Lowest column among the sorted points within ``tie`` of hull vertex ``k`` and strictly nearer to it than
     to any other hull vertex (``sx`` sorted ascending, so they are a contiguous run around it)."""
     s = st[k]

@@ -262,6 +262,8 @@ def test_fit_rejects_bad_iteration_bounds_and_reflections():
     poses = se3.exp(np.random.default_rng(0).normal(size=(4, 6)) * 1e-2)
     with pytest.raises(BeliefError, match="max_iterations"):
         fit_belief(poses, max_iterations=-1)
+    with pytest.raises(BeliefError, match="N >= 1"):
+        fit_belief(np.zeros((0, 4, 4)))
     mirrored = poses @ np.diag([1.0, 1.0, -1.0, 1.0])  # rotations with determinant -1
     with pytest.raises(BeliefError, match="initial mean rotation is not orthonormal with determinant"):
         fit_belief(mirrored, initial_mean=mirrored[0])

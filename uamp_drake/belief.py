@@ -287,8 +287,8 @@ def fit_belief(
     LikelihoodSumZeroError, SingleParticleError, MeanNotFoundError, BeliefError
     """
     poses = np.asarray(poses, dtype=float)
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-        raise BeliefError(f"poses must have shape (N, 4, 4), got {poses.shape}")
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or len(poses) == 0:
+        raise BeliefError(f"poses must have shape (N, 4, 4) with N >= 1, got {poses.shape}")
     if not np.all(np.isfinite(poses)):
         raise BeliefError("particle poses contain NaN or infinite entries")
     if int(max_iterations) != max_iterations or max_iterations < 0:

@@ -213,3 +213,13 @@ def test_bad_input_is_named():
         cut_points(v, e, f, planes, (np.ones(4, bool), np.ones(3, bool), np.zeros(1, bool)))
     with pytest.raises(ValueError, match="at most 21 planes"):
         cut_points(v, e, f, np.tile(planes[:, :1], (1, 22, 1)))
+
+
+def test_one_plane_and_no_plane():
+    # No corners without a pair of planes; without planes everything is inside.
+    box = trimesh.creation.box((2.0, 2.0, 2.0))
+    edges = mesh_edges(box.faces)
+    pts, mask = cut_points(box.vertices, edges, box.faces, np.array([[[0.0, 0.0, 1.0, 0.5]], [[0.0, 0.0, -1.0, 0.0]]]))
+    assert [ConvexHull(pts[i][mask[i]]).volume for i in range(2)] == pytest.approx([6.0, 4.0], abs=1e-12)
+    pts, mask = cut_points(box.vertices, edges, box.faces, np.zeros((2, 0, 4)))
+    assert mask.all() and abs(ConvexHull(pts[0]).volume - 8.0) < 1e-12

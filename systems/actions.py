@@ -517,12 +517,14 @@ class GraspSystem(ActionSystem):
     """Grasp: open, free move to a pre-grasp ``retreat`` back along x_G, approach, close, lift ``lift`` up.
 
     Fails ("grasp missed") when after the lift the fingers are closed to less than ``min_opening`` (m per finger).
+    The fingers close from fully open in ``close_time`` s (27 mm/s per finger at 1.5 s): closed in 0.6 s they hit a
+    skewed 10 mm shaft lying on the table and locked it up to 30 mrad off the pads' alignment.
     """
 
     kind = "grasp"
     key_phase = "close"
 
-    def __init__(self, *args, pre_distance: float = 0.08, lift: float = 0.10, close_time: float = 0.6,
+    def __init__(self, *args, pre_distance: float = 0.08, lift: float = 0.10, close_time: float = 1.5,
                  min_opening: float = 5e-4, **kwargs) -> None:
         super().__init__(*args, **kwargs)
         self.pre_distance, self.lift, self.close_time = pre_distance, lift, close_time
@@ -552,21 +554,28 @@ class GraspSystem(ActionSystem):
 
 
 class PlaceSystem(ActionSystem):
-    """Place: free move above the release pose, straight down to ``X_WG``, open, retreat back along x_G, up."""
+    """Place: free move above the release pose, straight down to ``X_WG``, open, retreat back along x_G, up.
+
+    The fingers open from the closed command to fully open in ``release_time`` s (20 mm/s per finger at 2 s):
+    opened in 0.5 s, the 1e7 Pa pads let go of a gripped part abruptly enough to turn it by 5-14 mrad on the table.
+    """
 
     kind = "place"
     key_phase = "release"
 
-    def __init__(self, *args, above: float = 0.08, retreat: float = 0.06, **kwargs) -> None:
+    def __init__(self, *args, above: float = 0.08, retreat: float = 0.06, release_time: float = 2.0,
+                 **kwargs) -> None:
         super().__init__(*args, **kwargs)
-        self.above, self.retreat = above, retreat
+        if not (np.isfinite(release_time) and release_time > 0):
+            raise ValueError(f"release_time must be > 0 (s), got {release_time}")
+        self.above, self.retreat, self.release_time = above, retreat, release_time
 
     def segments(self, X_WG: RigidTransform) -> list[Segment]:
         back = _along_gripper(X_WG, [-self.retreat, 0, 0])
         return [
             Segment("free", _translate_world(X_WG, [0, 0, self.above]), FINGER_CLOSED, label="move above"),
             Segment("line", X_WG, FINGER_CLOSED, label="lower", speed=0.08),
-            Segment("fingers", finger=FINGER_OPEN, duration=0.5, label="release"),
+            Segment("fingers", finger=FINGER_OPEN, duration=self.release_time, label="release"),
             Segment("hold", duration=0.2, finger=FINGER_OPEN, label="contact"),
             Segment("line", back, FINGER_OPEN, label="retreat"),
             Segment("line", _translate_world(back, [0, 0, self.above]), FINGER_OPEN, label="up"),
@@ -578,22 +587,28 @@ class PlaceSystem(ActionSystem):
 
 
 class PushSystem(ActionSystem):
-    """Push with closed fingers along +z_G, ending at the planned end pose; then up.
+    """Push with closed fingers along +z_G, ending at the planned end pose; back off, then up.
 
     The planner's push pose ``X_WG`` is the gripper at the **end** of the push (what
     `uamp_drake.actions.push.push_update` expects), with the pad tips on the support (z_W = support). Executed:
     the tip is raised to ``pad_clearance`` above the table (the pads never touch it; the part's side is hit above
     that height), the stroke starts ``travel`` metres back along −z_G (`ExecutableAction.travel`, computed from
-    the belief by `push_travel`; default ``distance``) and runs at ``push_speed`` to the end pose.
+    the belief by `push_travel`; default ``distance``) and runs at ``push_speed`` to the end pose. The pusher then
+    backs off ``back_off`` metres along −z_G before it goes up: lifting straight from the end pose dragged the
+    pushed face along and the arm's transient at the turn pushed ~1 mm on (a 10 mm shaft end pushed 1-2 mm past
+    the pusher's end position, as much on stiff as on soft pads).
     """
 
     kind = "push"
-    key_phase = "up"
+    key_phase = "back off"
 
     def __init__(self, *args, distance: float = 0.05, above: float = 0.08, pad_clearance: float = 0.002,
-                 push_speed: float = 0.04, **kwargs) -> None:
+                 push_speed: float = 0.04, back_off: float = 0.005, **kwargs) -> None:
         super().__init__(*args, **kwargs)
+        if not (np.isfinite(back_off) and back_off >= 0):
+            raise ValueError(f"back_off must be a length >= 0 (m), got {back_off}")
         self.distance, self.above, self.pad_clearance, self.push_speed = distance, above, pad_clearance, push_speed
+        self.back_off = back_off
 
     def end_pose(self, X_WG: RigidTransform) -> RigidTransform:
         """The executed end pose: ``X_WG`` with the tip at least ``pad_clearance`` above the table top."""
@@ -612,12 +627,14 @@ class PushSystem(ActionSystem):
 
     def segments(self, X_WG: RigidTransform, travel: float | None = None) -> list[Segment]:
         start, end = self.stroke(X_WG, travel)
+        back = _along_gripper(end, [0, 0, -self.back_off])
         return [
             Segment("fingers", finger=FINGER_CLOSED, duration=0.3, label="close"),
             Segment("free", _translate_world(start, [0, 0, self.above]), FINGER_CLOSED, label="move above start"),
             Segment("line", start, FINGER_CLOSED, label="lower"),
             Segment("line", end, FINGER_CLOSED, label="contact", speed=self.push_speed),
-            Segment("line", _translate_world(end, [0, 0, self.above]), FINGER_CLOSED, label="up"),
+            Segment("line", back, FINGER_CLOSED, label="back off", speed=self.push_speed),
+            Segment("line", _translate_world(back, [0, 0, self.above]), FINGER_CLOSED, label="up"),
         ]
 
     def action_segments(self, action) -> list[Segment]:

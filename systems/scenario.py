@@ -65,8 +65,11 @@ class Scenario:
     arm_kd: list[float] = field(default_factory=list)  # empty: kd = 3 sqrt(kp)
     finger_kp: float = 3000.0  # N/m; stiffer finger PD made SAP slow with a held part (RTF 0.9 at 1e4)
     finger_kd: float = 30.0
+    # Pads 1e7 Pa (hard rubber): at 1e6 Pa a 10 mm shaft sank 1.3 mm into each pad, sat up to 65 mrad skewed
+    # between them (the grasp model assumes the pads align it) and, held 25 mm off its CoG, pivoted out (3 % of
+    # the shaft's grasps missed); the plates' flat faces did not notice.
     pads: ContactSpec = field(
-        default_factory=lambda: ContactSpec(hydroelastic_modulus=1e6, resolution_hint=0.01, mu=1.0)
+        default_factory=lambda: ContactSpec(hydroelastic_modulus=1e7, resolution_hint=0.01, mu=1.0)
     )
     table: ContactSpec = field(
         default_factory=lambda: ContactSpec(hydroelastic_modulus=1e7, resolution_hint=0.05, mu=1.0)

@@ -7,6 +7,7 @@ import pytest
 import trimesh
 from uamp_drake.systems.actions import ACTION_SYSTEMS, Segment
 from uamp_drake.systems.executor import build_execution_diagram, run_action
+from uamp_drake.systems.ik import as_transform
 from uamp_drake.systems.scenario import PartSpec, Scenario
 
 from uamp_drake.planner import Action
@@ -61,8 +62,23 @@ def test_sequence_runs_each_action_system_once(execution) -> None:
     # Push along +z_G = +x_W, ending with the closed fingers' side face (z_G = +8.5 mm) at x = 0.50.
     run = run_action(ex, Action("push", pose([0.50 - 0.0085, 0.10, 0.005])))
     assert not run.failed, run.record.error
-    assert ex.X_WO()[0, 3] == pytest.approx(0.50 + BOX[0] / 2, abs=3e-3)
+    assert [name for _, name in run.record.phases][-3:] == ["contact", "back off", "up"]
+    assert run.record.X_WG_measured[0, 3] == pytest.approx(0.50 - 0.0085, abs=1e-3)  # at the end of the stroke
+    assert ex.X_WO()[0, 3] == pytest.approx(0.50 + BOX[0] / 2, abs=1e-3)  # not pushed on while going up
     assert abs(ex.X_WO()[1, 3] - 0.10) < 3e-3
+
+
+def test_push_backs_off_before_going_up(execution) -> None:
+    system = execution.systems["push"]
+    X_end = pose([0.50, 0.10, 0.0])
+    segs = {s.label: s for s in system.segments(as_transform(X_end), travel=0.03)}
+    end, back, up = (segs[k].X_WG.GetAsMatrix4() for k in ("contact", "back off", "up"))
+    z_G = X_end[:3, 2]
+    np.testing.assert_allclose(back[:3, 3] - end[:3, 3], -system.back_off * z_G, atol=1e-12)
+    np.testing.assert_allclose(up[:3, 3] - back[:3, 3], [0.0, 0.0, system.above], atol=1e-12)
+    assert end[2, 3] == pytest.approx(system.pad_clearance)  # tip raised off the table
+    with pytest.raises(ValueError, match="back_off"):
+        type(system)(system.planner, np.zeros(6), back_off=-0.001)
 
 
 def test_unreachable_action_reports_failure(execution) -> None:
@@ -186,3 +202,13 @@ def test_push_on_a_standing_plate_tips_it_with_the_safety_margin() -> None:
     assert not push_tips_part(part, X_WO, X_WG, pad_clearance=0.0, safety=1.0)
     with pytest.raises(ValueError, match="safety"):
         push_tips_part(part, X_WO, X_WG, safety=0.5)
+
+
+def test_place_release_and_grasp_close_take_their_durations(execution) -> None:
+    place, grasp = execution.systems["place"], execution.systems["grasp"]
+    X = as_transform(pose([0.50, 0.10, 0.005]))
+    durations = {s.label: s.duration for s in place.segments(X)}
+    assert durations["release"] == place.release_time
+    assert {s.label: s.duration for s in grasp.segments(X)}["close"] == grasp.close_time
+    with pytest.raises(ValueError, match="release_time"):
+        type(place)(place.planner, np.zeros(6), release_time=0.0)

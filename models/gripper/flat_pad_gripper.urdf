@@ -45,7 +45,7 @@
       <geometry><box size="0.017 0.006 0.03"/></geometry>
       <drake:proximity_properties>
         <drake:compliant_hydroelastic/>
-        <drake:hydroelastic_modulus value="1e6"/>
+        <drake:hydroelastic_modulus value="1e7"/>
         <drake:mesh_resolution_hint value="0.01"/>
         <drake:hunt_crossley_dissipation value="5"/>
         <drake:mu_dynamic value="1.0"/>
@@ -74,7 +74,7 @@
       <geometry><box size="0.017 0.006 0.03"/></geometry>
       <drake:proximity_properties>
         <drake:compliant_hydroelastic/>
-        <drake:hydroelastic_modulus value="1e6"/>
+        <drake:hydroelastic_modulus value="1e7"/>
         <drake:mesh_resolution_hint value="0.01"/>
         <drake:hunt_crossley_dissipation value="5"/>
         <drake:mu_dynamic value="1.0"/>

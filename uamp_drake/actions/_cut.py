@@ -446,52 +446,25 @@ def _corner(xyz, u, v, w, dist, p, q) -> tuple[bool, float, float, float]:
     """Where the triangle ``u, v, w`` (rows of ``xyz``) meets the line {plane p = 0} ∩ {plane q = 0}:
     (found, x, y, z).
 
-    The triangle's segment on plane p runs between its two crossings of p: edge crossings in edge order (u-v,
-    v-w, w-u), or the vertex lying exactly on p and the crossing of the opposite edge; the point is where plane q
-    changes sign along that segment.
+    The distances to the two planes map the triangle affinely onto the triangle of the points (d_p, d_q) of its
+    vertices; the line meets the triangle where that image contains the origin, with the barycentric weights of
+    the origin (2-D cross products of the images). Only a strictly interior point counts: on the triangle's
+    boundary the point is an edge crossing or a vertex, found as such.
     """
     pu, pv, pw = dist[p, u], dist[p, v], dist[p, w]
     qu, qv, qw = dist[q, u], dist[q, v], dist[q, w]
-    if not (min(pu, pv, pw) < 0.0 < max(pu, pv, pw) and min(qu, qv, qw) < 0.0 < max(qu, qv, qw)):
+    wu = pv * qw - pw * qv
+    wv = pw * qu - pu * qw
+    ww = pu * qv - pv * qu
+    if not ((wu > 0.0 and wv > 0.0 and ww > 0.0) or (wu < 0.0 and wv < 0.0 and ww < 0.0)):
         return False, 0.0, 0.0, 0.0
-    n_end = 0
-    ax = ay = az = aq = 0.0  # first end of the segment and its distance to plane q
-    bx = by = bz = bq = 0.0  # second end
-    for k in range(3):
-        if k == 0:
-            ok, x, y, z, dq = _segment_end(xyz, u, v, pu, pv, qu, qv, pw)
-        elif k == 1:
-            ok, x, y, z, dq = _segment_end(xyz, v, w, pv, pw, qv, qw, pu)
-        else:
-            ok, x, y, z, dq = _segment_end(xyz, w, u, pw, pu, qw, qu, pv)
-        if not ok:
-            continue
-        if n_end == 0:
-            ax, ay, az, aq = x, y, z, dq
-        else:
-            bx, by, bz, bq = x, y, z, dq
-        n_end += 1
-    if n_end != 2 or not aq * bq < 0.0:
-        return False, 0.0, 0.0, 0.0
-    s = aq / (aq - bq)
-    return True, ax + s * (bx - ax), ay + s * (by - ay), az + s * (bz - az)
-
-
-@numba.njit(cache=True, inline="always")
-def _segment_end(xyz, a, b, pa, pb, qa, qb, p_other) -> tuple[bool, float, float, float, float]:
-    """An end of a straddling triangle's segment on plane p from its edge ``a``-``b``: the crossing when the
-    edge's distances ``pa``, ``pb`` to p have opposite signs, or vertex ``a`` when it lies exactly on p and the
-    other two vertices do not (``p_other``: the third vertex's distance). Returns (found, x, y, z, distance to q).
-    """
-    if pa == 0.0 and pb != 0.0 and p_other != 0.0:
-        return True, xyz[a, 0], xyz[a, 1], xyz[a, 2], qa
-    if not pa * pb < 0.0:
-        return False, 0.0, 0.0, 0.0, 0.0
-    t = pa / (pa - pb)
-    x = xyz[a, 0] + t * (xyz[b, 0] - xyz[a, 0])
-    y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
-    z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
-    return True, x, y, z, qa + t * (qb - qa)
+    total = wu + wv + ww
+    return (
+        True,
+        (wu * xyz[u, 0] + wv * xyz[v, 0] + ww * xyz[w, 0]) / total,
+        (wu * xyz[u, 1] + wv * xyz[v, 1] + ww * xyz[w, 1]) / total,
+        (wu * xyz[u, 2] + wv * xyz[v, 2] + ww * xyz[w, 2]) / total,
+    )
 
 
 def mesh_edges(faces: np.ndarray) -> np.ndarray:

@@ -14,10 +14,14 @@ stay available as :meth:`Tolerances.reference` for the conformance tests.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from functools import cached_property
 
+import numba
 import numpy as np
+
+from uamp_drake.se3 import _JIT
 
 COMPLEX_STEP = 1e-30
 
@@ -82,14 +86,20 @@ class Tolerances:
 # --- complex-safe scalar helpers ----------------------------------------------------------------
 
 
-def atan2(y: np.ndarray, x: np.ndarray) -> np.ndarray:
-    """Complex-safe ``atan2``: real value from the real parts, first-order imaginary part."""
-    if not (np.iscomplexobj(y) or np.iscomplexobj(x)):
-        return np.arctan2(y, x)
-    yr, xr = np.real(y), np.real(x)
+@numba.njit(inline="always", **_JIT)
+def atan2_cs(y, x):
+    """Complex-safe scalar ``atan2`` (compiled): the real value from the real parts plus the first-order
+    imaginary part ``(x_r y_i − y_r x_i) / r²``; for real arguments the correction is exactly zero, so one formula
+    serves the real kernels and the complex-step linearisations."""
+    yr, xr = y.real, x.real
     r2 = xr * xr + yr * yr
-    safe = np.where(r2 > 0.0, r2, 1.0)
-    return np.arctan2(yr, xr) + 1j * (xr * np.imag(y) - yr * np.imag(x)) / safe
+    return math.atan2(yr, xr) + (xr * y - yr * x) / (r2 if r2 > 0.0 else 1.0)
+
+
+@numba.vectorize(["float64(float64, float64)", "complex128(complex128, complex128)"], cache=True)
+def atan2(y, x):
+    """Complex-safe elementwise ``atan2`` (:func:`atan2_cs` as a ufunc): real for real input."""
+    return atan2_cs(y, x)
 
 
 def sabs(x: np.ndarray) -> np.ndarray:
@@ -261,17 +271,62 @@ def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, n
     count : (N,) int
         Number of points in each set.
     """
-    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), 4.0 * np.pi)  # finite sentinel
-    ang = np.sort(ang, axis=-1)
-    count = mask.sum(axis=-1)
-    k = ang.shape[-1]
-    diffs = np.diff(ang, axis=-1)
-    valid = np.arange(k - 1)[None, :] < (count[:, None] - 1)
-    inner = np.where(valid, diffs, -np.inf).max(axis=-1, initial=-np.inf)
-    last = np.take_along_axis(ang, np.clip(count - 1, 0, k - 1)[:, None], axis=-1)[:, 0]
-    wrap = ang[:, 0] + 2.0 * np.pi - last
-    gap = np.maximum(inner, wrap)
-    return np.where(count >= 2, gap, 2.0 * np.pi), count
+    points = np.ascontiguousarray(points, dtype=np.float64)
+    mask = np.ascontiguousarray(mask, dtype=np.bool_)
+    if points.ndim != 3 or points.shape[2] != 2 or mask.shape != points.shape[:2]:
+        raise ValueError(f"points must be (N, K, 2) with a matching (N, K) mask, got {points.shape}, {mask.shape}")
+    gap = np.empty(len(points))
+    count = np.empty(len(points), dtype=np.int64)
+    _gap_rows(points, mask, gap, count)
+    return gap, count
+
+
+@numba.njit(**_JIT)
+def angular_gap(ang: np.ndarray, count: int) -> float:
+    """Largest gap [rad] between the angles ``ang[:count]`` around the circle (sorts them in place); 2π for
+    fewer than two angles."""
+    if count < 2:
+        return 2.0 * np.pi
+    a = ang[:count]
+    a.sort()
+    gap = a[0] + 2.0 * np.pi - a[count - 1]
+    for i in range(count - 1):
+        gap = max(gap, a[i + 1] - a[i])
+    return gap
+
+
+@numba.njit(**_JIT)
+def _gap_rows(points: np.ndarray, mask: np.ndarray, gap: np.ndarray, count: np.ndarray) -> None:
+    ang = np.empty(points.shape[1])
+    for r in range(points.shape[0]):
+        c = 0
+        for k in range(points.shape[1]):
+            if mask[r, k]:
+                ang[c] = math.atan2(points[r, k, 1], points[r, k, 0])
+                c += 1
+        gap[r] = angular_gap(ang, c)
+        count[r] = c
+
+
+@numba.njit(**_JIT)
+def hulls_intersect(a: np.ndarray, na: int, b: np.ndarray, nb: int, angle_tol: float, tie: float) -> bool:
+    """Whether the convex hulls of the 2-D point sets ``a[:na]`` and ``b[:nb]`` intersect (touching counts;
+    compiled, one pair of sets).
+
+    ``conv(A) ∩ conv(B) ≠ ∅`` iff the origin is in ``conv(A − B)`` (Minkowski difference): some difference is
+    within ``tie`` of zero, or the differences leave no angular gap larger than π (+ ``angle_tol``) around the
+    origin (:func:`angular_gap`). Works for degenerate (1- or 2-point) sets.
+    """
+    ang = np.empty(max(na * nb, 1))
+    c = 0
+    for i in range(na):
+        for j in range(nb):
+            dx, dy = a[i, 0] - b[j, 0], a[i, 1] - b[j, 1]
+            if dx * dx + dy * dy < tie * tie:
+                return True
+            ang[c] = math.atan2(dy, dx)
+            c += 1
+    return c >= 2 and angular_gap(ang, c) <= np.pi + angle_tol
 
 
 def strictly_inside(
@@ -285,23 +340,6 @@ def strictly_inside(
     near = mask & (np.einsum("nkd,nkd->nk", rel, rel) < tie * tie)
     gap, count = max_angular_gap(rel, mask)
     return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
-
-
-def hulls_intersect(
-    a: np.ndarray, a_mask: np.ndarray, b: np.ndarray, b_mask: np.ndarray, angle_tol: float, tie: float
-) -> np.ndarray:
-    """True where the convex hulls of two masked 2-D point sets intersect (touching counts).
-
-    ``conv(A) ∩ conv(B) ≠ ∅`` iff the origin is in ``conv(A − B)`` (Minkowski difference); that is decided with
-    :func:`max_angular_gap`. Works for degenerate (1- or 2-point) sets. ``a (N, Ka, 2)``, ``b (N, Kb, 2)``.
-    """
-    diff = a[:, :, None, :] - b[:, None, :, :]
-    n = diff.shape[0]
-    diff = diff.reshape(n, -1, 2)
-    mask = (a_mask[:, :, None] & b_mask[:, None, :]).reshape(n, -1)
-    zero = mask & (np.einsum("nkd,nkd->nk", diff, diff) < tie * tie)
-    gap, count = max_angular_gap(diff, mask)
-    return zero.any(axis=-1) | ((count >= 2) & (gap <= np.pi + angle_tol))
 
 
 def compact(mask: np.ndarray, points: np.ndarray, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -500,54 +538,41 @@ class ActionFailed(RuntimeError):
         return str(self.args[0]) if self.args else ""
 
 
-# --- gift-wrapping contact walks (grasp, push) --------------------------------------------------------
+# --- rotating-calipers contact chain (grasp, push) ---------------------------------------------------
 
 
-def wrap_step(
-    xy: np.ndarray,
-    mask: np.ndarray,
-    current: np.ndarray,
-    angle: np.ndarray,
-    fd: np.ndarray,
-    tol: Tolerances,
-) -> tuple[np.ndarray, np.ndarray]:
-    """One step of a contact walk around the 2-D convex hull of masked points, without building the hull.
+@numba.njit(**_JIT)
+def caliper_row(P: np.ndarray, n: int, p0: int, fd: float, sign: float, pos: np.ndarray, nxt: np.ndarray,
+                alpha: np.ndarray) -> int:
+    """Contact chain of one pad (grasp) or of the pusher face on one CCW hull ``P[:n]`` (compiled, one row).
 
-    The polygon has been turned by ``fd·angle`` about z, and a pad line x = const (on the −x side) touches it at
-    point ``current``. Turning further by ``fd·β``, the next point to reach the pad line is the next hull vertex
-    in the walking direction (the reference's ``(L − fd) mod n`` on its CCW hull); it minimises
-    ``β = atan2(d'_x, fd·d'_y)`` over the rotated offsets ``d'``. Collinear ties go to the farthest point (the
-    hull keeps extreme points only) and points within ``tol.tie`` of ``current`` are the same vertex.
-
-    Parameters
-    ----------
-    xy : (N, M, 2) array
-    mask : (N, M) bool
-    current : (N,) int
-    angle, fd : (N,) arrays
-        Rotation so far (radians, measured from the original orientation) and its sense (±1).
-
-    Returns
-    -------
-    next : (N,) int
-        Index of the next hull vertex.
-    beta : (N,) array
-        Additional angle (``inf`` when no other point exists).
+    Starting at hull position ``p0`` and stepping by ``−fd`` (the reference's ``(L − fd) mod n``), fills per step
+    k the positions of the contact (``pos[k]``) and of the next vertex (``nxt[k]``) and the absolute turn
+    ``alpha[k]`` [rad from the original orientation] at which the edge between them lies flat on the pad, for
+    the steps within one turn; returns their number (0 for fewer than two vertices). ``sign`` = +1 for the left
+    pad (and the pusher), −1 for the right pad (the walk on the point-reflected polygon). ``alpha`` is
+    non-decreasing: the turns between successive edges are taken modulo 2π (a rounding of a straight turn to
+    2π is zero).
     """
-    rows = np.arange(len(xy))
-    d = xy - xy[rows, current][:, None, :]
-    c, s = np.cos(fd * angle)[:, None], np.sin(fd * angle)[:, None]
-    dx = c * d[..., 0] - s * d[..., 1]
-    dy = s * d[..., 0] + c * d[..., 1]
-    r2 = dx * dx + dy * dy
-    valid = mask & (r2 > tol.tie**2)
-    beta = np.where(valid, np.arctan2(np.maximum(dx, 0.0), fd[:, None] * dy), np.inf)
-    bmin = beta.min(axis=-1)
-    tied = valid & (beta <= bmin[:, None] + tol.angle)
-    nxt = np.argmax(np.where(tied, r2, -1.0), axis=-1)
-    return nxt, bmin
-
-
-def rotate_y(xy: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """y coordinate of 2-D points ``(N, 2)`` after a rotation by ``angle (N,)`` about the origin."""
-    return np.sin(angle) * xy[:, 0] + np.cos(angle) * xy[:, 1]
+    if n < 2:
+        return 0
+    step = 1 if fd > 0.0 else -1
+    two_pi = 2.0 * np.pi
+    first = 0.0
+    total = 0.0
+    raw_prev = 0.0
+    for k in range(n):
+        a, b = (p0 - step * k) % n, (p0 - step * (k + 1)) % n
+        ex, ey = sign * (P[b, 0] - P[a, 0]), sign * (P[b, 1] - P[a, 1])
+        raw = math.atan2(ex, fd * ey)
+        if k == 0:
+            first = math.atan2(ex if ex > 0.0 else 0.0, fd * ey)
+        else:
+            inc = (raw - raw_prev) % two_pi
+            total += 0.0 if inc > two_pi - 1e-9 else inc
+        raw_prev = raw
+        turn = first + total
+        if not turn < two_pi:
+            return k
+        pos[k], nxt[k], alpha[k] = a, b, turn
+    return n

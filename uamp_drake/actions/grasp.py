@@ -48,17 +48,19 @@ The linearised second angle uses the absolute value the reference forgot (§10.4
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+import math
 
+import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_points
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
-from uamp_drake.actions._hull import caliper_chain, compact, hull_2d
+from uamp_drake.actions._hull import _hull_rows, hull_2d
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
+from uamp_drake.se3 import _JIT
 
 CANNOT_GRASP = "The object cannot be grasped"
 UNSTABLE = "Unstable after gripping"
@@ -66,189 +68,319 @@ BALANCED_FIRST = "Balanced at the first rotation"
 BALANCED_SECOND = "Balanced at the second rotation"  # kept for callers; grasp no longer fails with it
 
 
-@dataclass(frozen=True)
-class _GraspContacts:
-    """Fixed contacts of a batch (indices into the particle's point set) and the discrete choices."""
-
-    t1: np.ndarray
-    t2: np.ndarray
-    t3: np.ndarray
-    t4: np.ndarray
-    same_pad: np.ndarray  # fourth contact on the t1 pad
-    side: np.ndarray  # -1: t1, t2 on the left pad; +1: on the right pad
-    fd: np.ndarray
-    sigma2: np.ndarray
+_OK, _UNSTABLE, _CANNOT, _BALANCED = 0, 1, 2, 3
+_REASONS = np.array(["", UNSTABLE, CANNOT_GRASP, BALANCED_FIRST], dtype=object)
+#: Integer fields of a branch outcome: contact points (indices into the cut), fourth contact on the t1 pad, lowest
+#: hull vertex after the rotation, whether the walk found a configuration.
+_T1, _T2, _T3, _T4, _SAME, _LOW, _WALK_OK = range(7)
+#: Real fields: the side of the t1 pad (-1 left, +1 right), rotation sense, sign of the second turn, first angle.
+_SIDE, _FD, _SIGMA2, _ANGLE = range(4)
+#: Pad contact sets larger than this are reduced to the extreme points of their (y, z) projection for phase 5.
+_PAD_REDUCE = 24
 
 
-def _walk(P, n, pL0, pR0, fd, tol):
-    """Phases 2–3: both pads walk around the projected hull until an edge lies flat on a pad with the opposite
-    contact inside that edge's span (ALGORITHMS.md §4.3 step 5).
+@numba.njit(**_JIT)
+def _grasp_rotation(p1, p2, p3, p4, side, fd, sigma2, same_pad, has_t4, rot) -> None:
+    """Rotation ``rot (3, 3)`` of the grasped part (rotated world frame W') for fixed contacts (one row;
+    complex-safe: the linearised mode runs it on complex-step perturbations).
 
-    Rotating-calipers form of the reference's walk, without a loop: every edge of each pad's chain is an event at
-    the angle that makes it flat; the opposite contact at that angle is the opposite chain advanced past all its
-    earlier events (ties: the left pad goes first, as in the reference). The first accepted event wins. Bounded
-    by construction (one turn), unlike the reference's open loop (§10.4).
-
-    Returns (angle, side, t1, t2, t3, ok) with t* hull positions.
+    Phase 2 turns the edge ``p1 → p2`` flat on its pad (about the vertical, sense ``fd``); phase 4 turns about that
+    edge (sign ``sigma2``) until ``p4`` touches the t1 pad (``same_pad``) or the other one; no fourth contact
+    (``has_t4`` False) is no second turn.
     """
-    rows = np.arange(len(P))
-    r2 = rows[:, None]
-    nn = np.maximum(n, 1)[:, None]
-    step = fd.astype(np.int64)[:, None]
-    posL, nxtL, aL, vL = caliper_chain(P, n, pL0, fd, 1.0)
-    posR, nxtR, aR, vR = caliper_chain(P, n, pR0, fd, -1.0)
-    # Opposite contact at each event: the other chain advanced by its number of earlier events.
-    cR = np.sum(aR[:, None, :] < aL[:, :, None], axis=2)
-    cL = np.sum(aL[:, None, :] <= aR[:, :, None], axis=2)
-    oppR = (pR0[:, None] - step * cR) % nn
-    oppL = (pL0[:, None] - step * cL) % nn
-
-    def y_at(pos, alpha):
-        a = fd[:, None] * np.where(np.isfinite(alpha), alpha, 0.0)
-        q = P[r2, pos]
-        return fd[:, None] * (np.sin(a) * q[..., 0] + np.cos(a) * q[..., 1])
-
-    yl, ynl, yr = y_at(posL, aL), y_at(nxtL, aL), y_at(oppR, aL)
-    acc_l = vL & (yl - tol.accept <= yr) & (yr <= ynl + tol.accept) & (yl + tol.tie < ynl)
-    yr2, ynr, yl2 = y_at(posR, aR), y_at(nxtR, aR), y_at(oppL, aR)
-    acc_r = vR & (ynr - tol.accept <= yl2) & (yl2 <= yr2 + tol.accept) & (ynr + tol.tie < yr2)
-    kl, kr = np.argmax(acc_l, axis=1), np.argmax(acc_r, axis=1)
-    has_l, has_r = acc_l[rows, kl], acc_r[rows, kr]
-    al = np.where(has_l, aL[rows, kl], np.inf)
-    ar = np.where(has_r, aR[rows, kr], np.inf)
-    left = has_l & (al <= ar)
-    ok = has_l | has_r
-    angle = np.where(ok, np.where(left, al, ar), 0.0)
-    side = np.where(left | ~ok, -1.0, 1.0)
-    t1 = np.where(left, posL[rows, kl], posR[rows, kr])
-    t2 = np.where(left, nxtL[rows, kl], nxtR[rows, kr])
-    t3 = np.where(left, oppR[rows, kl], oppL[rows, kr])
-    return angle, side, t1, t2, t3, ok
+    a1 = fd * geo.atan2_cs(-side * (p2[0] - p1[0]), -fd * side * (p2[1] - p1[1]))
+    c1, s1 = np.cos(a1), np.sin(a1)
+    q1x, q1y, q1z = c1 * p1[0] - s1 * p1[1], s1 * p1[0] + c1 * p1[1], p1[2]
+    q2x, q2y, q2z = c1 * p2[0] - s1 * p2[1], s1 * p2[0] + c1 * p2[1], p2[2]
+    ex, ey, ez = q2x - q1x, q2y - q1y, q2z - q1z
+    norm = np.sqrt(ex * ex + ey * ey + ez * ez)
+    if not norm.real > 0.0:
+        norm = 1.0 + 0.0 * norm
+    ax, ay, az = sigma2 * (ex / norm), sigma2 * (ey / norm), sigma2 * (ez / norm)
+    if same_pad:
+        ox, oy, oz, sense = q1x, q1y, q1z, -side
+    else:
+        ox, oy, oz = c1 * p3[0] - s1 * p3[1], s1 * p3[0] + c1 * p3[1], p3[2]
+        sense = side
+    dx = (c1 * p4[0] - s1 * p4[1]) - ox
+    dy = (s1 * p4[0] + c1 * p4[1]) - oy
+    dz = p4[2] - oz
+    beta = geo.atan2_cs(sense * dx, sense * (az * dy - ay * dz)) if has_t4 else 0.0 * dx
+    cb, sb = np.cos(beta), np.sin(beta)
+    omc = 1.0 - cb
+    # Rodrigues (axis a, angle beta) times Rz(a1), row by row.
+    m = ((cb + omc * (ax * ax), omc * (ax * ay) - sb * az, sb * ay + omc * (ax * az)),
+         (sb * az + omc * (ay * ax), cb + omc * (ay * ay), omc * (ay * az) - sb * ax),
+         (omc * (az * ax) - sb * ay, sb * ax + omc * (az * ay), cb + omc * (az * az)))  # fmt: skip
+    for i in range(3):
+        rot[i, 0] = m[i][0] * c1 + m[i][1] * s1
+        rot[i, 1] = m[i][1] * c1 - m[i][0] * s1
+        rot[i, 2] = m[i][2]
 
 
-def _first_angle(e, side, fd):
-    """Phase-2 angle from the flat-edge vector ``e = u_t2 − u_t1`` (complex-safe)."""
-    return geo.atan2(-side * e[:, 0], -fd * side * e[:, 1])
+@numba.njit(**_JIT)
+def _grasp_translation(p1, p3, c, low1_z, low2, x_center, out) -> None:
+    """Translation of the grasped part for the rotation ``out[:3, :3]``: the pads centre the contacts ``p1, p3``
+    on ``x_center``, the CoG ``c`` keeps its coordinate along the pads and the lowest point its height
+    ``low1_z`` (``low2``: the point lowest after the rotation). Completes the pose ``out (4, 4)``."""
+    r = out[:3, :3]
+    x1 = r[0, 0] * p1[0] + r[0, 1] * p1[1] + r[0, 2] * p1[2]
+    x3 = r[0, 0] * p3[0] + r[0, 1] * p3[1] + r[0, 2] * p3[2]
+    cy = r[1, 0] * c[0] + r[1, 1] * c[1] + r[1, 2] * c[2]
+    z2 = r[2, 0] * low2[0] + r[2, 1] * low2[1] + r[2, 2] * low2[2]
+    out[0, 3] = x_center - 0.5 * (x1 + x3)
+    out[1, 3] = c[1] - cy
+    out[2, 3] = low1_z - z2
+    out[3, :3] = 0.0
+    out[3, 3] = 1.0
 
 
-def _second_angles(u, p1, p3, a2, side, tol):
-    """Phase-4 candidate angles ``(N, M, 2)`` (same pad, other pad) for rotated points ``u (N, M, 3)``."""
-    out = []
-    for origin, sense in ((p1, -side), (p3, side)):
-        d = u - origin[:, None, :]
-        q = a2[:, None, 2] * d[..., 1] - a2[:, None, 1] * d[..., 2]
-        on_line = (np.abs(d[..., 0]) < tol.tie) & (np.abs(q) < tol.tie)
-        out.append(np.where(on_line, np.inf, np.arctan2(np.abs(d[..., 0]), sense[:, None] * q)))
-    return np.stack(out, axis=-1)
+@numba.njit(**_JIT)
+def _grasp_motions(p, c, low1_z, low2, side, fd, sigma2, same_pad, has_t4, x_center, out) -> None:
+    """World (W') motions ``out (K, 4, 4)`` for the contacts ``p (K, 4, 3)``, CoGs ``c (K, 3)``, heights of the
+    lowest point before ``low1_z (K,)`` and lowest points after ``low2 (K, 3)``, with one set of discrete choices
+    (the linearised mode's complex-step rows)."""
+    for i in range(p.shape[0]):
+        _grasp_rotation(p[i, 0], p[i, 1], p[i, 2], p[i, 3], side, fd, sigma2, same_pad, has_t4, out[i, :3, :3])
+        _grasp_translation(p[i, 0], p[i, 2], c[i], low1_z[i], low2[i], x_center, out[i])
 
 
-def _motion(p1, p2, p3, p4, c, low1_z, low2, con: _GraspContacts, x_center):
-    """World (rotated-frame) motion of the grasped part for fixed contacts (complex-safe).
+@numba.njit(**_JIT)
+def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR):
+    """Phases 2–3 on one CCW hull ``P[:n]``: both pads walk around it until an edge lies flat on a pad with the
+    opposite contact inside that edge's span (ALGORITHMS.md §4.3 step 5).
 
-    ``p1..p4`` are the contacts before grasping, ``c`` the CoG, ``low1_z`` the height of the lowest point before
-    and ``low2`` the point that is lowest after the rotation.
+    Rotating-calipers form of the reference's walk: every edge of each pad's chain is an event at the angle that
+    makes it flat; the opposite contact at that angle is the opposite chain advanced past all its earlier events
+    (ties: the left pad goes first, as in the reference). The first accepted event wins. Bounded by construction
+    (one turn), unlike the reference's open loop (§10.4). Returns (angle, side, h1, h2, h3, ok), ``h*`` hull
+    positions of the contacts (t1, t2 on the flat pad, t3 opposite).
     """
-    side, fd = con.side, con.fd
-    rot1 = geo.rot_z(fd * _first_angle(p2 - p1, side, fd))
-    q1, q2, q3, q4 = (np.einsum("nij,nj->ni", rot1, p) for p in (p1, p2, p3, p4))
-    a2 = con.sigma2[:, None] * geo.normalize(q2 - q1)
-    origin = np.where(con.same_pad[:, None], q1, q3)
-    sense = np.where(con.same_pad, -side, side)
-    d = q4 - origin
-    q = a2[:, 2] * d[:, 1] - a2[:, 1] * d[:, 2]
-    beta = geo.atan2(sense * d[:, 0], sense * q)
-    beta = np.where(con.t4 < 0, 0.0, beta)
-    rot = geo.axis_angle(a2, beta) @ rot1
-    x1 = np.einsum("nj,nj->n", rot[:, 0], p1)
-    x3 = np.einsum("nj,nj->n", rot[:, 0], p3)
-    c_new = np.einsum("nij,nj->ni", rot, c)
-    z2 = np.einsum("nj,nj->n", rot[:, 2], low2)
-    t = np.stack([x_center - 0.5 * (x1 + x3), c[:, 1] - c_new[:, 1], low1_z - z2], axis=-1)
-    return geo.pose(rot, t)
+    nl = geo.caliper_row(P, n, pL0, fd, 1.0, posL, nxtL, aL)
+    nr = geo.caliper_row(P, n, pR0, fd, -1.0, posR, nxtR, aR)
+    step = 1 if fd > 0.0 else -1
+    kl, c = -1, 0
+    for k in range(nl):  # left pad events; the opposite contact: right chain past its events before aL[k]
+        while c < nr and aR[c] < aL[k]:
+            c += 1
+        a = fd * aL[k]
+        sn, cs = np.sin(a), np.cos(a)
+        o = (pR0 - step * c) % n
+        yl = fd * (sn * P[posL[k], 0] + cs * P[posL[k], 1])
+        ynl = fd * (sn * P[nxtL[k], 0] + cs * P[nxtL[k], 1])
+        yr = fd * (sn * P[o, 0] + cs * P[o, 1])
+        if yl - accept <= yr and yr <= ynl + accept and yl + tie < ynl:
+            kl = k
+            h3 = o
+            break
+    c = 0
+    for k in range(nr):  # right pad events before the accepted left one (the left pad wins ties)
+        if kl >= 0 and not aR[k] < aL[kl]:
+            break
+        while c < nl and aL[c] <= aR[k]:
+            c += 1
+        a = fd * aR[k]
+        sn, cs = np.sin(a), np.cos(a)
+        o = (pL0 - step * c) % n
+        yr = fd * (sn * P[posR[k], 0] + cs * P[posR[k], 1])
+        ynr = fd * (sn * P[nxtR[k], 0] + cs * P[nxtR[k], 1])
+        yl = fd * (sn * P[o, 0] + cs * P[o, 1])
+        if ynr - accept <= yl and yl <= yr + accept and ynr + tie < yr:
+            return aR[k], 1.0, posR[k], nxtR[k], o, True
+    if kl >= 0:
+        return aL[kl], -1.0, posL[kl], nxtL[kl], h3, True
+    return 0.0, -1.0, pL0, pL0, pR0, False
 
 
-def _phase4(ur, mask, p1, p3, a2, side, tol):
-    """Phase 4 on the rotated points ``ur (K, M, 3)``: sign σ₂ of the turn about the pad edge, fourth contact
-    (point index and whether it is on the t1 pad), or -1 when no turn happens."""
-    rows = np.arange(len(ur))
-    s2v = -side * geo.cross(p3 - p1, a2)[:, 0]
-    sigma2 = np.where(s2v > 0.0, 1.0, -1.0)
-    cand_pos = np.where(mask[..., None], _second_angles(ur, p1, p3, a2, side, tol), np.inf)
-    cand_neg = np.where(mask[..., None], _second_angles(ur, p1, p3, -a2, side, tol), np.inf)
-    # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
-    # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
-    # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
-    bal2 = np.abs(s2v) < tol.balance
-    flat_pos = cand_pos.min(axis=(1, 2)) < tol.flat_angle
-    flat_neg = cand_neg.min(axis=(1, 2)) < tol.flat_angle
-    sigma2 = np.where(bal2, np.where(flat_pos | ~flat_neg, 1.0, -1.0), sigma2)
-    cand = np.where(sigma2[:, None, None] > 0.0, cand_pos, cand_neg).reshape(len(ur), -1)
-    best = geo.robust_argmin(cand, tol.angle)
-    none = ~np.isfinite(cand[rows, best]) | (bal2 & ~flat_pos & ~flat_neg)
-    return sigma2, np.where(none, -1, best // 2), best % 2 == 0
+@numba.njit(**_JIT)
+def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, cand):
+    """Phase 4 on the rotated points ``ur (M, 3)`` of one row: sign σ₂ of the turn about the pad edge ``a2``
+    through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the t1 pad.
+
+    The candidates are, per point and pad (t1 pad about ``p1``, other pad about ``p3``), the angle at which the
+    point reaches the pad; the first within ``angle_tol`` of the smallest wins (point order, t1 pad first).
+    """
+    m = ur.shape[0]
+    s2v = -side * ((p3[1] - p1[1]) * a2[2] - (p3[2] - p1[2]) * a2[1])
+    # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches; if
+    # there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it stays
+    # (no fourth contact). The reference decided this by rounding noise (§10.3).
+    bal2 = abs(s2v) < balance
+    sigma2 = 1.0 if s2v > 0.0 else -1.0
+    min_pos, min_neg = np.inf, np.inf
+    for j in range(m):
+        if not mask[j]:
+            cand[0, 2 * j] = cand[0, 2 * j + 1] = cand[1, 2 * j] = cand[1, 2 * j + 1] = np.inf
+            continue
+        for o in range(2):
+            origin, sense = (p1, -side) if o == 0 else (p3, side)
+            d0, d1, d2 = ur[j, 0] - origin[0], ur[j, 1] - origin[1], ur[j, 2] - origin[2]
+            q = a2[2] * d1 - a2[1] * d2
+            if abs(d0) < tie and abs(q) < tie:  # on the axis: never reaches a pad
+                cand[0, 2 * j + o] = cand[1, 2 * j + o] = np.inf
+                continue
+            if bal2 or sigma2 > 0.0:
+                v = math.atan2(abs(d0), sense * q)
+                cand[0, 2 * j + o] = v
+                min_pos = min(min_pos, v)
+            if bal2 or sigma2 < 0.0:
+                v = math.atan2(abs(d0), sense * -q)
+                cand[1, 2 * j + o] = v
+                min_neg = min(min_neg, v)
+    flat_pos, flat_neg = min_pos < flat, min_neg < flat
+    if bal2:
+        sigma2 = 1.0 if flat_pos or not flat_neg else -1.0
+    s = 0 if sigma2 > 0.0 else 1
+    vmin = min_pos if s == 0 else min_neg
+    best = 0
+    while best < 2 * m - 1 and not cand[s, best] <= vmin + angle_tol:
+        best += 1
+    none = not np.isfinite(cand[s, best]) or (bal2 and not flat_pos and not flat_neg)
+    return sigma2, -1 if none else best // 2, best % 2 == 0
 
 
-def _branch(ctx: dict, sel: np.ndarray, fd: np.ndarray, tol: geo.Tolerances) -> dict:
-    """Phases 2–5 and the motion for the particles ``sel`` with rotation sense ``fd``."""
-    k = len(sel)
-    rows = np.arange(k)
-    u, mask, hidx = ctx["u"][sel], ctx["mask"][sel], ctx["hidx"][sel]
-    angle, side, h1, h2, h3, ok = _walk(ctx["P"][sel], ctx["hn"][sel], ctx["L0"][sel], ctx["R0"][sel], fd, tol)
-    t1, t2, t3 = hidx[rows, h1], hidx[rows, h2], hidx[rows, h3]
-    rot1 = geo.rot_z(fd * angle)
-    ur = u @ np.swapaxes(rot1, -1, -2)
-    p1, p2, p3 = ur[rows, t1], ur[rows, t2], ur[rows, t3]
-    sigma2, t4, same = _phase4(ur, mask, p1, p3, geo.normalize(p2 - p1), side, tol)
-    con = _GraspContacts(t1, t2, t3, t4, same, side, fd, sigma2)
-    c_w, low1, support = ctx["c_w"][sel], ctx["low1"][sel], ctx["support"][sel]
-    p4 = u[rows, np.maximum(t4, 0)]
-    # The rotation does not depend on the height term: find the lowest hull point after it first.
-    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, support[:, 0], con, ctx["x_center"])
-    low_idx = np.argmin(support @ np.swapaxes(motion[:, :3, :3], -1, -2)[..., 2:3], axis=1)[:, 0]
-    motion = _motion(u[rows, t1], u[rows, t2], u[rows, t3], p4, c_w, low1, support[rows, low_idx], con,
-                     ctx["x_center"])
-    # Phase 5: the hulls of the points on the two pads must intersect. Each pad's contact set is reduced to the
-    # extreme points of its (y, z) projection first (the test only depends on those).
-    uf = geo.transform_points(motion, u)
-    xl = np.where(side < 0, uf[rows, t1, 0], uf[rows, t3, 0])
-    xr = np.where(side < 0, uf[rows, t3, 0], uf[rows, t1, 0])
-    pads = []
-    for on in (mask & (uf[..., 0] <= xl[:, None] + tol.accept), mask & (uf[..., 0] >= xr[:, None] - tol.accept)):
-        if on.sum(axis=1).max(initial=0) > 24:
-            idx, cnt = hull_2d(uf[..., 1:], on, tol.tie)
-            pads.append((uf[rows[:, None], idx, 1:], np.arange(idx.shape[1])[None, :] < cnt[:, None]))
-        else:  # small sets: gather them as they are
-            idx, valid = compact(on)
-            pads.append((uf[rows[:, None], idx, 1:], valid))
-    stable = geo.hulls_intersect(*pads[0], *pads[1], tol.angle, tol.tie)
-    reason = np.where(ok & stable, "", UNSTABLE).astype(object)
-    return {"motion": motion, "reason": reason, "con": con, "low_idx": low_idx, "angle": angle, "ok": ok}
+@numba.njit(**_JIT)
+def _pads_intersect(uf, mask, on_t1_left, x1, x3, accept, angle_tol, tie, ys, zs, pad) -> bool:
+    """Phase 5 of one row (final points ``uf (M, 3)``): whether the convex hulls of the points on the two pads
+    (within ``accept`` of the pad planes through the contacts, x = ``x1`` on the t1 pad and ``x3`` opposite)
+    intersect in the pad plane (y, z). A contact set larger than ``_PAD_REDUCE`` is reduced to the extreme points
+    of its projection first (the test only depends on those)."""
+    xl, xr = (x1, x3) if on_t1_left else (x3, x1)
+    counts = np.zeros(2, dtype=np.int64)
+    for j in range(uf.shape[0]):
+        if mask[j]:
+            for s in range(2):
+                if (uf[j, 0] <= xl + accept) if s == 0 else (uf[j, 0] >= xr - accept):
+                    ys[s, counts[s]], zs[s, counts[s]] = uf[j, 1], uf[j, 2]
+                    counts[s] += 1
+    for s in range(2):
+        cnt = counts[s]
+        if cnt > _PAD_REDUCE:
+            xy = np.empty((1, cnt, 2))
+            xy[0, :, 0], xy[0, :, 1] = ys[s, :cnt], zs[s, :cnt]
+            index = np.zeros((1, cnt), dtype=np.int64)
+            count = np.zeros(1, dtype=np.int64)
+            _hull_rows(xy, np.ones((1, cnt), dtype=np.bool_), tie, index, count)
+            for i in range(count[0]):
+                pad[s, i, 0], pad[s, i, 1] = xy[0, index[0, i], 0], xy[0, index[0, i], 1]
+            counts[s] = count[0]
+        else:
+            pad[s, :cnt, 0], pad[s, :cnt, 1] = ys[s, :cnt], zs[s, :cnt]
+    return geo.hulls_intersect(pad[0], counts[0], pad[1], counts[1], angle_tol, tie)
 
 
-def _take(branch: dict, use: np.ndarray, other: dict) -> dict:
-    """Rows of ``other`` where ``use`` (over the rows of ``branch``), else ``branch``."""
+@numba.njit(**_JIT)
+def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie, angle_tol, flat, accept, balance,
+                code, need_alt, idx, val, motion, low1):
+    """Phases 2–5 and the motion of every particle (compiled loop over the rows).
 
-    def pick(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-        return np.where(use.reshape((-1,) + (1,) * (a.ndim - 1)), b, a)
-
-    con = _GraspContacts(*(pick(a, b) for a, b in zip(vars(branch["con"]).values(), vars(other["con"]).values(),
-                                                       strict=True)))
-    out = {key: pick(branch[key], other[key]) for key in ("motion", "reason", "low_idx", "angle", "ok")}
-    out["con"] = con
-    return out
-
-
-def _subset(branch: dict, sel: np.ndarray) -> dict:
-    out = {key: branch[key][sel] for key in ("motion", "reason", "low_idx", "angle", "ok")}
-    out["con"] = _GraspContacts(*(v[sel] for v in vars(branch["con"]).values()))
-    return out
-
-
-def _scatter(branch: dict, sel: np.ndarray, part: dict) -> None:
-    for key in ("motion", "reason", "low_idx", "angle", "ok"):
-        branch[key][sel] = part[key]
-    for name, value in vars(part["con"]).items():
-        getattr(branch["con"], name)[sel] = value
+    ``u (N, M, 3)`` are the cut points in W' (pads closing along x, z up), ``mask (N, M)`` which exist, ``hidx,
+    hn`` their projected CCW hulls, ``C (N, 4, 4)`` the object poses in W', ``hull_O (K, 3)`` and ``cog_O (3,)``
+    the part's hull vertices and CoG. Per row: ``code (N, 2)`` (``_OK``, ``_UNSTABLE``, ``_CANNOT``), ``idx (N,
+    2, 7)`` and ``val (N, 2, 4)`` the branch fields, ``motion (N, 2, 4, 4)``, ``low1 (N,)`` the lowest hull
+    vertex before. Slot 0 is the outcome for the sense of the pads' lever arm, slot 1 (rows ``need_alt``: a
+    balanced start that does not end flat at once) the opposite sense.
+    """
+    n_rows, m = mask.shape
+    k_hull = hull_O.shape[0]
+    P = np.empty((m, 2))
+    posL, nxtL = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    posR, nxtR = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
+    aL, aR = np.empty(m), np.empty(m)
+    sup = np.empty((k_hull, 3))
+    ur = np.empty((m, 3))
+    cand = np.empty((2, 2 * m))
+    ys, zs = np.empty((2, m)), np.empty((2, m))
+    pad = np.empty((2, m, 2))
+    a2 = np.empty(3)
+    c_w = np.empty(3)
+    for r in range(n_rows):
+        need_alt[r] = False
+        code[r, :] = _OK
+        xmin, xmax = np.inf, -np.inf
+        for j in range(m):
+            if mask[r, j]:
+                xmin, xmax = min(xmin, u[r, j, 0]), max(xmax, u[r, j, 0])
+        if not xmin <= xmax or xmax - xmin > max_opening:  # nothing between the pads, or wider than the opening
+            code[r, :] = _CANNOT
+            continue
+        R, t = C[r, :3, :3], C[r, :3, 3]
+        low1[r] = 0
+        for k in range(k_hull):
+            for i in range(3):
+                sup[k, i] = R[i, 0] * hull_O[k, 0] + R[i, 1] * hull_O[k, 1] + R[i, 2] * hull_O[k, 2] + t[i]
+            if sup[k, 2] < sup[low1[r], 2]:
+                low1[r] = k
+        for i in range(3):
+            c_w[i] = R[i, 0] * cog_O[0] + R[i, 1] * cog_O[1] + R[i, 2] * cog_O[2] + t[i]
+        # The pads start at the hull's extreme points (ties: lowest y, as the reference's CGAL order).
+        n = hn[r]
+        hx_min, hx_max = np.inf, -np.inf
+        for i in range(n):
+            P[i, 0], P[i, 1] = u[r, hidx[r, i], 0], u[r, hidx[r, i], 1]
+            hx_min, hx_max = min(hx_min, P[i, 0]), max(hx_max, P[i, 0])
+        L0, R0 = -1, -1
+        for i in range(n):
+            if P[i, 0] <= hx_min + tie and (L0 < 0 or P[i, 1] < P[L0, 1]):
+                L0 = i
+            if -P[i, 0] <= -hx_max + tie and (R0 < 0 or P[i, 1] < P[R0, 1]):
+                R0 = i
+        delta = P[R0, 1] - P[L0, 1]
+        fd = 1.0 if delta > 0.0 else -1.0
+        balanced = abs(delta) < balance
+        if balanced:  # no torque: a sense in which nothing needs to turn is not a bifurcation, take it
+            a_cur, _, _, _, _, ok_cur = _grasp_walk(P, n, L0, R0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
+            a_alt, _, _, _, _, ok_alt = _grasp_walk(P, n, L0, R0, -fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
+            if not (ok_cur and a_cur < flat) and ok_alt and a_alt < flat:
+                fd = -fd
+        for slot in range(2):
+            angle, side, h1, h2, h3, ok = _grasp_walk(P, n, L0, R0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
+            out, ix, vl = motion[r, slot], idx[r, slot], val[r, slot]
+            vl[_SIDE], vl[_FD], vl[_SIGMA2], vl[_ANGLE] = side, fd, 1.0, angle
+            ix[:] = 0
+            ix[_WALK_OK] = ok
+            out[:] = 0.0
+            for i in range(4):
+                out[i, i] = 1.0
+            code[r, slot] = _UNSTABLE
+            if ok:
+                t1, t2, t3 = hidx[r, h1], hidx[r, h2], hidx[r, h3]
+                c, s = np.cos(fd * angle), np.sin(fd * angle)
+                for j in range(m):
+                    if mask[r, j]:
+                        ur[j, 0] = c * u[r, j, 0] - s * u[r, j, 1]
+                        ur[j, 1] = s * u[r, j, 0] + c * u[r, j, 1]
+                        ur[j, 2] = u[r, j, 2]
+                e0, e1, e2 = ur[t2, 0] - ur[t1, 0], ur[t2, 1] - ur[t1, 1], ur[t2, 2] - ur[t1, 2]
+                norm = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+                norm = norm if norm > 0.0 else 1.0
+                a2[0], a2[1], a2[2] = e0 / norm, e1 / norm, e2 / norm
+                sigma2, t4, same = _phase4(ur, mask[r], ur[t1], ur[t3], a2, side, tie, angle_tol, flat, balance,
+                                           cand)
+                _grasp_rotation(u[r, t1], u[r, t2], u[r, t3], u[r, max(t4, 0)], side, fd, sigma2, same, t4 >= 0,
+                                out[:3, :3])
+                low = 0  # the rotation does not depend on the height term: the lowest hull point after it
+                z_low = np.inf
+                for k in range(k_hull):
+                    z = out[2, 0] * sup[k, 0] + out[2, 1] * sup[k, 1] + out[2, 2] * sup[k, 2]
+                    if z < z_low:
+                        low, z_low = k, z
+                _grasp_translation(u[r, t1], u[r, t3], c_w, sup[low1[r], 2], sup[low], x_center, out)
+                ix[_T1], ix[_T2], ix[_T3], ix[_T4], ix[_SAME], ix[_LOW] = t1, t2, t3, t4, same, low
+                vl[_SIGMA2] = sigma2
+                # Phase 5: the hulls of the points on the two pads must intersect.
+                for j in range(m):
+                    if mask[r, j]:
+                        for i in range(3):
+                            ur[j, i] = (out[i, 0] * u[r, j, 0] + out[i, 1] * u[r, j, 1] + out[i, 2] * u[r, j, 2]
+                                        + out[i, 3])
+                if _pads_intersect(ur, mask[r], side < 0.0, ur[t1, 0], ur[t3, 0], accept, angle_tol, tie, ys, zs,
+                                   pad):
+                    code[r, slot] = _OK
+            if slot == 1 or not balanced or (ok and angle < flat):
+                break
+            need_alt[r] = True
+            fd = -fd
 
 
 def grasp_poses(
@@ -289,87 +421,56 @@ def grasp_poses(
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
         pts, mask = cut_points(vertices, edges, faces, region_planes(X_GO, bounds))
-    empty = ~mask.any(axis=1)
-    mask = mask | empty[:, None]  # keep the arithmetic finite; those particles are flagged
-    reasons[empty] = CANNOT_GRASP
+    C = np.ascontiguousarray(G_W @ X_GO)
+    u = np.ascontiguousarray(geo.transform_points(C, pts))
+    # Projected hull (CCW), for all particles at once.
+    hidx, hn = hull_2d(u[..., :2], mask, tol.tie)
+    code = np.empty((n, 2), dtype=np.int64)
+    need_alt = np.empty(n, dtype=np.bool_)
+    idx = np.zeros((n, 2, 7), dtype=np.int64)
+    val = np.zeros((n, 2, 4))
+    motion = np.zeros((n, 2, 4, 4))
+    low1 = np.zeros(n, dtype=np.int64)
+    max_opening = np.inf if legacy_x_closing else gripper.max_opening
+    _grasp_rows(u, np.ascontiguousarray(mask), hidx, hn, C, geom.hull_vertices, geom.cog, G_W[0, 3], max_opening,
+                tol.tie, tol.angle, tol.flat_angle, tol.accept, tol.balance, code, need_alt, idx, val, motion, low1)
 
-    C = G_W @ X_GO
-    u = geo.transform_points(C, pts)
-    xy = u[..., :2]
-    support = geo.transform_points(C, geom.hull_vertices[None])
-    x = np.where(mask, xy[..., 0], np.inf)
-    x_neg = np.where(mask, -xy[..., 0], np.inf)
-    if not legacy_x_closing:
-        wide = (-x_neg.min(axis=1) - x.min(axis=1)) > gripper.max_opening
-        reasons[wide & (reasons == "")] = CANNOT_GRASP
-
-    # Projected hull (CCW); the pads start at its extreme points (ties: lowest y, as the reference's CGAL order).
-    hidx, hn = hull_2d(xy, mask, tol.tie)
-    P = xy[rows[:, None], hidx]
-    hvalid = np.arange(hidx.shape[1])[None, :] < hn[:, None]
-    hx = np.where(hvalid, P[..., 0], np.inf)
-    hxn = np.where(hvalid, -P[..., 0], np.inf)
-    hy = np.where(hvalid, P[..., 1], np.inf)
-    L0 = np.argmin(np.where(hx <= hx.min(axis=1, keepdims=True) + tol.tie, hy, np.inf), axis=1)
-    R0 = np.argmin(np.where(hxn <= hxn.min(axis=1, keepdims=True) + tol.tie, hy, np.inf), axis=1)
-    delta = P[rows, R0, 1] - P[rows, L0, 1]
-    fd = np.where(delta > 0.0, 1.0, -1.0)
-    ctx = {
-        "u": u, "mask": mask, "hidx": hidx, "hn": hn, "P": P, "L0": L0, "R0": R0,
-        "c_w": geo.transform_points(C, geom.cog[None, None])[:, 0], "low1": support[..., 2].min(axis=-1),
-        "support": support, "x_center": G_W[0, 3],
-    }  # fmt: skip
-    # Balanced start (extreme points exactly opposite): no torque, the sense of the turn is undetermined. A sense
-    # in which nothing needs to turn is not a bifurcation: take it (decided on the walk alone, before the rest).
-    balanced = (np.abs(delta) < tol.balance) & (reasons == "")
-    if balanced.any():
-        b = np.flatnonzero(balanced)
-        sub = (P[b], hn[b], L0[b], R0[b])
-        a_cur, *_, ok_cur = _walk(*sub, fd[b], tol)
-        a_alt, *_, ok_alt = _walk(*sub, -fd[b], tol)
-        flip = ~(ok_cur & (a_cur < tol.flat_angle)) & ok_alt & (a_alt < tol.flat_angle)
-        fd[b[flip]] *= -1.0
-    res = _branch(ctx, rows, fd, tol)
-
-    # Otherwise, if both senses lead to equivalent poses (a round or symmetric part), the choice is immaterial:
-    # take the smaller turn. Otherwise the particle fails.
-    bal = np.flatnonzero(balanced)
-    bal = bal[~(res["ok"][bal] & (res["angle"][bal] < tol.flat_angle))]
+    # A balanced start that does not end flat in either sense: if both senses lead to equivalent poses (a round
+    # or symmetric part), the choice is immaterial: take the smaller turn. Otherwise the outcome is undetermined.
+    slot = np.zeros(n, dtype=np.int64)
+    bal = np.flatnonzero(need_alt)
     if len(bal):
-        cur = _subset(res, bal)
-        alt = _branch(ctx, bal, -fd[bal], tol)
-        use_alt = alt["ok"] & (alt["angle"] < tol.flat_angle)
+        cur, alt = code[bal, 0], code[bal, 1]
+        use_alt = (idx[bal, 1, _WALK_OK] == 1) & (val[bal, 1, _ANGLE] < tol.flat_angle)
         open_ = ~use_alt
         if open_.any():
-            both = open_ & (cur["reason"] == "") & (alt["reason"] == "")
+            both = open_ & (cur == _OK) & (alt == _OK)
             same = np.zeros(len(bal), dtype=bool)
             if both.any():
-                out_c = geo.inverse(G_W) @ cur["motion"][both] @ C[bal[both]]
-                out_a = geo.inverse(G_W) @ alt["motion"][both] @ C[bal[both]]
-                same[both] = geom.equivalent(out_c, out_a, 10.0 * tol.contact)
-            use_alt |= same & (alt["angle"] < cur["angle"] - tol.angle)
+                G_inv, C_b = geo.inverse(G_W), C[bal[both]]
+                same[both] = geom.equivalent(G_inv @ motion[bal[both], 0] @ C_b, G_inv @ motion[bal[both], 1] @ C_b,
+                                             10.0 * tol.contact)
+            use_alt |= same & (val[bal, 1, _ANGLE] < val[bal, 0, _ANGLE] - tol.angle)
             # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
             # determined failure and keeps its reason.)
-            fail = open_ & ~same & ((cur["reason"] == "") | (alt["reason"] == ""))
+            fail = open_ & ~same & ((cur == _OK) | (alt == _OK))
             if on_balance == "fail":  # a single pose (linear mode): undetermined
-                alt["reason"][fail] = BALANCED_FIRST
+                code[bal[fail], 1] = _BALANCED
                 use_alt |= fail
             else:  # an unstable equilibrium: perturbations below the model's resolution decide, either way
                 use_alt |= fail & (split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1)
-        _scatter(res, bal, _take(cur, use_alt, alt))
-        fd[bal] = res["con"].fd[bal]
+        slot[bal[use_alt]] = 1
 
-    reasons[reasons == ""] = res["reason"][reasons == ""]
-    motion, con = res["motion"], res["con"]
-    out = geo.inverse(G_W) @ motion @ C
+    reasons = _REASONS[code[rows, slot]]
+    ix, vl = idx[rows, slot], val[rows, slot]
+    out = geo.inverse(G_W) @ motion[rows, slot] @ C
     failed = reasons != ""
     out[failed] = X_GO[failed]
-    t4 = np.maximum(con.t4, 0)
     fixed = {
-        "points": np.stack([pts[rows, con.t1], pts[rows, con.t2], pts[rows, con.t3], pts[rows, t4]], 1),
-        "low1": geom.hull_vertices[np.argmin(support[..., 2], axis=1)],
-        "low2": geom.hull_vertices[res["low_idx"]],
-        "contacts": con,
+        "points": pts[rows[:, None], ix[:, [_T1, _T2, _T3, _T4]].clip(min=0)],
+        "low1": geom.hull_vertices[low1],
+        "low2": geom.hull_vertices[ix[:, _LOW]],
+        "choices": (vl[:, _SIDE], vl[:, _FD], vl[:, _SIGMA2], ix[:, _SAME] == 1, ix[:, _T4] >= 0),
         "G_W": G_W,
     }
     return out, reasons, fixed
@@ -428,8 +529,10 @@ def grasp_update(
         c = geo.transform_points(C_b, geom.cog[None, None])[:, 0]
         low1 = geo.transform_points(C_b, fixed["low1"][:, None].repeat(6, axis=0))[:, 0, 2]
         low2 = geo.transform_points(C_b, fixed["low2"][:, None].repeat(6, axis=0))[:, 0]
-        con = _GraspContacts(*(np.repeat(v, 6) for v in vars(fixed["contacts"]).values()))
-        motion = _motion(p[:, 0], p[:, 1], p[:, 2], p[:, 3], c, low1, low2, con, G_W[0, 3])
+        side, fd, sigma2, same_pad, has_t4 = (v[0] for v in fixed["choices"])
+        motion = np.empty((6, 4, 4), dtype=complex)
+        _grasp_motions(p, c, low1, low2, float(side), float(fd), float(sigma2), bool(same_pad), bool(has_t4),
+                       float(G_W[0, 3]), motion)
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)

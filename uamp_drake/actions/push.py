@@ -31,14 +31,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_points, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
-from uamp_drake.actions._hull import caliper_chain, hull_2d
+from uamp_drake.actions._hull import hull_2d
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
+from uamp_drake.se3 import _JIT
 
 INVALID_TRANSFORM = "Invalid gripper transform"
 COG_OUTSIDE = "center of gravity is out of the convex hull"
@@ -74,6 +76,10 @@ def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> n
     return np.stack(planes, axis=1)
 
 
+_OK, _COG_OUTSIDE, _NOT_REACHED, _BALANCED = 0, 1, 2, 3
+_REASONS = np.array(["", COG_OUTSIDE, NOT_REACHED, BALANCED], dtype=object)
+
+
 @dataclass(frozen=True)
 class _PushContacts:
     t1: np.ndarray  # (N, 3) object-frame contact point at the start of the final edge
@@ -81,46 +87,85 @@ class _PushContacts:
     fd: np.ndarray  # (N,) rotation sense
 
 
-def _motion(u1, u2, c2, fd, x_face):
-    """World (rotated-frame) motion of the pushed part for fixed contacts (complex-safe)."""
-    e = u2 - u1
-    alpha = geo.atan2(e[:, 0], fd * e[:, 1])
-    rot = geo.rot_z(fd * alpha)
-    u1r = np.einsum("nij,nj->ni", rot, u1)
-    c2r = np.einsum("nij,nj->ni", rot, c2)
-    t = np.stack([x_face - u1r[:, 0], c2[:, 1] - c2r[:, 1], np.zeros_like(u1r[:, 0])], axis=-1)
-    return geo.pose(rot, t)
+@numba.njit(**_JIT)
+def _push_motion(u1, u2, c2, fd, x_face, out) -> None:
+    """Motion ``out (4, 4)`` (rotated world frame W') of the pushed part for fixed contacts: the edge ``u1 → u2``
+    turns flat on the face x = ``x_face``, the CoG ``c2`` keeps its coordinate along the face (one row;
+    complex-safe: the linearised mode runs it on complex-step perturbations)."""
+    alpha = geo.atan2_cs(u2[0] - u1[0], fd * (u2[1] - u1[1]))
+    c, s = np.cos(fd * alpha), np.sin(fd * alpha)
+    out[:] = 0.0
+    out[0, 0], out[0, 1], out[1, 0], out[1, 1], out[2, 2], out[3, 3] = c, -s, s, c, 1.0, 1.0
+    out[0, 3] = x_face - (c * u1[0] - s * u1[1])
+    out[1, 3] = c2[1] - (s * c2[0] + c * c2[1])
 
 
-def _walk(P, n, L0, c2, fd, tol):
-    """Phases 2–3 on the CCW hulls ``P (N, H, 2)``: the first edge from the first contact (in the sense ``fd``)
-    that lies on the face with the CoG's projection between its ends (ALGORITHMS.md §5.3 step 4), evaluated for
-    all edges at once (rotating calipers; one turn at most). Returns (alpha, L, nl, ok) with hull positions."""
-    rows = np.arange(len(P))
-    pos, nxt, alpha, valid = caliper_chain(P, n, L0, fd, 1.0)
-    a = fd[:, None] * np.where(np.isfinite(alpha), alpha, 0.0)
-    sin, cos = np.sin(a), np.cos(a)
-
-    def y_of(q):
-        return fd[:, None] * (sin * q[..., 0] + cos * q[..., 1])
-
-    yl, yn = y_of(P[rows[:, None], pos]), y_of(P[rows[:, None], nxt])
-    yc = y_of(c2[:, None, :2])
-    acc = valid & (yl - tol.accept <= yc) & (yc <= yn + tol.accept) & (yl + tol.tie < yn)
-    k = np.argmax(acc, axis=1)
-    ok = acc[rows, k]
-    return np.where(ok, alpha[rows, k], 0.0), pos[rows, k], nxt[rows, k], ok
+@numba.njit(**_JIT)
+def _push_motions(u1, u2, c2, fd, x_face, out) -> None:
+    """:func:`_push_motion` for the rows of ``u1, u2, c2 (K, 3)`` with one sense ``fd`` -> ``out (K, 4, 4)``."""
+    for i in range(u1.shape[0]):
+        _push_motion(u1[i], u2[i], c2[i], fd, x_face, out[i])
 
 
-def _branch(P, n, hidx, L0, u, c2, fd, x_face, tol):
-    """Outcome for rotation sense ``fd``: motion (K, 4, 4), reason codes, contact point indices and the angle."""
-    rows = np.arange(len(P))
-    alpha, L, nl, ok = _walk(P, n, L0, c2, fd, tol)
-    t1, t2 = hidx[rows, np.where(ok, L, L0)], hidx[rows, np.where(ok, nl, L0)]
-    reason = np.where(ok, "", COG_OUTSIDE).astype(object)
-    reason[ok & (u[rows, t2, 0] > x_face)] = NOT_REACHED
-    motion = _motion(u[rows, t1], u[rows, t2], c2, fd, x_face)
-    return motion, reason, t1, t2, alpha
+@numba.njit(**_JIT)
+def _push_walk(P, n, L0, cx, cy, fd, accept, tie, pos, nxt, alpha):
+    """Phases 2–3 on one CCW hull ``P[:n]``: the first edge from the first contact ``L0`` (in the sense ``fd``)
+    that lies on the face with the CoG's projection ``(cx, cy)`` between its ends (ALGORITHMS.md §5.3 step 4),
+    over the rotating-calipers events (one turn at most). Returns (alpha, L, nl, ok) with hull positions."""
+    for k in range(geo.caliper_row(P, n, L0, fd, 1.0, pos, nxt, alpha)):
+        a = fd * alpha[k]
+        sn, cs = np.sin(a), np.cos(a)
+        yl = fd * (sn * P[pos[k], 0] + cs * P[pos[k], 1])
+        yn = fd * (sn * P[nxt[k], 0] + cs * P[nxt[k], 1])
+        yc = fd * (sn * cx + cs * cy)
+        if yl - accept <= yc and yc <= yn + accept and yl + tie < yn:
+            return alpha[k], pos[k], nxt[k], True
+    return 0.0, L0, L0, False
+
+
+@numba.njit(**_JIT)
+def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, code, need_alt, t, val, motion):
+    """Phases 2–3 and the motion of every row not ``skip`` ped (compiled loop over the particles).
+
+    ``u (N, M, 3)`` are the cut points in W', ``hidx, hn`` their projected CCW hulls, ``c2 (N, 3)`` the CoG.
+    Slot 0 of the outputs is the outcome for the sense of the CoG's lever arm, slot 1 (rows ``need_alt``: a
+    balanced start that does not end flat at once) the opposite sense: ``code (N, 2)`` (``_OK``, ``_COG_OUTSIDE``,
+    ``_NOT_REACHED``), ``t (N, 2, 2)`` the contact points (indices into M), ``val (N, 2, 2)`` (fd, alpha) and
+    ``motion (N, 2, 4, 4)``.
+    """
+    m = u.shape[1]
+    P = np.empty((m, 2))
+    pos = np.empty(m, dtype=np.int64)
+    nxt = np.empty(m, dtype=np.int64)
+    alpha = np.empty(m)
+    for r in range(u.shape[0]):
+        need_alt[r] = False
+        code[r, :] = _OK
+        if skip[r]:
+            continue
+        n = hn[r]
+        xmin = np.inf
+        for i in range(n):
+            P[i, 0], P[i, 1] = u[r, hidx[r, i], 0], u[r, hidx[r, i], 1]
+            xmin = min(xmin, P[i, 0])
+        L0 = 0
+        while P[L0, 0] > xmin + tie:  # the first vertex within tie of the smallest x
+            L0 += 1
+        delta = c2[r, 1] - P[L0, 1]
+        fd = 1.0 if delta > 0.0 else -1.0
+        for slot in range(2):
+            al, L, nl, ok = _push_walk(P, n, L0, c2[r, 0], c2[r, 1], fd, accept, tie, pos, nxt, alpha)
+            t1, t2 = hidx[r, L], hidx[r, nl]
+            code[r, slot] = (_NOT_REACHED if u[r, t2, 0] > x_face else _OK) if ok else _COG_OUTSIDE
+            t[r, slot, 0], t[r, slot, 1] = t1, t2
+            val[r, slot, 0], val[r, slot, 1] = fd, al
+            _push_motion(u[r, t1], u[r, t2], c2[r], fd, x_face, motion[r, slot])
+            # CoG exactly in front of the first contact: no torque, the sense of the turn is undetermined; unless
+            # nothing turns (not a bifurcation), the other sense is evaluated too.
+            if slot == 1 or not abs(delta) < balance or (code[r, 0] == _OK and al < angle_flat):
+                break
+            need_alt[r] = True
+            fd = -fd
 
 
 def push_poses(
@@ -164,51 +209,49 @@ def push_poses(
         reasons[i] = cannot_push(float(center_y[i]))
 
     C = G_W @ X_GO
-    u = geo.transform_points(C, pts)
+    u = np.ascontiguousarray(geo.transform_points(C, pts))
     c2 = C[:, :3, :3] @ geom.cog + C[:, :3, 3]
     hidx, hn = hull_2d(u[..., :2], mask, tol.tie)
-    P = u[rows[:, None], hidx, :2]
-    hvalid = np.arange(hidx.shape[1])[None, :] < hn[:, None]
-    L0 = geo.robust_argmin(np.where(hvalid, P[..., 0], np.inf), tol.tie)
-    delta = c2[:, 1] - P[rows, L0, 1]
-    fd = np.where(delta > 0.0, 1.0, -1.0)
     x_face = G_W[0, 3] + gripper.half_width
-    motion, reason, t1, t2, alpha = _branch(P, hn, hidx, L0, u, c2, fd, x_face, tol)
+    code = np.empty((n, 2), dtype=np.int64)
+    need_alt = np.empty(n, dtype=np.bool_)
+    t = np.zeros((n, 2, 2), dtype=np.int64)
+    val = np.zeros((n, 2, 2))
+    motion = np.zeros((n, 2, 4, 4))
+    _push_rows(u, hidx, hn, c2, bad, x_face, tol.tie, tol.flat_angle, tol.accept, tol.balance, code, need_alt, t,
+               val, motion)
 
-    # CoG exactly in front of the first contact: no torque, the sense of the turn is undetermined. Keep a sense in
-    # which an edge already lies flat on the face; else, if both senses end in equivalent poses (a round part),
-    # take the smaller turn; otherwise the particle fails.
-    bal = np.flatnonzero((np.abs(delta) < tol.balance) & ~bad)
-    bal = bal[~((reason[bal] == "") & (alpha[bal] < tol.flat_angle))]  # nothing turns: not a bifurcation
+    # Balanced: keep a sense in which an edge already lies flat on the face; else, if both senses end in
+    # equivalent poses (a round part), take the smaller turn; otherwise the outcome is undetermined.
+    slot = np.zeros(n, dtype=np.int64)
+    bal = np.flatnonzero(need_alt)
     if len(bal):
-        sub = (P[bal], hn[bal], hidx[bal], L0[bal], u[bal], c2[bal])
-        m_a, r_a, t1_a, t2_a, al_a = _branch(*sub, -fd[bal], x_face, tol)
-        use_alt = (r_a == "") & (al_a < tol.flat_angle)
+        cur, alt = code[bal, 0], code[bal, 1]
+        use_alt = (alt == _OK) & (val[bal, 1, 1] < tol.flat_angle)
         open_ = ~use_alt
-        both = open_ & (reason[bal] == "") & (r_a == "")
+        both = open_ & (cur == _OK) & (alt == _OK)
         same = np.zeros(len(bal), dtype=bool)
         if both.any():
             G_inv = geo.inverse(G_W)
             C_b = C[bal[both]]
-            same[both] = geom.equivalent(G_inv @ motion[bal[both]] @ C_b, G_inv @ m_a[both] @ C_b,
+            same[both] = geom.equivalent(G_inv @ motion[bal[both], 0] @ C_b, G_inv @ motion[bal[both], 1] @ C_b,
                                          10.0 * tol.contact)
-        use_alt |= same & (al_a < alpha[bal] - tol.angle)
+        use_alt |= same & (val[bal, 1, 1] < val[bal, 0, 1] - tol.angle)
         # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
         # determined failure and keeps its reason.)
-        undetermined = open_ & ~same & ((reason[bal] == "") | (r_a == ""))
+        undetermined = open_ & ~same & ((cur == _OK) | (alt == _OK))
         if on_balance == "fail":  # a single pose (linear mode): undetermined
-            r_a = r_a.copy()
-            r_a[undetermined] = BALANCED
+            code[bal[undetermined], 1] = _BALANCED
             use_alt |= undetermined
         else:  # an unstable equilibrium: perturbations below the model's resolution decide, either way
             use_alt |= undetermined & (split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1)
-        b = bal[use_alt]
-        motion[b], reason[b], t1[b], t2[b], fd[b] = m_a[use_alt], r_a[use_alt], t1_a[use_alt], t2_a[use_alt], -fd[b]
+        slot[bal[use_alt]] = 1
     ok = reasons == ""
-    reasons[ok] = reason[ok]
+    reasons[ok] = _REASONS[code[rows, slot]][ok]
 
-    contacts = _PushContacts(pts[rows, t1], pts[rows, t2], fd)
-    out = geo.inverse(G_W) @ motion @ C
+    t1, t2 = t[rows, slot, 0], t[rows, slot, 1]
+    contacts = _PushContacts(pts[rows, t1], pts[rows, t2], val[rows, slot, 0])
+    out = geo.inverse(G_W) @ motion[rows, slot] @ C
     failed = reasons != ""
     out[failed] = X_GO[failed]
     return out, reasons, contacts
@@ -259,12 +302,14 @@ def push_update(
         G_W = horizontal_frame(X_WG, 2)
         x_face = G_W[0, 3] + gripper.half_width
         C_b = G_W @ geo.lie_perturbations(mean)
-        motion = _motion(
+        motion = np.empty((6, 4, 4), dtype=complex)
+        _push_motions(
             geo.transform_points(C_b, c.t1[:, None])[:, 0],
             geo.transform_points(C_b, c.t2[:, None])[:, 0],
             geo.transform_points(C_b, geom.cog[None, None])[:, 0],
-            np.repeat(c.fd, 6),
+            float(c.fd[0]),
             x_face,
+            motion,
         )
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")

@@ -42,136 +42,402 @@ Fixes of the reference's weaknesses (ALGORITHMS.md §10.3–10.4)
 
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
+import numba
 import numpy as np
+from numba import types
+from numba.extending import overload
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
+from uamp_drake.se3 import _IN1, _IN2, _IN3, _JIT
 
 BALANCED_FIRST = "Balanced at the first rotation"
 BALANCED_SECOND = "Balanced at the second rotation"
 UNSTABLE = "Unstable after placing"
 
 _REASONS = np.array(["", BALANCED_FIRST, BALANCED_SECOND, UNSTABLE], dtype=object)
+_OK, _BALANCED_FIRST, _UNDECIDED, _UNSTABLE = 0, 1, 2, 3  # per-particle codes (index into _REASONS)
+_ON_BALANCE = ("split", "fail")
+
+#: Slack [rad] of the pseudo-angle pre-selection in :func:`_robust_min_angle` (covers its rounding, ~1e-15).
+_PSEUDO_SLACK = 1e-12
 
 
 @dataclass(frozen=True)
 class _Contacts:
-    """Contact choice of a batch: vertex indices, phase-3 side and which particles skip phase 2."""
+    """Contact choice of a batch (hull-vertex indices, phase-3 sense, which particles skip phase 2)."""
 
     i1: np.ndarray
     i2: np.ndarray
     i3: np.ndarray
     flip: np.ndarray
     skip1: np.ndarray
-    code: np.ndarray  # 0 ok, 1 balanced at the first rotation, 2 balanced at the second rotation
-    i3_alt: np.ndarray  # third contact for the opposite phase-3 sense (used to resolve code 2)
 
 
-def _select(w: np.ndarray, g: np.ndarray, tol: geo.Tolerances) -> _Contacts:
-    """Choose the three contact vertices for world vertices ``w (N, K, 3)`` and world CoG ``g (N, 3)``."""
-    n = len(w)
-    rows = np.arange(n)
-    i1 = geo.robust_argmin(w[..., 2], tol.tie)
-    w1 = geo.take(w, i1)
-    r = w1 - g
-    r_h = np.hypot(r[:, 0], r[:, 1])
-    d = w - w1[:, None, :]
-    coincident = np.einsum("nkd,nkd->nk", d, d) < tol.tie**2
-    coincident[rows, i1] = True
-
-    # Phase 2: axis a1 ⊥ (contact − CoG), horizontal; angle to bring the next vertex down. Skipped when the CoG is
-    # above the contact and a face already lies on the support; a CoG exactly above a lone vertex is balanced.
-    level = np.where(coincident, np.inf, np.abs(d[..., 2]))
-    i2_level = np.argmin(level, axis=-1)
-    has_level = level[rows, i2_level] < tol.contact
-    skip1 = ((r_h < tol.contact) & has_level) | (r_h < tol.balance)
-    a1 = np.zeros_like(r)
-    a1[:, 0] = np.where(skip1, 1.0, r[:, 1] / np.where(skip1, 1.0, r_h))
-    a1[:, 1] = np.where(skip1, 0.0, -r[:, 0] / np.where(skip1, 1.0, r_h))
-    toward = a1[:, None, 1] * d[..., 0] - a1[:, None, 0] * d[..., 1]
-    theta = np.where(coincident, np.inf, np.arctan2(np.abs(d[..., 2]), toward))
-    i2 = geo.robust_argmin(theta, tol.angle)
-    i2 = np.where(skip1, i2_level, i2)
-    code = np.where(skip1 & ~has_level, 1, 0)
-
-    # Phase 3: rotate about the contact line, towards the CoG.
-    theta1 = np.where(skip1, 0.0, theta[rows, i2])
-    rot1 = geo.axis_angle(a1, theta1)
-    w_r = w @ np.swapaxes(rot1, -1, -2)
-    g_r = np.einsum("nij,nj->ni", rot1, g)
-    w1_r = geo.take(w_r, i1)
-    a2 = geo.normalize(geo.take(w_r, i2) - w1_r)
-    direction = geo.cross(g_r - w1_r, a2)[:, 2]
-    d2 = w_r - w1_r[:, None, :]
-    along = np.einsum("nkd,nd->nk", d2, a2)
-    perp = d2 - along[..., None] * a2[:, None, :]
-    on_line = np.einsum("nkd,nkd->nk", perp, perp) < tol.tie**2
-    on_line[rows, i1] = True
-    on_line[rows, i2] = True
-    toward2 = a2[:, None, 1] * d2[..., 0] - a2[:, None, 0] * d2[..., 1]
-    dz2 = np.abs(d2[..., 2])
-    theta_pos = np.where(on_line, np.inf, np.arctan2(dz2, toward2))
-    theta_neg = np.where(on_line, np.inf, np.arctan2(dz2, -toward2))
-    # CoG (nearly) above the contact line: take a side on which a face already lies on the support. Exactly above
-    # it with no such side (code 2): the sense is undetermined; place_poses resolves it by equivalence.
-    near2 = np.abs(direction) < tol.contact
-    balanced2 = np.abs(direction) < tol.balance
-    flat_pos = theta_pos.min(axis=-1) < tol.flat_angle
-    flat_neg = theta_neg.min(axis=-1) < tol.flat_angle
-    flip = np.where(direction < 0.0, -1.0, 1.0)
-    flip = np.where(near2 & (flat_pos | flat_neg), np.where(flat_pos, 1.0, -1.0), flip)
-    flip = np.where(balanced2 & ~flat_pos & ~flat_neg, 1.0, flip)
-    code = np.where((code == 0) & balanced2 & ~flat_pos & ~flat_neg, 2, code)
-    i3 = geo.robust_argmin(np.where(flip[:, None] > 0.0, theta_pos, theta_neg), tol.angle)
-    i3_alt = geo.robust_argmin(np.where(flip[:, None] > 0.0, theta_neg, theta_pos), tol.angle)
-    return _Contacts(i1, i2, i3, flip, skip1, code, i3_alt)
+# --- per-element helpers, compiled for float64 (particles) and complex128 (complex step) -----------------------
 
 
-def _motion(
-    w1: np.ndarray,
-    w2: np.ndarray,
-    w3: np.ndarray,
-    g: np.ndarray,
-    flip: np.ndarray,
-    skip1: np.ndarray,
-    support_z: float,
-) -> np.ndarray:
-    """World motion ``A (N, 4, 4)`` of the placed part for fixed contacts (complex-safe).
+def _atan2(y, x):
+    """Complex-safe ``atan2`` (:func:`uamp_drake.actions._geometry.atan2`); compiled by the overload below."""
+    return geo.atan2(y, x)
 
-    ``w1, w2, w3`` are the world positions of the contacts i₁, i₂, i₃ before placing, ``g`` the world CoG. The
-    placed part is ``A · X_WO``.
+
+@overload(_atan2, jit_options=_JIT)
+def _atan2_compiled(y, x):
+    if isinstance(y, types.Complex) or isinstance(x, types.Complex):
+
+        def complex_step(y, x):  # real value from the real parts, first-order imaginary part
+            yr, xr = y.real, x.real
+            r2 = xr * xr + yr * yr
+            return np.arctan2(yr, xr) + 1j * ((xr * y.imag - yr * x.imag) / (r2 if r2 > 0.0 else 1.0))
+
+        return complex_step
+    return lambda y, x: np.arctan2(y, x)
+
+
+@numba.njit(**_JIT)
+def _sabs(x):
+    """Complex-safe ``|x|`` (sign from the real part)."""
+    return -x if x.real < 0.0 else x
+
+
+@numba.njit(**_JIT)
+def _tilt_axis(r0, r1, skip: bool):
+    """Horizontal unit axis ``(r1, −r0, 0) / |r|`` ⊥ the lever ``r`` = contact − CoG (x when ``skip``).
+
+    Returns its (x, y) components; a zero lever gives a zero axis.
     """
-    r = w1 - g
-    zero = np.zeros_like(r[:, 0])
-    a1 = geo.normalize(np.stack([r[:, 1], -r[:, 0], zero], axis=-1))
-    a1 = np.where(skip1[:, None], np.array([1.0, 0.0, 0.0]), a1)
-    d = w2 - w1
-    theta1 = geo.atan2(geo.sabs(d[:, 2]), a1[:, 1] * d[:, 0] - a1[:, 0] * d[:, 1])
-    theta1 = np.where(skip1, 0.0, theta1)
-    rot1 = geo.axis_angle(a1, theta1)
-    w1r, w2r, w3r = (np.einsum("nij,nj->ni", rot1, p) for p in (w1, w2, w3))
-    a2 = flip[:, None] * geo.normalize(w2r - w1r)
-    d3 = w3r - w1r
-    theta2 = geo.atan2(geo.sabs(d3[:, 2]), a2[:, 1] * d3[:, 0] - a2[:, 0] * d3[:, 1])
-    rot = geo.axis_angle(a2, theta2) @ rot1
-    g_new = np.einsum("nij,nj->ni", rot, g)
-    z1_new = np.einsum("nj,nj->n", rot[:, 2], w1)
-    t = np.stack([g[:, 0] - g_new[:, 0], g[:, 1] - g_new[:, 1], support_z - z1_new], axis=-1)
-    return geo.pose(rot, t)
+    if skip:
+        return 1.0 + 0.0 * r0, 0.0 * r0
+    n = np.sqrt(r1 * r1 + r0 * r0)
+    if n.real > 0.0:
+        return r1 / n, -r0 / n
+    return r1, -r0
 
 
-def _stable(w: np.ndarray, g: np.ndarray, motion: np.ndarray, i1: np.ndarray, tol: geo.Tolerances):
-    """Phase 4: is the placed CoG strictly inside the hull of the vertices on the support?"""
-    w_f = geo.transform_points(motion, w)
-    g_f = np.einsum("nij,nj->ni", motion[:, :3, :3], g) + motion[:, :3, 3]
-    z0 = w_f[np.arange(len(w)), i1, 2]
-    contact = w_f[..., 2] <= z0[:, None] + tol.contact
-    pts, mask = geo.compact(contact, w_f[..., :2])
-    return geo.strictly_inside(g_f[:, :2], pts, mask, tol.angle, tol.tie)
+@numba.njit(**_JIT)
+def _toward(ax, ay, d0, d1):
+    """Horizontal offset ``(d0, d1)`` along ``z × a``: how far a point lies on the side the tilt about ``a`` lowers."""
+    return ay * d0 - ax * d1
+
+
+@numba.njit(**_JIT)
+def _tilt_angle(ax, ay, d0, d1, d2):
+    """Rotation [rad] about the horizontal unit axis ``a`` that brings the offset ``d`` down to the pivot height."""
+    return _atan2(_sabs(d2), _toward(ax, ay, d0, d1))
+
+
+@numba.njit(**_JIT)
+def _axis_angle_into(ax, ay, az, angle, out: np.ndarray) -> None:
+    """``out (3, 3)`` = Rodrigues rotation ``c I + s [a]x + (1 − c) a aᵀ`` about the unit axis ``a``."""
+    c, s = np.cos(angle), np.sin(angle)
+    t = 1.0 - c
+    out[0, 0] = c + t * (ax * ax)
+    out[0, 1] = -s * az + t * (ax * ay)
+    out[0, 2] = s * ay + t * (ax * az)
+    out[1, 0] = s * az + t * (ay * ax)
+    out[1, 1] = c + t * (ay * ay)
+    out[1, 2] = -s * ax + t * (ay * az)
+    out[2, 0] = -s * ay + t * (az * ax)
+    out[2, 1] = s * ax + t * (az * ay)
+    out[2, 2] = c + t * (az * az)
+
+
+@numba.njit(**_JIT)
+def _rotate(R: np.ndarray, v0, v1, v2):
+    """``R[:3, :3] (v0, v1, v2)`` as a tuple."""
+    return (
+        R[0, 0] * v0 + R[0, 1] * v1 + R[0, 2] * v2,
+        R[1, 0] * v0 + R[1, 1] * v1 + R[1, 2] * v2,
+        R[2, 0] * v0 + R[2, 1] * v1 + R[2, 2] * v2,
+    )
+
+
+@numba.njit(**_JIT)
+def _transform_into(X: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    """``out (3,) = X[:3, :3] p + X[:3, 3]`` for a homogeneous transform ``X``."""
+    for i in range(3):
+        out[i] = X[i, 0] * p[0] + X[i, 1] * p[1] + X[i, 2] * p[2] + X[i, 3]
+
+
+@numba.njit(**_JIT)
+def _mm4_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for 4x4 arrays (``out`` must not alias ``a`` or ``b``)."""
+    for i in range(4):
+        for j in range(4):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j] + a[i, 3] * b[3, j]
+
+
+@numba.njit(**_JIT)
+def _motion_into(w1, w2, w3, g, flip, skip, support_z, rot1, rot2, out) -> None:
+    """World motion ``out (4, 4)`` of the placed part for fixed contacts (ALGORITHMS.md §3.1–3.3).
+
+    ``w1, w2, w3 (3,)`` are the world positions [m] of the contacts i₁, i₂, i₃ before placing and ``g (3,)`` the
+    world CoG; the placed part is ``out · X_WO``. Phase 2 turns about the horizontal axis ⊥ (i₁ − CoG) (none when
+    ``skip``) until i₂ is level with i₁, phase 3 about the line i₁–i₂ (sense ``flip`` = ±1) until i₃ is; the CoG
+    keeps its horizontal position and i₁ ends on z = ``support_z``. ``rot1, rot2 (3, 3)`` are scratch.
+    Complex-safe: the linearised mode differentiates it by the complex step.
+    """
+    ax, ay = _tilt_axis(w1[0] - g[0], w1[1] - g[1], skip)
+    d0, d1, d2 = w2[0] - w1[0], w2[1] - w1[1], w2[2] - w1[2]
+    theta1 = 0.0 * d0 if skip else _tilt_angle(ax, ay, d0, d1, d2)
+    _axis_angle_into(ax, ay, 0.0, theta1, rot1)
+    e0, e1, e2 = _rotate(rot1, d0, d1, d2)
+    n = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
+    scale = flip / (n if n.real > 0.0 else 1.0)
+    bx, by, bz = scale * e0, scale * e1, scale * e2
+    f0, f1, f2 = _rotate(rot1, w3[0] - w1[0], w3[1] - w1[1], w3[2] - w1[2])
+    _axis_angle_into(bx, by, bz, _tilt_angle(bx, by, f0, f1, f2), rot2)
+    for i in range(3):
+        for j in range(3):
+            out[i, j] = rot2[i, 0] * rot1[0, j] + rot2[i, 1] * rot1[1, j] + rot2[i, 2] * rot1[2, j]
+    gx, gy, _ = _rotate(out, g[0], g[1], g[2])
+    out[0, 3] = g[0] - gx
+    out[1, 3] = g[1] - gy
+    out[2, 3] = support_z - (out[2, 0] * w1[0] + out[2, 1] * w1[1] + out[2, 2] * w1[2])
+    out[3, 0] = 0.0
+    out[3, 1] = 0.0
+    out[3, 2] = 0.0
+    out[3, 3] = 1.0
+
+
+# --- the particle kernel ---------------------------------------------------------------------------------------
+
+
+@numba.njit(**_JIT)
+def _robust_min_angle(y, x, sign: float, excluded, tol: float, scratch) -> tuple[int, float, float]:
+    """Robust argmin of ``atan2(y_k, sign·x_k)`` (``y_k ≥ 0``) over the vertices not ``excluded``.
+
+    The rule of :func:`~uamp_drake.actions._geometry.robust_argmin`: the first ``k`` within ``tol`` of the minimum.
+    ``atan2`` is only evaluated near the minimum: the pseudo-angle ``1 − x / (|x| + y)`` is increasing in the angle
+    with slope in [1/2, 1] on [0, π], so every angle within ``tol`` of the minimum has a pseudo-angle within ``tol``
+    (plus rounding, ``_PSEUDO_SLACK``) of the smallest one. Returns (index, its angle, the minimum); (0, ∞, ∞)
+    when every vertex is excluded.
+    """
+    k = y.shape[0]
+    pmin = np.inf
+    for j in range(k):
+        if excluded[j]:
+            scratch[j] = np.inf
+            continue
+        xs = sign * x[j]
+        s = abs(xs) + y[j]
+        scratch[j] = 1.0 - xs / s if s > 0.0 else 1.0 - np.copysign(1.0, xs)
+        pmin = min(pmin, scratch[j])
+    if pmin == np.inf:
+        return 0, np.inf, np.inf
+    bound = pmin + tol + _PSEUDO_SLACK
+    amin = np.inf
+    for j in range(k):
+        if scratch[j] <= bound:
+            scratch[j] = np.arctan2(y[j], sign * x[j])
+            amin = min(amin, scratch[j])
+        else:
+            scratch[j] = np.inf
+    for j in range(k):
+        if scratch[j] <= amin + tol:
+            return j, scratch[j], amin
+    return 0, np.inf, amin  # not reached: the minimum itself qualifies
+
+
+@numba.njit(**_JIT)
+def _phase2(w, g, tie, angle_tol, contact, balance, d, y, x, excluded, scratch):
+    """Contacts i₁ (lowest vertex) and i₂ (first to land turning about the axis ⊥ i₁ − CoG).
+
+    Fills ``d (K, 3)`` with the offsets ``w − w[i₁]``. Returns (i₁, i₂, turn angle, skip phase 2, code): phase 2
+    is skipped when the CoG is above i₁ and a vertex is already level with it, or the CoG is exactly above it
+    (then balanced, code 1, if no vertex is level).
+    """
+    k = w.shape[0]
+    zmin = np.inf
+    for j in range(k):
+        zmin = min(zmin, w[j, 2])
+    i1 = 0
+    while w[i1, 2] > zmin + tie:
+        i1 += 1
+    r0, r1 = w[i1, 0] - g[0], w[i1, 1] - g[1]
+    r_h = np.sqrt(r1 * r1 + r0 * r0)
+    i_level, level = 0, np.inf
+    for j in range(k):
+        for c in range(3):
+            d[j, c] = w[j, c] - w[i1, c]
+        excluded[j] = j == i1 or d[j, 0] * d[j, 0] + d[j, 1] * d[j, 1] + d[j, 2] * d[j, 2] < tie * tie
+        y[j] = abs(d[j, 2])
+        if not excluded[j] and y[j] < level:
+            i_level, level = j, y[j]
+    has_level = level < contact
+    if (r_h < contact and has_level) or r_h < balance:
+        return i1, i_level, 0.0, True, _OK if has_level else _BALANCED_FIRST
+    ax, ay = _tilt_axis(r0, r1, False)
+    for j in range(k):
+        x[j] = _toward(ax, ay, d[j, 0], d[j, 1])
+    i2, theta1, _ = _robust_min_angle(y, x, 1.0, excluded, angle_tol, scratch)
+    return i1, i2, theta1, False, _OK
+
+
+@numba.njit(**_JIT)
+def _phase3(g, w1, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance, d, y, x, excluded, scratch):
+    """Third contact i₃ turning about the line i₁–i₂ (after the phase-2 rotation ``rot1``), and its sense.
+
+    ``d (K, 3)`` holds the offsets from i₁ (rotated in place). Towards the CoG; with the CoG (nearly) above the
+    line, a sense in which a face already lies on the support; exactly above it with no such face, sense +1 and
+    code 2 (undecided: the caller compares both ways out). Returns (i₃, i₃ of the other sense, sense, code).
+    """
+    k = d.shape[0]
+    for j in range(k):
+        d[j, 0], d[j, 1], d[j, 2] = _rotate(rot1, d[j, 0], d[j, 1], d[j, 2])
+    u0, u1, _ = _rotate(rot1, g[0] - w1[0], g[1] - w1[1], g[2] - w1[2])
+    n = np.sqrt(d[i2, 0] * d[i2, 0] + d[i2, 1] * d[i2, 1] + d[i2, 2] * d[i2, 2])
+    n = n if n > 0.0 else 1.0
+    a0, a1, a2 = d[i2, 0] / n, d[i2, 1] / n, d[i2, 2] / n
+    direction = u0 * a1 - u1 * a0
+    for j in range(k):
+        along = d[j, 0] * a0 + d[j, 1] * a1 + d[j, 2] * a2
+        p0, p1, p2 = d[j, 0] - along * a0, d[j, 1] - along * a1, d[j, 2] - along * a2
+        excluded[j] = j == i1 or j == i2 or p0 * p0 + p1 * p1 + p2 * p2 < tie * tie
+        y[j] = abs(d[j, 2])
+        x[j] = _toward(a0, a1, d[j, 0], d[j, 1])
+    i_pos, _, min_pos = _robust_min_angle(y, x, 1.0, excluded, angle_tol, scratch)
+    i_neg, _, min_neg = _robust_min_angle(y, x, -1.0, excluded, angle_tol, scratch)
+    flat_pos, flat_neg = min_pos < flat_angle, min_neg < flat_angle
+    flip = -1.0 if direction < 0.0 else 1.0
+    if abs(direction) < contact and (flat_pos or flat_neg):
+        flip = 1.0 if flat_pos else -1.0
+    if abs(direction) < balance and not flat_pos and not flat_neg:
+        flip = 1.0
+        if code == _OK:
+            code = _UNDECIDED
+    if flip > 0.0:
+        return i_pos, i_neg, flip, code
+    return i_neg, i_pos, flip, code
+
+
+@numba.njit(**_JIT)
+def _stable(w, g, motion, i1, contact, angle_tol, tie, angles) -> bool:
+    """Phase 4: is the placed CoG strictly inside the hull of the vertices on the support?
+
+    Vertices within ``contact`` of the lowest contact's height are on the support; the CoG is strictly inside
+    their hull iff there are at least three, none within ``tie`` of it, and their largest angular gap around it
+    is below π − ``angle_tol`` (:func:`~uamp_drake.actions._geometry.strictly_inside`).
+    """
+    gx, gy, _ = _rotate(motion, g[0], g[1], g[2])
+    gx, gy = gx + motion[0, 3], gy + motion[1, 3]
+    z0 = motion[2, 0] * w[i1, 0] + motion[2, 1] * w[i1, 1] + motion[2, 2] * w[i1, 2] + motion[2, 3]
+    m = 0
+    for j in range(w.shape[0]):
+        z = motion[2, 0] * w[j, 0] + motion[2, 1] * w[j, 1] + motion[2, 2] * w[j, 2] + motion[2, 3]
+        if z <= z0 + contact:
+            px, py, _ = _rotate(motion, w[j, 0], w[j, 1], w[j, 2])
+            rx, ry = px + motion[0, 3] - gx, py + motion[1, 3] - gy
+            if rx * rx + ry * ry < tie * tie:
+                return False
+            angles[m] = np.arctan2(ry, rx)
+            m += 1
+    if m < 3:
+        return False
+    a = angles[:m]
+    a.sort()
+    gap = a[0] + 2.0 * np.pi - a[m - 1]
+    for j in range(1, m):
+        gap = max(gap, a[j] - a[j - 1])
+    return gap < np.pi - angle_tol
+
+
+@numba.njit(**_JIT)
+def _so3_angle(R) -> float:
+    """Rotation angle [rad] of ``R[:3, :3]``."""
+    return np.arccos(min(1.0, max(-1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0)))
+
+
+_F1, _F2, _F3 = numba.float64[::1], numba.float64[:, ::1], numba.float64[:, :, ::1]
+
+
+@numba.njit(
+    numba.void(_IN2, _IN1, _IN2, _IN2, _IN3, numba.float64, _IN1, _F3, _F3, numba.int64[:, ::1], _F1,
+               numba.int64[::1], numba.boolean[:, ::1]),
+    **_JIT,
+)
+def _place_batch(vertices, cog, X_WG, G_inv, X_GO, support_z, tol, out, out_alt, index, flip, code, flags):
+    """Place every particle: contacts, motion, stability and placed pose ``out[n] = G⁻¹ · motion · X_WG · X_GO[n]``.
+
+    ``tol`` = (tie, angle, contact, flat_angle, balance). Per particle ``index`` = (i₁, i₂, i₃, i₃ of the other
+    sense), ``code`` (0 ok, 1 balanced on i₁, 2 undecided, 3 unstable), ``flags`` = (skip phase 2, stable,
+    stable the other way, the other way turns less). Undecided particles also get ``out_alt``, the pose reached
+    turning the other way in phase 3.
+    """
+    tie, angle_tol, contact, flat_angle, balance = tol[0], tol[1], tol[2], tol[3], tol[4]
+    k = vertices.shape[0]
+    w, d = np.empty((k, 3)), np.empty((k, 3))
+    y, x, scratch = np.empty(k), np.empty(k), np.empty(k)
+    excluded = np.empty(k, dtype=np.bool_)
+    g = np.empty(3)
+    C, motion, tmp = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    rot1, rot2, rot3 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for n in range(X_GO.shape[0]):
+        _mm4_into(X_WG, X_GO[n], C)
+        for j in range(k):
+            _transform_into(C, vertices[j], w[j])
+        _transform_into(C, cog, g)
+        i1, i2, theta1, skip, c = _phase2(w, g, tie, angle_tol, contact, balance, d, y, x, excluded, scratch)
+        ax, ay = _tilt_axis(w[i1, 0] - g[0], w[i1, 1] - g[1], skip)
+        _axis_angle_into(ax, ay, 0.0, theta1, rot1)
+        i3, i3_alt, sense, c = _phase3(g, w[i1], i1, i2, rot1, c, tie, angle_tol, contact, flat_angle, balance,
+                                       d, y, x, excluded, scratch)
+        _motion_into(w[i1], w[i2], w[i3], g, sense, skip, support_z, rot2, rot3, motion)
+        stable = _stable(w, g, motion, i1, contact, angle_tol, tie, scratch)
+        if c == _OK and not stable:
+            c = _UNSTABLE
+        _mm4_into(G_inv, motion, tmp)
+        _mm4_into(tmp, C, out[n])
+        index[n, 0], index[n, 1], index[n, 2], index[n, 3] = i1, i2, i3, i3_alt
+        flip[n], code[n] = sense, c
+        flags[n, 0], flags[n, 1], flags[n, 2], flags[n, 3] = skip, stable, False, False
+        if c == _UNDECIDED:
+            turn = _so3_angle(motion)
+            _motion_into(w[i1], w[i2], w[i3_alt], g, -sense, skip, support_z, rot2, rot3, motion)
+            flags[n, 2] = _stable(w, g, motion, i1, contact, angle_tol, tie, scratch)
+            flags[n, 3] = _so3_angle(motion) < turn - angle_tol
+            _mm4_into(G_inv, motion, tmp)
+            _mm4_into(tmp, C, out_alt[n])
+
+
+_C2, _C3 = numba.complex128[:, ::1], numba.complex128[:, :, ::1]
+
+
+@numba.njit(numba.void(_IN2, _IN2, _C3, _IN2, _IN1, numba.float64, numba.boolean, numba.float64, _C3), **_JIT)
+def _fixed_contact_batch(X_WG, G_inv, X_GO, fixed, cog, sense, skip, support_z, out):
+    """Placed poses ``out[m] = G⁻¹ · motion · X_WG · X_GO[m]`` for complex poses ``X_GO (M, 4, 4)`` with the
+    contacts fixed to the object-frame points ``fixed (3, 3)`` (the complex step of the linearised mode)."""
+    C, motion, tmp = np.empty((4, 4), np.complex128), np.empty((4, 4), np.complex128), np.empty((4, 4), np.complex128)
+    rot1, rot2 = np.empty((3, 3), np.complex128), np.empty((3, 3), np.complex128)
+    p, g = np.empty((3, 3), np.complex128), np.empty(3, np.complex128)
+    for m in range(X_GO.shape[0]):
+        _mm4_into(X_WG, X_GO[m], C)
+        for i in range(3):
+            _transform_into(C, fixed[i], p[i])
+        _transform_into(C, cog, g)
+        _motion_into(p[0], p[1], p[2], g, sense, skip, support_z, rot1, rot2, motion)
+        _mm4_into(G_inv, motion, tmp)
+        _mm4_into(tmp, C, out[m])
+
+
+# --- public API ------------------------------------------------------------------------------------------------
+
+
+def _as_array(a: np.ndarray, shape: tuple, name: str) -> np.ndarray:
+    """``a`` as a C-contiguous float64 array of ``shape`` (``-1``: any length >= 1), else a ValueError."""
+    arr = np.ascontiguousarray(a, dtype=float)
+    if arr.ndim != len(shape) or any(s != -1 and s != t for s, t in zip(shape, arr.shape, strict=True)) or (
+        arr.size == 0
+    ):
+        raise ValueError(f"{name} must have shape {tuple('N' if s == -1 else s for s in shape)}, got {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    return arr
 
 
 def place_poses(
@@ -187,7 +453,7 @@ def place_poses(
     on_balance: str = "split",
     split_rng: np.random.Generator | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Place a batch of object poses.
+    """Place a batch of object poses (compiled kernel, one loop over the particles).
 
     Parameters
     ----------
@@ -219,44 +485,39 @@ def place_poses(
     reason : (N,) object array
         "" where the placement is stable, else the failure string.
     """
-    C = X_WG @ X_GO
-    w = geo.transform_points(C, vertices[None])
-    g = C[:, :3, :3] @ cog + C[:, :3, 3]
-    contacts = _select(w, g, tolerances)
-    w1, w2 = geo.take(w, contacts.i1), geo.take(w, contacts.i2)
-    motion = _motion(w1, w2, geo.take(w, contacts.i3), g, contacts.flip, contacts.skip1, support_z)
-    code = contacts.code.copy()
-    stable = _stable(w, g, motion, contacts.i1, tolerances)
-    code[(code == 0) & ~stable] = 3
-    G_inv = geo.inverse(X_WG)
-    out = G_inv @ motion @ C
-    # CoG exactly above the contact line (code 2): both senses are evaluated; if both are stable and end in
+    if on_balance not in _ON_BALANCE:
+        raise ValueError(f"on_balance must be one of {_ON_BALANCE}, got {on_balance!r}")
+    vertices = _as_array(vertices, (-1, 3), "vertices")
+    X_WG = _as_array(X_WG, (4, 4), "X_WG")
+    X_GO = _as_array(X_GO, (-1, 4, 4), "X_GO")
+    n = len(X_GO)
+    out, out_alt = np.empty((n, 4, 4)), np.zeros((n, 4, 4))
+    index, flip = np.empty((n, 4), dtype=np.int64), np.empty(n)
+    code, flags = np.empty(n, dtype=np.int64), np.empty((n, 4), dtype=bool)
+    tol = np.array([tolerances.tie, tolerances.angle, tolerances.contact, tolerances.flat_angle, tolerances.balance])
+    _place_batch(vertices, _as_array(cog, (3,), "cog"), X_WG, geo.inverse(X_WG), X_GO, float(support_z), tol, out,
+                 out_alt, index, flip, code, flags)
+    # CoG exactly above the contact line (code 2): both senses were evaluated; if both are stable and end in
     # equivalent poses (a round part lying on its side rolls by half a facet either way), the choice is immaterial
-    # and the smaller turn is kept; otherwise the particle is balanced (fails).
-    undecided = np.flatnonzero(code == 2)
-    if len(undecided):
-        u = undecided
-        alt = _motion(w1[u], w2[u], geo.take(w[u], contacts.i3_alt[u]), g[u], -contacts.flip[u],
-                      contacts.skip1[u], support_z)
-        stable_a = _stable(w[u], g[u], alt, contacts.i1[u], tolerances)
-        stable_c = _stable(w[u], g[u], motion[u], contacts.i1[u], tolerances)
+    # and the smaller turn is kept; otherwise it is an unstable equilibrium ("split": either way; "fail").
+    u = np.flatnonzero(code == _UNDECIDED)
+    if len(u):
         if geometry is None:
             geometry = geo.PartGeometry.from_arrays(vertices, cog, hull_vertices=vertices)
-        out_a = G_inv @ alt @ C[u]
-        same = stable_a & stable_c & geometry.equivalent(out[u], out_a, 10.0 * tolerances.contact)
-        turn = np.abs(geo.so3_angle(alt[:, :3, :3])) < np.abs(geo.so3_angle(motion[u, :3, :3])) - tolerances.angle
-        take_alt = same & turn
-        code[u[same]] = 0
-        if on_balance == "split":  # an unstable equilibrium (particle mode): either way
-            coin = (split_rng.random(len(u)) < 0.5 if split_rng is not None else u % 2 == 1)
+        stable_c, stable_a = flags[u, 1], flags[u, 2]
+        same = stable_a & stable_c & geometry.equivalent(out[u], out_alt[u], 10.0 * tolerances.contact)
+        take_alt = same & flags[u, 3]
+        code[u[same]] = _OK
+        if on_balance == "split":
+            coin = split_rng.random(len(u)) < 0.5 if split_rng is not None else u % 2 == 1
             take_alt |= ~same & coin
-            code[u[~same]] = np.where(np.where(coin, stable_a, stable_c), 0, 3)[~same]
-        out[u[take_alt]] = out_a[take_alt]
-        i3, flip = contacts.i3.copy(), contacts.flip.copy()
-        i3[u[take_alt]], flip[u[take_alt]] = contacts.i3_alt[u[take_alt]], -flip[u[take_alt]]
-        contacts = replace(contacts, i3=i3, flip=flip)
+            code[u[~same]] = np.where(np.where(coin, stable_a, stable_c), _OK, _UNSTABLE)[~same]
+        t = u[take_alt]
+        out[t] = out_alt[t]
+        index[t, 2] = index[t, 3]
+        flip[t] = -flip[t]
     if return_contacts:
-        return out, _REASONS[code], contacts
+        return out, _REASONS[code], _Contacts(index[:, 0], index[:, 1], index[:, 2], flip, flags[:, 0].copy())
     return out, _REASONS[code]
 
 
@@ -264,18 +525,17 @@ def _linear_map(vertices, cog, X_WG, X_GO, support_z, tol, geometry=None):
     """Fixed-contact place map at the mean; returns (mean_out, reason, function of complex poses)."""
     mean_out, reason, c = place_poses(vertices, cog, X_WG, X_GO[None], support_z=support_z, tolerances=tol,
                                       geometry=geometry, return_contacts=True, on_balance="fail")
-    fixed = vertices[[c.i1[0], c.i2[0], c.i3[0]]]
+    fixed = np.ascontiguousarray(vertices[[c.i1[0], c.i2[0], c.i3[0]]], dtype=float)
+    X_WG = np.ascontiguousarray(X_WG, dtype=float)
     G_inv = geo.inverse(X_WG)
+    cog = np.ascontiguousarray(cog, dtype=float)
 
     def apply(X_GO_batch: np.ndarray) -> np.ndarray:
-        C_b = X_WG @ X_GO_batch
-        p = geo.transform_points(C_b, fixed[None])
-        g_b = geo.transform_points(C_b, cog[None, None])[:, 0]
-        m = len(X_GO_batch)
-        motion = _motion(
-            p[:, 0], p[:, 1], p[:, 2], g_b, np.repeat(c.flip, m), np.repeat(c.skip1, m), support_z
-        )
-        return G_inv @ motion @ C_b
+        X_GO_batch = np.ascontiguousarray(X_GO_batch, dtype=complex)
+        out = np.empty(X_GO_batch.shape, dtype=complex)
+        _fixed_contact_batch(X_WG, G_inv, X_GO_batch, fixed, cog, float(c.flip[0]), bool(c.skip1[0]),
+                             float(support_z), out)
+        return out
 
     return mean_out[0], str(reason[0]), apply
 

@@ -223,3 +223,27 @@ def test_one_plane_and_no_plane():
     assert [ConvexHull(pts[i][mask[i]]).volume for i in range(2)] == pytest.approx([6.0, 4.0], abs=1e-12)
     pts, mask = cut_points(box.vertices, edges, box.faces, np.zeros((2, 0, 4)))
     assert mask.all() and abs(ConvexHull(pts[0]).volume - 8.0) < 1e-12
+
+
+@pytest.mark.parametrize("spread", [0.0, 1e-3, 0.05, 1.0])
+def test_distance_ranges_settle_the_same_sides_as_the_exact_range(spread):
+    # The bounded shortcut of _distance_ranges must classify every (plane, vertex) like the exact min/max over the
+    # particles against 0 and -1e-12 m, including vertices lying exactly on a plane.
+    from uamp_drake.actions._cut import _INSIDE_EPS, _distance_ranges
+
+    mesh = _mesh()
+    rng = np.random.default_rng(4)
+    _, planes = _planes(rng, 40)
+    planes[:, :, :3] += spread * rng.normal(size=planes[:, :, :3].shape)
+    planes[:, :, :3] /= np.linalg.norm(planes[:, :, :3], axis=-1, keepdims=True)
+    v = mesh.vertices
+    planes[:, 0, 3] = -planes[:, 0, :3] @ v[7]  # plane 0 through vertex 7 for every particle
+    dmin, dmax = _distance_ranges(v, planes)
+    # Same operations in the same order as the kernel, so that the signs of exact zeros agree bit for bit.
+    dist = planes[..., 0:1] * v[:, 0] + planes[..., 1:2] * v[:, 1] + planes[..., 2:3] * v[:, 2] + planes[..., 3:4]
+    lo, hi = dist.min(axis=0), dist.max(axis=0)
+    for t in (0.0, -_INSIDE_EPS):
+        assert np.array_equal(dmin < t, lo < t) and np.array_equal(dmin >= t, lo >= t)
+        assert np.array_equal(dmax > t, hi > t) and np.array_equal(dmax >= t, hi >= t)
+    exact = (dmin != dmax) | (lo == hi)
+    assert np.array_equal(dmin[exact], lo[exact]) and np.array_equal(dmax[exact], hi[exact])

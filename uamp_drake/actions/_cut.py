@@ -225,22 +225,53 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 @numba.njit(cache=True)
 def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Per plane and vertex, the min and max over the particles of the signed distance, ``(P, V)`` each [m].
+    """Per plane and vertex, the min and max over the particles of the signed distance, ``(P, V)`` each [m], exact
+    wherever it matters.
 
-    The distance is ``a*x + b*y + c*z + d`` in this order here and in :func:`_evaluate` (bitwise consistent).
+    Only their sides of 0 and of -1e-12 m are used (the candidate selection compares with nothing else). A
+    particle's distance at v differs from the first particle's by at most |Δn|·|v - c| + |Δ(n·c + d)| (c: the
+    centre of the vertices' box; Δ: the largest difference to the first particle); where that bound, plus a
+    rounding slack, settles both sides for every particle, min and max hold the first particle's distance, which
+    is on the same sides. The distance is ``a*x + b*y + c*z + d`` in this order here and in :func:`_evaluate`
+    (bitwise consistent).
     """
     n_part, n_planes, n_vert = planes.shape[0], planes.shape[1], vertices.shape[0]
-    x, y, z = vertices[:, 0].copy(), vertices[:, 1].copy(), vertices[:, 2].copy()
     dmin = np.full((n_planes, n_vert), np.inf)
     dmax = np.full((n_planes, n_vert), -np.inf)
-    for i in range(n_part):
-        for p in range(n_planes):
+    if n_part == 0 or n_planes == 0 or n_vert == 0:
+        return dmin, dmax
+    x, y, z = vertices[:, 0].copy(), vertices[:, 1].copy(), vertices[:, 2].copy()
+    cx, cy, cz = 0.5 * (x.min() + x.max()), 0.5 * (y.min() + y.max()), 0.5 * (z.min() + z.max())
+    radius = np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2)
+    slack = 1e-9 * (1.0 + radius.max() + np.abs(planes[:, :, 3]).max())  # rounding of the distances, amply
+    open_idx = np.empty(n_vert, dtype=np.int64)
+    xo, yo, zo = np.empty(n_vert), np.empty(n_vert), np.empty(n_vert)
+    for p in range(n_planes):
+        a0, b0, c0, d0 = planes[0, p, 0], planes[0, p, 1], planes[0, p, 2], planes[0, p, 3]
+        o0 = a0 * cx + b0 * cy + c0 * cz + d0
+        dn = do = 0.0
+        for i in range(n_part):
             a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
-            lo, hi = dmin[p], dmax[p]
-            for v in range(n_vert):
-                dist = a * x[v] + b * y[v] + c * z[v] + d
-                lo[v] = min(lo[v], dist)
-                hi[v] = max(hi[v], dist)
+            dn = max(dn, np.sqrt((a - a0) ** 2 + (b - b0) ** 2 + (c - c0) ** 2))
+            do = max(do, abs(a * cx + b * cy + c * cz + d - o0))
+        n_open = 0
+        for v in range(n_vert):
+            dist = a0 * x[v] + b0 * y[v] + c0 * z[v] + d0
+            bound = dn * radius[v] + do + slack
+            if dist - bound > 0.0 or dist + bound < -_INSIDE_EPS:
+                dmin[p, v] = dmax[p, v] = dist
+            else:
+                open_idx[n_open], xo[n_open], yo[n_open], zo[n_open] = v, x[v], y[v], z[v]
+                n_open += 1
+        lo, hi = np.full(n_open, np.inf), np.full(n_open, -np.inf)
+        for i in range(n_part):
+            a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
+            for k in range(n_open):
+                dist = a * xo[k] + b * yo[k] + c * zo[k] + d
+                lo[k] = min(lo[k], dist)
+                hi[k] = max(hi[k], dist)
+        for k in range(n_open):
+            dmin[p, open_idx[k]], dmax[p, open_idx[k]] = lo[k], hi[k]
     return dmin, dmax
 
 

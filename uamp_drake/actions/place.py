@@ -63,7 +63,7 @@ _REASONS = np.array(["", BALANCED_FIRST, BALANCED_SECOND, UNSTABLE], dtype=objec
 _OK, _BALANCED_FIRST, _UNDECIDED, _UNSTABLE = 0, 1, 2, 3  # per-particle codes (index into _REASONS)
 _ON_BALANCE = ("split", "fail")
 
-#: Slack [rad] of the pseudo-angle pre-selection in :func:`_robust_min_angle` (covers its rounding, ~1e-15).
+#: Slack [rad] of the pseudo-angle pre-selection in :func:`_refine_min_angle` (covers its rounding, ~1e-15).
 _PSEUDO_SLACK = 1e-12
 
 
@@ -209,100 +209,100 @@ def _motion_into(w1, w2, w3, g, flip, skip, support_z, rot1, rot2, out) -> None:
 
 
 @numba.njit(**_JIT)
-def _robust_min_angle(y, x, sign: float, excluded, tol: float, scratch) -> tuple[int, float, float]:
-    """Robust argmin of ``atan2(y_k, sign·x_k)`` (``y_k ≥ 0``) over the vertices not ``excluded``.
+def _pseudo_angles(y, x) -> tuple[float, float]:
+    """``1 ∓ x / (|x| + y)`` for ``y ≥ 0``: increasing in ``atan2(y, ±x)`` ∈ [0, π], with slope in [1/2, 1]."""
+    s = abs(x) + y
+    q = x / s if s > 0.0 else np.copysign(1.0, x)  # atan2(0, +0) = 0, atan2(0, −0) = π
+    return 1.0 - q, 1.0 + q
+
+
+@numba.njit(**_JIT)
+def _refine_min_angle(pseudo, pmin, y, x, sign, tol, cand_index, cand_angle) -> tuple[int, float, float]:
+    """Robust argmin of ``atan2(y_k, sign·x_k)`` given the pseudo-angles ``pseudo`` (∞ for excluded vertices).
 
     The rule of :func:`~uamp_drake.actions._geometry.robust_argmin`: the first ``k`` within ``tol`` of the minimum.
-    ``atan2`` is only evaluated near the minimum: the pseudo-angle ``1 − x / (|x| + y)`` is increasing in the angle
-    with slope in [1/2, 1] on [0, π], so every angle within ``tol`` of the minimum has a pseudo-angle within ``tol``
-    (plus rounding, ``_PSEUDO_SLACK``) of the smallest one. Returns (index, its angle, the minimum); (0, ∞, ∞)
-    when every vertex is excluded.
+    An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``_PSEUDO_SLACK``) of
+    the smallest one ``pmin``, so ``atan2`` is only evaluated for those candidates. Returns (index, its angle, the
+    minimum); (0, ∞, ∞) when every vertex is excluded.
     """
-    k = y.shape[0]
-    pmin = np.inf
-    for j in range(k):
-        if excluded[j]:
-            scratch[j] = np.inf
-            continue
-        xs = sign * x[j]
-        s = abs(xs) + y[j]
-        scratch[j] = 1.0 - xs / s if s > 0.0 else 1.0 - np.copysign(1.0, xs)
-        pmin = min(pmin, scratch[j])
     if pmin == np.inf:
         return 0, np.inf, np.inf
     bound = pmin + tol + _PSEUDO_SLACK
+    m = 0
     amin = np.inf
-    for j in range(k):
-        if scratch[j] <= bound:
-            scratch[j] = np.arctan2(y[j], sign * x[j])
-            amin = min(amin, scratch[j])
-        else:
-            scratch[j] = np.inf
-    for j in range(k):
-        if scratch[j] <= amin + tol:
-            return j, scratch[j], amin
+    for j in range(pseudo.shape[0]):
+        if pseudo[j] <= bound:
+            cand_index[m] = j
+            cand_angle[m] = np.arctan2(y[j], sign * x[j])
+            amin = min(amin, cand_angle[m])
+            m += 1
+    for c in range(m):
+        if cand_angle[c] <= amin + tol:
+            return cand_index[c], cand_angle[c], amin
     return 0, np.inf, amin  # not reached: the minimum itself qualifies
 
 
 @numba.njit(**_JIT)
-def _phase2(w, g, tie, angle_tol, contact, balance, d, y, x, excluded, scratch):
-    """Contacts i₁ (lowest vertex) and i₂ (first to land turning about the axis ⊥ i₁ − CoG).
+def _phase2(w, g, i1, tie, angle_tol, contact, balance, s):
+    """Second contact i₂: the first vertex to land turning about the horizontal axis ⊥ (i₁ − CoG).
 
-    Fills ``d (K, 3)`` with the offsets ``w − w[i₁]``. Returns (i₁, i₂, turn angle, skip phase 2, code): phase 2
-    is skipped when the CoG is above i₁ and a vertex is already level with it, or the CoG is exactly above it
-    (then balanced, code 1, if no vertex is level).
+    ``w (K, 3)`` world vertices, ``g`` world CoG, ``i1`` the lowest vertex; fills ``s.d`` with the offsets
+    ``w − w[i₁]``. Returns (i₂, turn angle, skip phase 2, code): phase 2 is skipped when the CoG is above i₁ and a
+    vertex is already level with it, or the CoG is exactly above i₁ (then balanced, code 1, if none is level).
     """
-    k = w.shape[0]
-    zmin = np.inf
-    for j in range(k):
-        zmin = min(zmin, w[j, 2])
-    i1 = 0
-    while w[i1, 2] > zmin + tie:
-        i1 += 1
+    d, y, x, pseudo = s.d, s.y, s.x, s.pseudo
     r0, r1 = w[i1, 0] - g[0], w[i1, 1] - g[1]
     r_h = np.sqrt(r1 * r1 + r0 * r0)
-    i_level, level = 0, np.inf
-    for j in range(k):
-        for c in range(3):
-            d[j, c] = w[j, c] - w[i1, c]
-        excluded[j] = j == i1 or d[j, 0] * d[j, 0] + d[j, 1] * d[j, 1] + d[j, 2] * d[j, 2] < tie * tie
-        y[j] = abs(d[j, 2])
-        if not excluded[j] and y[j] < level:
+    ax, ay = _tilt_axis(r0, r1, False)
+    i_level, level, pmin = 0, np.inf, np.inf
+    for j in range(w.shape[0]):
+        d0, d1, d2 = w[j, 0] - w[i1, 0], w[j, 1] - w[i1, 1], w[j, 2] - w[i1, 2]
+        d[j, 0], d[j, 1], d[j, 2] = d0, d1, d2
+        y[j] = abs(d2)
+        x[j] = _toward(ax, ay, d0, d1)
+        if j == i1 or d0 * d0 + d1 * d1 + d2 * d2 < tie * tie:  # i₁ itself or coincident with it
+            pseudo[j] = np.inf
+            continue
+        if y[j] < level:
             i_level, level = j, y[j]
+        pseudo[j], _ = _pseudo_angles(y[j], x[j])
+        pmin = min(pmin, pseudo[j])
     has_level = level < contact
     if (r_h < contact and has_level) or r_h < balance:
-        return i1, i_level, 0.0, True, _OK if has_level else _BALANCED_FIRST
-    ax, ay = _tilt_axis(r0, r1, False)
-    for j in range(k):
-        x[j] = _toward(ax, ay, d[j, 0], d[j, 1])
-    i2, theta1, _ = _robust_min_angle(y, x, 1.0, excluded, angle_tol, scratch)
-    return i1, i2, theta1, False, _OK
+        return i_level, 0.0, True, _OK if has_level else _BALANCED_FIRST
+    i2, theta1, _ = _refine_min_angle(pseudo, pmin, y, x, 1.0, angle_tol, s.cand_index, s.cand_angle)
+    return i2, theta1, False, _OK
 
 
 @numba.njit(**_JIT)
-def _phase3(g, w1, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance, d, y, x, excluded, scratch):
+def _phase3(g, w1, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance, s):
     """Third contact i₃ turning about the line i₁–i₂ (after the phase-2 rotation ``rot1``), and its sense.
 
-    ``d (K, 3)`` holds the offsets from i₁ (rotated in place). Towards the CoG; with the CoG (nearly) above the
-    line, a sense in which a face already lies on the support; exactly above it with no such face, sense +1 and
-    code 2 (undecided: the caller compares both ways out). Returns (i₃, i₃ of the other sense, sense, code).
+    ``s.d`` holds the offsets from i₁ (rotated in place). Towards the CoG; with the CoG (nearly) above the line, a
+    sense in which a face already lies on the support; exactly above it with no such face, sense +1 and code 2
+    (undecided: the caller compares both ways out). Returns (i₃, i₃ of the other sense, sense, code).
     """
-    k = d.shape[0]
-    for j in range(k):
-        d[j, 0], d[j, 1], d[j, 2] = _rotate(rot1, d[j, 0], d[j, 1], d[j, 2])
-    u0, u1, _ = _rotate(rot1, g[0] - w1[0], g[1] - w1[1], g[2] - w1[2])
-    n = np.sqrt(d[i2, 0] * d[i2, 0] + d[i2, 1] * d[i2, 1] + d[i2, 2] * d[i2, 2])
+    d, y, x, pseudo, pseudo_neg = s.d, s.y, s.x, s.pseudo, s.pseudo_neg
+    e0, e1, e2 = _rotate(rot1, d[i2, 0], d[i2, 1], d[i2, 2])
+    n = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
     n = n if n > 0.0 else 1.0
-    a0, a1, a2 = d[i2, 0] / n, d[i2, 1] / n, d[i2, 2] / n
+    a0, a1, a2 = e0 / n, e1 / n, e2 / n
+    u0, u1, _ = _rotate(rot1, g[0] - w1[0], g[1] - w1[1], g[2] - w1[2])
     direction = u0 * a1 - u1 * a0
-    for j in range(k):
-        along = d[j, 0] * a0 + d[j, 1] * a1 + d[j, 2] * a2
-        p0, p1, p2 = d[j, 0] - along * a0, d[j, 1] - along * a1, d[j, 2] - along * a2
-        excluded[j] = j == i1 or j == i2 or p0 * p0 + p1 * p1 + p2 * p2 < tie * tie
-        y[j] = abs(d[j, 2])
-        x[j] = _toward(a0, a1, d[j, 0], d[j, 1])
-    i_pos, _, min_pos = _robust_min_angle(y, x, 1.0, excluded, angle_tol, scratch)
-    i_neg, _, min_neg = _robust_min_angle(y, x, -1.0, excluded, angle_tol, scratch)
+    min_pos, min_neg = np.inf, np.inf
+    for j in range(d.shape[0]):
+        d0, d1, d2 = _rotate(rot1, d[j, 0], d[j, 1], d[j, 2])
+        y[j] = abs(d2)
+        x[j] = _toward(a0, a1, d0, d1)
+        along = d0 * a0 + d1 * a1 + d2 * a2
+        p0, p1, p2 = d0 - along * a0, d1 - along * a1, d2 - along * a2
+        if j == i1 or j == i2 or p0 * p0 + p1 * p1 + p2 * p2 < tie * tie:  # on the line i₁–i₂
+            pseudo[j], pseudo_neg[j] = np.inf, np.inf
+            continue
+        pseudo[j], pseudo_neg[j] = _pseudo_angles(y[j], x[j])
+        min_pos, min_neg = min(min_pos, pseudo[j]), min(min_neg, pseudo_neg[j])
+    i_pos, _, min_pos = _refine_min_angle(pseudo, min_pos, y, x, 1.0, angle_tol, s.cand_index, s.cand_angle)
+    i_neg, _, min_neg = _refine_min_angle(pseudo_neg, min_neg, y, x, -1.0, angle_tol, s.cand_index, s.cand_angle)
     flat_pos, flat_neg = min_pos < flat_angle, min_neg < flat_angle
     flip = -1.0 if direction < 0.0 else 1.0
     if abs(direction) < contact and (flat_pos or flat_neg):
@@ -317,17 +317,40 @@ def _phase3(g, w1, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, bala
 
 
 @numba.njit(**_JIT)
-def _stable(w, g, motion, i1, contact, angle_tol, tie, angles) -> bool:
+def _max_angular_gap(rel, members, m, angles) -> float:
+    """Largest gap [rad] between the directions of the 2-D points ``rel[members[:m]]`` around the origin.
+
+    The angles are sorted by insertion (the sets are a face's vertices, and usually the four extreme ones).
+    """
+    for c in range(m):
+        a = np.arctan2(rel[members[c], 1], rel[members[c], 0])
+        j = c
+        while j > 0 and angles[j - 1] > a:
+            angles[j] = angles[j - 1]
+            j -= 1
+        angles[j] = a
+    gap = angles[0] + 2.0 * np.pi - angles[m - 1]
+    for c in range(1, m):
+        gap = max(gap, angles[c] - angles[c - 1])
+    return gap
+
+
+@numba.njit(**_JIT)
+def _stable(w, g, motion, i1, contact, angle_tol, tie, s) -> bool:
     """Phase 4: is the placed CoG strictly inside the hull of the vertices on the support?
 
     Vertices within ``contact`` of the lowest contact's height are on the support; the CoG is strictly inside
-    their hull iff there are at least three, none within ``tie`` of it, and their largest angular gap around it
-    is below π − ``angle_tol`` (:func:`~uamp_drake.actions._geometry.strictly_inside`).
+    their hull iff there are at least three, none within ``tie`` of it, and their largest angular gap around it is
+    below π − ``angle_tol`` (:func:`~uamp_drake.actions._geometry.strictly_inside`). The gap of the extreme points
+    in ±x, ±y is decided first: adding points only splits gaps (also in floating point: the angles are the same
+    numbers), so if it is already small enough so is the full set's.
     """
+    rel, members = s.d, s.cand_index  # scratch: contact offsets from the CoG, their indices
     gx, gy, _ = _rotate(motion, g[0], g[1], g[2])
     gx, gy = gx + motion[0, 3], gy + motion[1, 3]
     z0 = motion[2, 0] * w[i1, 0] + motion[2, 1] * w[i1, 1] + motion[2, 2] * w[i1, 2] + motion[2, 3]
     m = 0
+    lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
     for j in range(w.shape[0]):
         z = motion[2, 0] * w[j, 0] + motion[2, 1] * w[j, 1] + motion[2, 2] * w[j, 2] + motion[2, 3]
         if z <= z0 + contact:
@@ -335,16 +358,28 @@ def _stable(w, g, motion, i1, contact, angle_tol, tie, angles) -> bool:
             rx, ry = px + motion[0, 3] - gx, py + motion[1, 3] - gy
             if rx * rx + ry * ry < tie * tie:
                 return False
-            angles[m] = np.arctan2(ry, rx)
+            rel[m, 0], rel[m, 1] = rx, ry
+            lo_x = m if rx < rel[lo_x, 0] else lo_x
+            hi_x = m if rx > rel[hi_x, 0] else hi_x
+            lo_y = m if ry < rel[lo_y, 1] else lo_y
+            hi_y = m if ry > rel[hi_y, 1] else hi_y
             m += 1
     if m < 3:
         return False
-    a = angles[:m]
-    a.sort()
-    gap = a[0] + 2.0 * np.pi - a[m - 1]
-    for j in range(1, m):
-        gap = max(gap, a[j] - a[j - 1])
-    return gap < np.pi - angle_tol
+    extreme = s.extreme
+    k = 0
+    for c in (lo_x, hi_x, lo_y, hi_y):  # distinct ones
+        fresh = True
+        for e in range(k):
+            fresh = fresh and extreme[e] != c
+        if fresh:
+            extreme[k] = c
+            k += 1
+    if k >= 2 and _max_angular_gap(rel, extreme, k, s.y) < np.pi - angle_tol:
+        return True
+    for c in range(m):
+        members[c] = c
+    return _max_angular_gap(rel, members, m, s.y) < np.pi - angle_tol
 
 
 @numba.njit(**_JIT)
@@ -353,15 +388,31 @@ def _so3_angle(R) -> float:
     return np.arccos(min(1.0, max(-1.0, (R[0, 0] + R[1, 1] + R[2, 2] - 1.0) / 2.0)))
 
 
-_F1, _F2, _F3 = numba.float64[::1], numba.float64[:, ::1], numba.float64[:, :, ::1]
+@numba.experimental.jitclass(
+    [("d", numba.float64[:, ::1]), ("y", numba.float64[::1]), ("x", numba.float64[::1]),
+     ("pseudo", numba.float64[::1]), ("pseudo_neg", numba.float64[::1]), ("cand_index", numba.int64[::1]),
+     ("cand_angle", numba.float64[::1]), ("extreme", numba.int64[::1])]
+)
+class _Scratch:
+    """Per-vertex work arrays of one particle (reused by every particle of a batch)."""
+
+    def __init__(self, k: int):
+        self.d = np.empty((k, 3))
+        self.y, self.x = np.empty(k), np.empty(k)
+        self.pseudo, self.pseudo_neg = np.empty(k), np.empty(k)
+        self.cand_index, self.cand_angle = np.empty(k, dtype=np.int64), np.empty(k)
+        self.extreme = np.empty(4, dtype=np.int64)
+
+
+_F1, _F3 = numba.float64[::1], numba.float64[:, :, ::1]
 
 
 @numba.njit(
-    numba.void(_IN2, _IN1, _IN2, _IN2, _IN3, numba.float64, _IN1, _F3, _F3, numba.int64[:, ::1], _F1,
+    numba.void(_IN2, _IN1, _IN2, _IN3, numba.float64, _IN1, _F3, _F3, numba.int64[:, ::1], _F1,
                numba.int64[::1], numba.boolean[:, ::1]),
     **_JIT,
 )
-def _place_batch(vertices, cog, X_WG, G_inv, X_GO, support_z, tol, out, out_alt, index, flip, code, flags):
+def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index, flip, code, flags):
     """Place every particle: contacts, motion, stability and placed pose ``out[n] = G⁻¹ · motion · X_WG · X_GO[n]``.
 
     ``tol`` = (tie, angle, contact, flat_angle, balance). Per particle ``index`` = (i₁, i₂, i₃, i₃ of the other
@@ -371,24 +422,30 @@ def _place_batch(vertices, cog, X_WG, G_inv, X_GO, support_z, tol, out, out_alt,
     """
     tie, angle_tol, contact, flat_angle, balance = tol[0], tol[1], tol[2], tol[3], tol[4]
     k = vertices.shape[0]
-    w, d = np.empty((k, 3)), np.empty((k, 3))
-    y, x, scratch = np.empty(k), np.empty(k), np.empty(k)
-    excluded = np.empty(k, dtype=np.bool_)
-    g = np.empty(3)
-    C, motion, tmp = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4))
+    s = _Scratch(k)
+    w, g = np.empty((k, 3)), np.empty(3)
+    C, motion, tmp, G_inv = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.zeros((4, 4))
     rot1, rot2, rot3 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
+    for i in range(3):  # G⁻¹ = [Rᵀ, −Rᵀ t]
+        for j in range(3):
+            G_inv[i, j] = X_WG[j, i]
+        G_inv[i, 3] = -(X_WG[0, i] * X_WG[0, 3] + X_WG[1, i] * X_WG[1, 3] + X_WG[2, i] * X_WG[2, 3])
+    G_inv[3, 3] = 1.0
     for n in range(X_GO.shape[0]):
         _mm4_into(X_WG, X_GO[n], C)
+        i1, zmin = 0, np.inf
         for j in range(k):
             _transform_into(C, vertices[j], w[j])
+            zmin = min(zmin, w[j, 2])
+        while w[i1, 2] > zmin + tie:  # the first vertex within tie of the lowest
+            i1 += 1
         _transform_into(C, cog, g)
-        i1, i2, theta1, skip, c = _phase2(w, g, tie, angle_tol, contact, balance, d, y, x, excluded, scratch)
+        i2, theta1, skip, c = _phase2(w, g, i1, tie, angle_tol, contact, balance, s)
         ax, ay = _tilt_axis(w[i1, 0] - g[0], w[i1, 1] - g[1], skip)
         _axis_angle_into(ax, ay, 0.0, theta1, rot1)
-        i3, i3_alt, sense, c = _phase3(g, w[i1], i1, i2, rot1, c, tie, angle_tol, contact, flat_angle, balance,
-                                       d, y, x, excluded, scratch)
+        i3, i3_alt, sense, c = _phase3(g, w[i1], i1, i2, rot1, c, tie, angle_tol, contact, flat_angle, balance, s)
         _motion_into(w[i1], w[i2], w[i3], g, sense, skip, support_z, rot2, rot3, motion)
-        stable = _stable(w, g, motion, i1, contact, angle_tol, tie, scratch)
+        stable = _stable(w, g, motion, i1, contact, angle_tol, tie, s)
         if c == _OK and not stable:
             c = _UNSTABLE
         _mm4_into(G_inv, motion, tmp)
@@ -399,7 +456,7 @@ def _place_batch(vertices, cog, X_WG, G_inv, X_GO, support_z, tol, out, out_alt,
         if c == _UNDECIDED:
             turn = _so3_angle(motion)
             _motion_into(w[i1], w[i2], w[i3_alt], g, -sense, skip, support_z, rot2, rot3, motion)
-            flags[n, 2] = _stable(w, g, motion, i1, contact, angle_tol, tie, scratch)
+            flags[n, 2] = _stable(w, g, motion, i1, contact, angle_tol, tie, s)
             flags[n, 3] = _so3_angle(motion) < turn - angle_tol
             _mm4_into(G_inv, motion, tmp)
             _mm4_into(tmp, C, out_alt[n])
@@ -495,8 +552,8 @@ def place_poses(
     index, flip = np.empty((n, 4), dtype=np.int64), np.empty(n)
     code, flags = np.empty(n, dtype=np.int64), np.empty((n, 4), dtype=bool)
     tol = np.array([tolerances.tie, tolerances.angle, tolerances.contact, tolerances.flat_angle, tolerances.balance])
-    _place_batch(vertices, _as_array(cog, (3,), "cog"), X_WG, geo.inverse(X_WG), X_GO, float(support_z), tol, out,
-                 out_alt, index, flip, code, flags)
+    _place_batch(vertices, _as_array(cog, (3,), "cog"), X_WG, X_GO, float(support_z), tol, out, out_alt, index, flip,
+                 code, flags)
     # CoG exactly above the contact line (code 2): both senses were evaluated; if both are stable and end in
     # equivalent poses (a round part lying on its side rolls by half a facet either way), the choice is immaterial
     # and the smaller turn is kept; otherwise it is an unstable equilibrium ("split": either way; "fail").

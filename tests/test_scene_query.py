@@ -39,6 +39,27 @@ def test_box_signed_distance_exact():
                                [0.3, -0.2, 0.5])
 
 
+def test_box_signed_distance_of_a_posed_box_and_bad_points():
+    X_WB = se3.make_pose(se3.rot_z(0.5) @ se3.rot_x(0.3), [0.1, -0.2, 0.3])
+    b = EnvironmentBox("b", (0.2, 0.4, 0.6), X_WB)
+    rng = np.random.default_rng(3)
+    p_W = rng.normal(size=(7, 5, 3)) * 0.4
+    q = np.abs((p_W - X_WB[:3, 3]) @ X_WB[:3, :3]) - b.size / 2  # box-frame excess over the half sizes
+    expected = np.linalg.norm(np.maximum(q, 0.0), axis=-1) + np.minimum(q.max(axis=-1), 0.0)
+    np.testing.assert_allclose(b.signed_distance(p_W), expected, atol=1e-15)
+    assert np.any(expected < 0) and np.any(expected > 0)
+    # the posed-vertex minimum is the same formula over transformed vertices
+    X_WO = se3.exp(rng.normal(size=(4, 6)) * 0.3)
+    v_O = rng.normal(size=(6, 3)) * 0.1
+    p = np.einsum("nij,kj->nki", X_WO[:, :3, :3], v_O) + X_WO[:, None, :3, 3]
+    np.testing.assert_allclose(box_vertex_signed_distance(v_O, X_WO, b), b.signed_distance(p).min(axis=1),
+                               atol=1e-15)
+    with pytest.raises(ValueError, match="points must have shape"):
+        b.signed_distance(np.zeros((3, 2)))
+    with pytest.raises(ValueError, match="vertices_O must have shape"):
+        box_vertex_signed_distance(np.zeros((0, 3)), X_WO, b)
+
+
 def test_drake_matches_numpy_near_the_table(box_part, scene):
     rng = np.random.default_rng(0)
     X = se3.exp(rng.normal(size=(60, 6)) * [0.05, 0.05, 0, 0.5, 0.5, 0.5])

@@ -22,6 +22,7 @@ from __future__ import annotations
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from uamp_drake.parts.collision import split_mesh
@@ -75,11 +76,12 @@ class EnvironmentBox:
 
     def signed_distance(self, p_W: np.ndarray) -> np.ndarray:
         """Exact signed distance [m] of points (..., 3) to the box (negative inside)."""
-        R, t = self.X_WB[:3, :3], self.X_WB[:3, 3]
-        q = np.abs((np.asarray(p_W, dtype=float) - t) @ R) - self.size / 2
-        outside = np.linalg.norm(np.maximum(q, 0.0), axis=-1)
-        inside = np.minimum(np.max(q, axis=-1), 0.0)
-        return outside + inside
+        p = np.asarray(p_W, dtype=float)
+        if p.shape[-1:] != (3,):
+            raise ValueError(f"points must have shape (..., 3), got {p.shape}")
+        flat = np.ascontiguousarray(p.reshape(-1, 3))
+        out = _points_box_distance(flat, self.X_WB[:3, :3].copy(), self.X_WB[:3, 3].copy(), self.size / 2)
+        return out.reshape(p.shape[:-1])
 
     def key(self) -> tuple:
         return (self.name, tuple(self.size.round(12)), tuple(self.X_WB.ravel().round(12)))
@@ -174,9 +176,50 @@ def box_vertex_signed_distance(
     -------
     (N,) minimum over vertices of the vertex–box signed distance [m].
     """
-    X_WO = np.asarray(X_WO, dtype=float).reshape(-1, 4, 4)
-    p_W = np.einsum("nij,kj->nki", X_WO[:, :3, :3], vertices_O) + X_WO[:, None, :3, 3]
-    return box.signed_distance(p_W).min(axis=1)
+    X_WO = np.ascontiguousarray(np.asarray(X_WO, dtype=float).reshape(-1, 4, 4))
+    v_O = np.ascontiguousarray(np.asarray(vertices_O, dtype=float))
+    if v_O.ndim != 2 or v_O.shape[1] != 3 or not len(v_O):
+        raise ValueError(f"vertices_O must have shape (K, 3) with K >= 1, got {v_O.shape}")
+    return _posed_min_box_distance(v_O, X_WO, box.X_WB[:3, :3].copy(), box.X_WB[:3, 3].copy(), box.size / 2)
+
+
+@numba.njit(cache=True)
+def _box_distance(x: float, y: float, z: float, R_WB: np.ndarray, p_WB: np.ndarray, half: np.ndarray) -> float:
+    """Signed distance [m] of the world point (x, y, z) to the box (centre frame B at (R_WB, p_WB), half sizes)."""
+    dx, dy, dz = x - p_WB[0], y - p_WB[1], z - p_WB[2]
+    outside = 0.0
+    inside = -np.inf
+    for k in range(3):  # q_k = |(p − t)·R[:, k]| − half_k
+        q = abs(dx * R_WB[0, k] + dy * R_WB[1, k] + dz * R_WB[2, k]) - half[k]
+        if q > 0.0:
+            outside += q * q
+        inside = max(inside, q)
+    return np.sqrt(outside) + min(inside, 0.0)
+
+
+@numba.njit(cache=True)
+def _points_box_distance(p_W: np.ndarray, R_WB: np.ndarray, p_WB: np.ndarray, half: np.ndarray) -> np.ndarray:
+    out = np.empty(len(p_W))
+    for i in range(len(p_W)):
+        out[i] = _box_distance(p_W[i, 0], p_W[i, 1], p_W[i, 2], R_WB, p_WB, half)
+    return out
+
+
+@numba.njit(cache=True)
+def _posed_min_box_distance(v_O: np.ndarray, X_WO: np.ndarray, R_WB: np.ndarray, p_WB: np.ndarray,
+                            half: np.ndarray) -> np.ndarray:
+    """(N,) minimum over the vertices ``v_O (K, 3)`` posed at each ``X_WO (N, 4, 4)`` of the box distance."""
+    out = np.empty(len(X_WO))
+    for n in range(len(X_WO)):
+        X = X_WO[n]
+        best = np.inf
+        for k in range(len(v_O)):
+            a, b, c = v_O[k, 0], v_O[k, 1], v_O[k, 2]
+            best = min(best, _box_distance(X[0, 0] * a + X[0, 1] * b + X[0, 2] * c + X[0, 3],
+                                           X[1, 0] * a + X[1, 1] * b + X[1, 2] * c + X[1, 3],
+                                           X[2, 0] * a + X[2, 1] * b + X[2, 2] * c + X[2, 3], R_WB, p_WB, half))
+        out[n] = best
+    return out
 
 
 class SceneQuery:

@@ -7,7 +7,7 @@ A small :class:`pydrake.multibody.plant.MultibodyPlant` + ``SceneGraph`` holds
 * optionally the gripper pads: boxes on a second free body, posed by the gripper tip frame G.
 
 Signed distances are evaluated per particle through a ``QueryObject`` (measured ≈ 17 µs per particle
-and pair, DRAKE_NOTES.md). :func:`box_vertex_signed_distance` is the vectorised numpy fast path for the
+and pair, DRAKE_NOTES.md). :func:`box_vertex_signed_distance` is the compiled (numba) fast path for the
 same environment: the minimum over the part's hull vertices of the exact point–box signed distance.
 It equals the Drake distance whenever the closest feature of the part is a hull vertex (always
 against a plane or a box face; e.g. a part resting on or lifted above a table top). It is an upper
@@ -164,7 +164,7 @@ def gripper_pad_boxes(
 def box_vertex_signed_distance(
     vertices_O: np.ndarray, X_WO: np.ndarray, box: EnvironmentBox
 ) -> np.ndarray:
-    """Vectorised numpy distance of a posed convex part to a box (see the module notes).
+    """Compiled distance of a posed convex part to a box (see the module notes).
 
     Parameters
     ----------

@@ -148,3 +148,153 @@ def test_balanced_on_an_edge_of_an_asymmetric_part_fails():
                                split_rng=np.random.default_rng(1))
     assert BALANCED_SECOND not in set(reasons)
     assert len({tuple(np.round((X_WG @ o)[:3, 2], 6)) for o in out}) == 2
+
+
+# --- the compiled particle kernel: same outcomes as the numpy implementation it replaced -------------------------
+
+X_WG_PIN = se3.make_pose(R_TOP_DOWN, np.array([0.0, 0.0, 0.3]))
+
+#: Outcomes of the vectorised numpy place (commit cf8a47d) for the 16 wide-spread particles of _spread_particles:
+#: contacts i1, i2, i3, phase-3 sense, unstable (1) per particle; then the resting pose (xyzrpy) whose tilted copy
+#: is the belief mean of place_update(rng=default_rng(11)), its failure fraction and fitted mean (rows 0-2).
+PINNED = {
+    "motor": (
+        [48, 153, 36, 74, 130, 158, 140, 114, 169, 164, 77, 50, 19, 140, 127, 16],
+        [47, 145, 33, 55, 135, 135, 129, 169, 156, 148, 61, 55, 23, 151, 126, 21],
+        [52, 148, 32, 54, 131, 136, 10, 167, 154, 150, 60, 56, 18, 153, 103, 1],
+        [1, -1, 1, 1, 1, -1, -1, -1, -1, -1, 1, 1, 1, 1, 1, 1],
+        [0, 0, 1, 1, 0, 1, 0, 1, 1, 1, 1, 0, 0, 1, 1, 0],
+        [-0.020567, 0.001058, 0.035043, -0.240394, -0.165394, 0.020021], 0.03,
+        [[-0.1646407955, 0.2348364835, -0.9579902058, 0.2649566949],
+         [0.0206001392, 0.9718510224, 0.2346938955, -0.000289094],
+         [0.9861384501, 0.0189054581, -0.1648439897, -0.0204369393]],
+    ),
+    "shaft": (
+        [59, 162, 33, 91, 163, 188, 152, 177, 180, 181, 87, 56, 8, 157, 130, 14],
+        [57, 165, 129, 90, 62, 168, 51, 77, 187, 185, 170, 157, 104, 56, 128, 110],
+        [56, 161, 32, 94, 57, 169, 49, 79, 167, 182, 94, 57, 9, 54, 125, 12],
+        [1, -1, -1, 1, -1, 1, -1, -1, -1, -1, -1, -1, 1, -1, 1, -1],
+        [1, 1, 0, 1, 0, 1, 0, 0, 1, 1, 0, 0, 0, 0, 1, 0],
+        [-0.0, 6.2e-05, 0.0, 0.0, -1.570796, 0.0], 0.0,
+        [[-1.0, 0.0, 0.0, 0.3], [0.0, 0.9999989656, -0.0014383272, -0.0015305445],
+         [-0.0, -0.0014383272, -0.9999989656, 0.0005037728]],
+    ),
+    "panel_bearing": (
+        [4, 28, 1, 13, 22, 30, 28, 37, 37, 35, 15, 5, 0, 29, 20, 0],
+        [3, 27, 20, 12, 10, 18, 27, 21, 34, 32, 16, 4, 19, 26, 21, 19],
+        [0, 0, 2, 2, 0, 2, 0, 34, 21, 21, 2, 0, 3, 0, 19, 1],
+        [-1, 1, 1, 1, -1, 1, 1, -1, 1, -1, -1, -1, -1, -1, -1, 1],
+        [0, 0, 1, 1, 0, 0, 0, 1, 1, 1, 1, 0, 0, 0, 0, 0],
+        [-0.059468, -0.036578, -0.0, 0.0, -0.0, 0.0], 0.0,
+        [[0.0, 0.0, -1.0, 0.3], [0.0013938748, 0.9999990286, 0.0, -0.0365820928],
+         [0.9999990286, -0.0013938748, 0.0, -0.0588582364]],
+    ),
+}
+
+
+def _spread_particles():
+    """16 poses X_GO turned by up to ~3 rad: every kind of tipping, stable and unstable landings."""
+    xi = np.random.default_rng(7).normal(size=(16, 6)) * np.array([0.002, 0.002, 0.002, 1.5, 1.5, 1.5])
+    return se3.inverse(X_WG_PIN) @ se3.exp(xi) @ se3.make_pose(None, np.array([0.0, 0.0, 0.15]))
+
+
+@pytest.mark.parametrize("name", sorted(PINNED))
+def test_particle_outcomes_equal_the_numpy_implementation(name):
+    from uamp_drake.actions._geometry import part_geometry
+    from uamp_drake.parts import get_part
+
+    i1, i2, i3, sense, unstable, rest, failure, mean = PINNED[name]
+    geom = part_geometry(get_part(name))
+    tol = Tolerances.for_size(geom.size)
+    _, reasons, contacts = place_poses(geom.hull_vertices, geom.cog, X_WG_PIN, _spread_particles(), tolerances=tol,
+                                       geometry=geom, return_contacts=True)
+    assert contacts.i1.tolist() == i1 and contacts.i2.tolist() == i2 and contacts.i3.tolist() == i3
+    assert contacts.flip.tolist() == sense and not contacts.skip1.any()
+    assert [UNSTABLE if u else "" for u in unstable] == reasons.tolist()
+    X_WO = se3.make_pose(se3.rot_x(0.05), np.array([0.0, 0.0, 0.01])) @ se3.xyzrpy_to_matrix(np.array(rest))
+    belief = PoseBelief(se3.inverse(X_WG_PIN) @ X_WO, np.diag([1e-6] * 3 + [0.02**2] * 3), "G")
+    result = place_update(geom, belief, X_WG_PIN, rng=np.random.default_rng(11))
+    assert result.failure_fraction == failure
+    assert np.allclose(result.belief.mean[:3], mean, atol=2e-10)
+
+
+def test_phase2_skipped_with_a_face_level_under_the_cog():
+    # The CoG above a corner of the cube's bottom face, tilted by 1e-5 rad so that this corner is the lowest and
+    # the face is level within the contact tolerance: no phase-2 rotation, the face ends flat down with the CoG on
+    # its boundary (not strictly inside): unstable, as the numpy implementation decided. Phase 3 still levels it.
+    box = trimesh.creation.box((0.03, 0.03, 0.03))
+    corner = np.array([0.015, 0.015, -0.015])
+    geom = PartGeometry.from_arrays(box.vertices, np.array([0.015, 0.015, 0.0]), box.faces)
+    tol = Tolerances.for_size(geom.size)
+    tilt = se3.rotation_about_axis(np.array([1.0, -1.0, 0.0]) / np.sqrt(2.0), np.asarray(-1e-5))
+    assert np.argmin(geom.hull_vertices @ tilt[2]) == np.argmin(np.linalg.norm(geom.hull_vertices - corner, axis=1))
+    X_GO = se3.inverse(X_WG) @ se3.make_pose(tilt, np.array([0.0, 0.0, 0.1]))
+    out, reasons, c = place_poses(geom.hull_vertices, geom.cog, X_WG, X_GO[None], tolerances=tol,
+                                  return_contacts=True)
+    assert c.skip1.tolist() == [True] and reasons.tolist() == [UNSTABLE]
+    assert np.allclose((X_WG @ out[0])[:3, 2], [0.0, 0.0, 1.0], atol=2e-5)
+
+
+def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
+    from uamp_drake.actions._geometry import robust_argmin
+    from uamp_drake.actions.place import _pseudo_angles, _refine_min_angle
+
+    rng = np.random.default_rng(0)
+    tol = 1e-9
+    for trial in range(300):
+        k = int(rng.integers(1, 40))
+        base = rng.uniform(0.0, np.pi)
+        # angles clustered within a few tol of each other (ties), some far, some exactly 0 or pi, some excluded
+        ang = np.where(rng.random(k) < 0.6, base + rng.integers(-3, 4, k) * 0.7 * tol, rng.uniform(0, np.pi, k))
+        ang[rng.random(k) < 0.05] = 0.0
+        r = rng.uniform(1e-3, 1.0, k)
+        y, x = np.abs(r * np.sin(ang)), r * np.cos(ang)
+        excluded = rng.random(k) < 0.2
+        for sign in (1.0, -1.0):
+            pseudo = np.array([np.inf if e else _pseudo_angles(a, sign * b)[0] for a, b, e in zip(y, x, excluded,
+                                                                                                   strict=True)])
+            got = _refine_min_angle(pseudo, pseudo.min(), y, x, sign, tol, np.empty(k, dtype=np.int64),
+                                    np.empty(k))
+            theta = np.where(excluded, np.inf, np.arctan2(y, sign * x))
+            want = int(robust_argmin(theta, tol))
+            # compiled and numpy atan2 may differ in the last bit; ties are 0.3 tol apart from the tol boundary
+            assert got[0] == want, (trial, sign)
+            assert got[2] == pytest.approx(theta.min(), abs=1e-15) and got[1] == pytest.approx(theta[want], abs=1e-15)
+
+
+def test_stability_test_is_strictly_inside():
+    # _stable against the numpy strictly_inside on random contact sets, CoG inside, outside and on the boundary.
+    from uamp_drake.actions._geometry import strictly_inside
+    from uamp_drake.actions.place import _Scratch, _stable
+
+    rng = np.random.default_rng(1)
+    tol = Tolerances.for_size(0.05)
+    motion = np.eye(4)
+    for _ in range(400):
+        m = int(rng.integers(1, 30))
+        xy = rng.normal(size=(m, 2)) * 0.01
+        g = np.r_[rng.normal(size=2) * 0.008, 0.02]
+        if rng.random() < 0.2:  # CoG on an edge or at a vertex
+            a, b = rng.integers(0, m, 2)
+            g[:2] = xy[a] + rng.choice([0.0, 0.5, 1.0]) * (xy[b] - xy[a])
+        w = np.c_[xy, np.zeros(m)]
+        w = np.vstack([w, np.c_[rng.normal(size=(5, 2)) * 0.01, rng.uniform(0.001, 0.03, 5)]])  # off the support
+        got = _stable(w, g, motion, 0, tol.contact, tol.angle, tol.tie, _Scratch(len(w)))
+        want = strictly_inside(g[None, :2], xy[None], np.ones((1, m), bool), tol.angle, tol.tie)[0]
+        assert got == want
+
+
+def test_place_poses_bad_input():
+    geom = cube()
+    tol = Tolerances.for_size(geom.size)
+    X_GO = (se3.inverse(X_WG) @ se3.make_pose(None, np.array([0.0, 0.0, 0.1])))[None]
+    with pytest.raises(ValueError, match="on_balance"):
+        place_poses(geom.hull_vertices, geom.cog, X_WG, X_GO, tolerances=tol, on_balance="coin")
+    with pytest.raises(ValueError, match="X_GO"):
+        place_poses(geom.hull_vertices, geom.cog, X_WG, X_GO[0], tolerances=tol)
+    with pytest.raises(ValueError, match="vertices"):
+        place_poses(geom.hull_vertices[:, :2], geom.cog, X_WG, X_GO, tolerances=tol)
+    with pytest.raises(ValueError, match="cog"):
+        place_poses(geom.hull_vertices, geom.cog[:2], X_WG, X_GO, tolerances=tol)
+    with pytest.raises(ValueError, match="finite"):
+        place_poses(geom.hull_vertices, geom.cog, X_WG, np.full_like(X_GO, np.nan), tolerances=tol)

@@ -11,10 +11,11 @@ result, exactly as in the reference; convert with ``belief.transformed(X_WG, "W"
 
 Modes
 -----
-``"particles"``: sample ``X_GO,i = exp(ξᵢ^) X̄``, place each particle (contacts re-selected per particle, fully
-vectorised), refit (paper eq. 2–4). Unlike the reference (ALGORITHMS.md §10.1-7), particles whose placement is
-unstable or balanced are **flagged as failed** ("Unstable after placing", "Balanced at the … rotation"), which is
-the paper's semantics (an unstable place is invalid); the belief is fitted to the remaining particles.
+``"particles"``: sample ``X_GO,i = exp(ξᵢ^) X̄``, place each particle (contacts re-selected per particle, in one
+compiled numba kernel looping over the particles), refit (paper eq. 2–4). Unlike the reference (ALGORITHMS.md
+§10.1-7), particles whose placement is unstable or balanced are **flagged as failed** ("Unstable after placing",
+"Balanced at the … rotation"), which is the paper's semantics (an unstable place is invalid); the belief is fitted
+to the remaining particles.
 ``"linear"``: contacts fixed at the mean (checks on), Σ' = J Σ Jᵀ with the exact Jacobian of the fixed-contact map
 by complex step (ALGORITHMS.md §3.4). :func:`place_linear_rpy` is the RPY variant of §3.5 used by the reference's
 RPY test vectors.
@@ -462,7 +463,7 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
             _mm4_into(tmp, C, out_alt[n])
 
 
-_C2, _C3 = numba.complex128[:, ::1], numba.complex128[:, :, ::1]
+_C3 = numba.complex128[:, :, ::1]
 
 
 @numba.njit(numba.void(_IN2, _IN2, _C3, _IN2, _IN1, numba.float64, numba.boolean, numba.float64, _C3), **_JIT)

@@ -193,49 +193,72 @@ def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
 
 
 @numba.njit(**_JIT)
-def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, cand):
-    """Phase 4 on the rotated points ``ur (M, 3)`` of one row: sign σ₂ of the turn about the pad edge ``a2``
-    through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the t1 pad.
+def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, xy, vals, cands):
+    """Phase 4 for one sense of the turn (about ``flip·a2``): the smallest angle at which a point of ``ur (M, 3)``
+    reaches a pad, and the first candidate (index 2·point + pad: 0 the t1 pad about ``p1``, 1 the other about
+    ``p3``) within ``angle_tol`` of it; ``(inf, 0)`` without candidates.
 
-    The candidates are, per point and pad (t1 pad about ``p1``, other pad about ``p3``), the angle at which the
-    point reaches the pad; the first within ``angle_tol`` of the smallest wins (point order, t1 pad first).
+    A candidate's angle is ``atan2(|d_x|, sense·q)`` in [0, π] for its offset ``d`` from the pad edge. Angles in
+    the closed upper half-plane are ordered by cross products, so the smallest is found without trigonometry and
+    ``atan2`` is evaluated only for the candidates within ~1e3·``angle_tol`` of it (a superset of those within
+    ``angle_tol``, whatever the rounding): the result is that of evaluating every candidate.
     """
     m = ur.shape[0]
-    s2v = -side * ((p3[1] - p1[1]) * a2[2] - (p3[2] - p1[2]) * a2[1])
-    # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches; if
-    # there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it stays
-    # (no fourth contact). The reference decided this by rounding noise (§10.3).
-    bal2 = abs(s2v) < balance
-    sigma2 = 1.0 if s2v > 0.0 else -1.0
-    min_pos, min_neg = np.inf, np.inf
+    bx, by, have = 0.0, 0.0, False
     for j in range(m):
-        if not mask[j]:
-            cand[0, 2 * j] = cand[0, 2 * j + 1] = cand[1, 2 * j] = cand[1, 2 * j + 1] = np.inf
-            continue
         for o in range(2):
+            c = 2 * j + o
+            xy[c, 1] = -1.0  # no candidate
+            if not mask[j]:
+                continue
             origin, sense = (p1, -side) if o == 0 else (p3, side)
             d0, d1, d2 = ur[j, 0] - origin[0], ur[j, 1] - origin[1], ur[j, 2] - origin[2]
-            q = a2[2] * d1 - a2[1] * d2
+            q = flip * (a2[2] * d1 - a2[1] * d2)
             if abs(d0) < tie and abs(q) < tie:  # on the axis: never reaches a pad
-                cand[0, 2 * j + o] = cand[1, 2 * j + o] = np.inf
                 continue
-            if bal2 or sigma2 > 0.0:
-                v = math.atan2(abs(d0), sense * q)
-                cand[0, 2 * j + o] = v
-                min_pos = min(min_pos, v)
-            if bal2 or sigma2 < 0.0:
-                v = math.atan2(abs(d0), sense * -q)
-                cand[1, 2 * j + o] = v
-                min_neg = min(min_neg, v)
-    flat_pos, flat_neg = min_pos < flat, min_neg < flat
-    if bal2:
+            x, y = sense * q, abs(d0)
+            xy[c, 0], xy[c, 1] = x, y
+            if not have or bx * y - by * x < 0.0:  # a smaller angle
+                bx, by, have = x, y, True
+    if not have:
+        return np.inf, 0
+    window = min(1.0, max((1e3 * angle_tol) ** 2, 1e-20)) * (bx * bx + by * by)
+    vmin, k = np.inf, 0
+    for c in range(2 * m):
+        x, y = xy[c, 0], xy[c, 1]
+        if y < 0.0:
+            continue
+        cr = bx * y - by * x
+        if cr <= 0.0 or cr * cr <= window * (x * x + y * y):
+            vals[k], cands[k] = math.atan2(y, x), c
+            vmin = min(vmin, vals[k])
+            k += 1
+    i = 0
+    while not vals[i] <= vmin + angle_tol:
+        i += 1
+    return vmin, cands[i]
+
+
+@numba.njit(**_JIT)
+def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, xy, vals, cands):
+    """Phase 4 on the rotated points ``ur (M, 3)`` of one row: sign σ₂ of the turn about the pad edge ``a2``
+    through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the t1 pad
+    (:func:`_first_reached`)."""
+    s2v = -side * ((p3[1] - p1[1]) * a2[2] - (p3[2] - p1[2]) * a2[1])
+    sigma2 = 1.0 if s2v > 0.0 else -1.0
+    if abs(s2v) < balance:
+        # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
+        # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
+        # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
+        v_pos, best_pos = _first_reached(ur, mask, p1, p3, a2, side, 1.0, tie, angle_tol, xy, vals, cands)
+        v_neg, best_neg = _first_reached(ur, mask, p1, p3, a2, side, -1.0, tie, angle_tol, xy, vals, cands)
+        flat_pos, flat_neg = v_pos < flat, v_neg < flat
         sigma2 = 1.0 if flat_pos or not flat_neg else -1.0
-    s = 0 if sigma2 > 0.0 else 1
-    vmin = min_pos if s == 0 else min_neg
-    best = 0
-    while best < 2 * m - 1 and not cand[s, best] <= vmin + angle_tol:
-        best += 1
-    none = not np.isfinite(cand[s, best]) or (bal2 and not flat_pos and not flat_neg)
+        v, best = (v_pos, best_pos) if sigma2 > 0.0 else (v_neg, best_neg)
+        none = not np.isfinite(v) or not (flat_pos or flat_neg)
+    else:
+        v, best = _first_reached(ur, mask, p1, p3, a2, side, sigma2, tie, angle_tol, xy, vals, cands)
+        none = not np.isfinite(v)
     return sigma2, -1 if none else best // 2, best % 2 == 0
 
 
@@ -289,7 +312,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
     aL, aR = np.empty(m), np.empty(m)
     sup = np.empty((k_hull, 3))
     ur = np.empty((m, 3))
-    cand = np.empty((2, 2 * m))
+    xy, vals, cands = np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64)
     ys, zs = np.empty((2, m)), np.empty((2, m))
     pad = np.empty((2, m, 2))
     a2 = np.empty(3)
@@ -356,7 +379,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
                 norm = norm if norm > 0.0 else 1.0
                 a2[0], a2[1], a2[2] = e0 / norm, e1 / norm, e2 / norm
                 sigma2, t4, same = _phase4(ur, mask[r], ur[t1], ur[t3], a2, side, tie, angle_tol, flat, balance,
-                                           cand)
+                                           xy, vals, cands)
                 _grasp_rotation(u[r, t1], u[r, t2], u[r, t3], u[r, max(t4, 0)], side, fd, sigma2, same, t4 >= 0,
                                 out[:3, :3])
                 low = 0  # the rotation does not depend on the height term: the lowest hull point after it

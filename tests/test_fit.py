@@ -84,7 +84,7 @@ def test_chordal_mean_rejects_bad_shapes(shape):
 def test_chordal_mean_rejects_non_finite_poses():
     poses = np.repeat(X0[None], 3, axis=0)
     poses[1, 0, 0] = np.nan
-    with pytest.raises(ValueError, match="NaN"):  # numpy.linalg.LinAlgError (a ValueError) from the SVD
+    with pytest.raises(ValueError, match="poses contain NaN or inf"):
         chordal_mean(poses)
 
 

@@ -42,6 +42,8 @@ def chordal_mean(poses: np.ndarray) -> np.ndarray:
     poses = np.asarray(poses, dtype=float)
     if poses.ndim != 3 or poses.shape[1:] != (4, 4) or len(poses) == 0:
         raise ValueError(f"poses must have shape (N, 4, 4) with N >= 1, got {poses.shape}")
+    if not np.isfinite(poses).all():
+        raise ValueError("poses contain NaN or inf")
     return _chordal_mean(np.ascontiguousarray(poses))
 
 

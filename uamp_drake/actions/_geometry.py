@@ -314,32 +314,36 @@ def hulls_intersect(a: np.ndarray, na: int, b: np.ndarray, nb: int, angle_tol: f
     compiled, one pair of sets).
 
     ``conv(A) ∩ conv(B) ≠ ∅`` iff the origin is in ``conv(A − B)`` (Minkowski difference): some difference is
-    within ``tie`` of zero, or the differences leave no angular gap larger than π (+ ``angle_tol``) around the
-    origin (:func:`angular_gap`). Works for degenerate (1- or 2-point) sets.
+    within ``tie`` of zero, or the directions of the differences leave no angular gap larger than π
+    (+ ``angle_tol``) around the origin, i.e. they span an arc of at least π − ``angle_tol``. The arc is grown
+    difference by difference by cross products (its ends are the extreme directions) until it reaches π; only
+    its final span takes an ``atan2``. Works for degenerate (1- or 2-point) sets.
     """
-    ang = np.empty(max(na * nb, 1))
-    c = 0
+    count = 0
+    lo_x, lo_y, hi_x, hi_y = 0.0, 0.0, 0.0, 0.0
     for i in range(na):
         for j in range(nb):
             dx, dy = a[i, 0] - b[j, 0], a[i, 1] - b[j, 1]
             if dx * dx + dy * dy < tie * tie:
                 return True
-            ang[c] = math.atan2(dy, dx)
-            c += 1
-    return c >= 2 and angular_gap(ang, c) <= np.pi + angle_tol
-
-
-def strictly_inside(
-    point: np.ndarray, points: np.ndarray, mask: np.ndarray, angle_tol: float, tie: float
-) -> np.ndarray:
-    """True where ``point (N, 2)`` lies strictly inside the convex hull of the masked ``points (N, K, 2)``.
-
-    A point closer than ``tie`` to one of the set's points is on the boundary (not inside).
-    """
-    rel = points - point[:, None, :]
-    near = mask & (np.einsum("nkd,nkd->nk", rel, rel) < tie * tie)
-    gap, count = max_angular_gap(rel, mask)
-    return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
+            count += 1
+            if count == 1:
+                lo_x, lo_y, hi_x, hi_y = dx, dy, dx, dy
+                continue
+            # Counter-clockwise of the arc's end (clockwise of its start) by less than π, or exactly opposite it.
+            c_hi, c_lo = hi_x * dy - hi_y * dx, lo_x * dy - lo_y * dx
+            beyond_hi = c_hi > 0.0 or (c_hi == 0.0 and hi_x * dx + hi_y * dy < 0.0)
+            beyond_lo = c_lo < 0.0 or (c_lo == 0.0 and lo_x * dx + lo_y * dy < 0.0)
+            if beyond_hi and beyond_lo:  # either way round the arc would reach π
+                return True
+            if beyond_hi:
+                hi_x, hi_y = dx, dy
+            elif beyond_lo:
+                lo_x, lo_y = dx, dy
+    if count < 2:
+        return False
+    span = math.atan2(abs(lo_x * hi_y - lo_y * hi_x), lo_x * hi_x + lo_y * hi_y)
+    return span >= np.pi - angle_tol
 
 
 def compact(mask: np.ndarray, points: np.ndarray, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:

@@ -75,8 +75,8 @@ _REASONS = np.array(["", UNSTABLE, CANNOT_GRASP, BALANCED_FIRST], dtype=object)
 _T1, _T2, _T3, _T4, _SAME, _LOW, _WALK_OK = range(7)
 #: Real fields: the side of the t1 pad (-1 left, +1 right), rotation sense, sign of the second turn, first angle.
 _SIDE, _FD, _SIGMA2, _ANGLE = range(4)
-#: Pad contact sets larger than this are reduced to the extreme points of their (y, z) projection for phase 5.
-_PAD_REDUCE = 24
+#: Phase 5 tests at most this many pairs of pad contacts; beyond, a contact set is reduced to its extreme points.
+_PAIRS_MAX = 4096
 
 
 @numba.njit(**_JIT)
@@ -263,32 +263,32 @@ def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, xy, vals,
 
 
 @numba.njit(**_JIT)
-def _pads_intersect(uf, mask, on_t1_left, x1, x3, accept, angle_tol, tie, ys, zs, pad) -> bool:
+def _pads_intersect(uf, mask, on_t1_left, x1, x3, accept, angle_tol, tie, pad) -> bool:
     """Phase 5 of one row (final points ``uf (M, 3)``): whether the convex hulls of the points on the two pads
     (within ``accept`` of the pad planes through the contacts, x = ``x1`` on the t1 pad and ``x3`` opposite)
-    intersect in the pad plane (y, z). A contact set larger than ``_PAD_REDUCE`` is reduced to the extreme points
-    of its projection first (the test only depends on those)."""
+    intersect in the pad plane (y, z), by :func:`._geometry.hulls_intersect` (``pad (2, M, 2)`` is scratch). When
+    the pairs of contacts exceed ``_PAIRS_MAX``, the larger contact set (then the other) is reduced to the extreme
+    points of its projection first (the test only depends on those)."""
     xl, xr = (x1, x3) if on_t1_left else (x3, x1)
     counts = np.zeros(2, dtype=np.int64)
     for j in range(uf.shape[0]):
         if mask[j]:
             for s in range(2):
                 if (uf[j, 0] <= xl + accept) if s == 0 else (uf[j, 0] >= xr - accept):
-                    ys[s, counts[s]], zs[s, counts[s]] = uf[j, 1], uf[j, 2]
+                    pad[s, counts[s], 0], pad[s, counts[s], 1] = uf[j, 1], uf[j, 2]
                     counts[s] += 1
-    for s in range(2):
+    first = 0 if counts[0] >= counts[1] else 1
+    for s in (first, 1 - first):
         cnt = counts[s]
-        if cnt > _PAD_REDUCE:
+        if counts[0] * counts[1] > _PAIRS_MAX and cnt > 3:
             xy = np.empty((1, cnt, 2))
-            xy[0, :, 0], xy[0, :, 1] = ys[s, :cnt], zs[s, :cnt]
+            xy[0] = pad[s, :cnt]
             index = np.zeros((1, cnt), dtype=np.int64)
             count = np.zeros(1, dtype=np.int64)
             _hull_rows(xy, np.ones((1, cnt), dtype=np.bool_), tie, index, count)
             for i in range(count[0]):
-                pad[s, i, 0], pad[s, i, 1] = xy[0, index[0, i], 0], xy[0, index[0, i], 1]
+                pad[s, i] = xy[0, index[0, i]]
             counts[s] = count[0]
-        else:
-            pad[s, :cnt, 0], pad[s, :cnt, 1] = ys[s, :cnt], zs[s, :cnt]
     return geo.hulls_intersect(pad[0], counts[0], pad[1], counts[1], angle_tol, tie)
 
 
@@ -313,7 +313,6 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
     sup = np.empty((k_hull, 3))
     ur = np.empty((m, 3))
     xy, vals, cands = np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64)
-    ys, zs = np.empty((2, m)), np.empty((2, m))
     pad = np.empty((2, m, 2))
     a2 = np.empty(3)
     c_w = np.empty(3)
@@ -397,8 +396,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
                         for i in range(3):
                             ur[j, i] = (out[i, 0] * u[r, j, 0] + out[i, 1] * u[r, j, 1] + out[i, 2] * u[r, j, 2]
                                         + out[i, 3])
-                if _pads_intersect(ur, mask[r], side < 0.0, ur[t1, 0], ur[t3, 0], accept, angle_tol, tie, ys, zs,
-                                   pad):
+                if _pads_intersect(ur, mask[r], side < 0.0, ur[t1, 0], ur[t3, 0], accept, angle_tol, tie, pad):
                     code[r, slot] = _OK
             if slot == 1 or not balanced or (ok and angle < flat):
                 break

@@ -165,3 +165,125 @@ def test_declared_round_part_with_a_feature_is_valid_only_when_declared():
     assert declared.valid, declared.reasons
     plain = grasp_update(cylinder(16, axis_x=True, bump=True), belief, X_WG, mode="linear")
     assert plain.reasons == (BALANCED_FIRST,)
+
+
+# --- compiled kernels: outcomes pinned from the numpy implementation they replaced ----------------------------
+
+#: part: (X_WO as xyzrpy, gripper tip position; top-down, closing along world y), scenes of ``uamp bench actions``.
+PINNED_SCENES = {
+    "motor": ([-0.0205667163, 0.001058084, 0.0350433051, -0.2403941855, -0.1653938261, 0.0200211442],
+              [0.0, 0.0, 0.040494226]),
+    "bearing": ([0.0, 0.0, 0.0, 0.0, 1.5707963268, 0.0], [0.0, 0.0, 0.015]),
+    "panel_bearing": ([-0.0594681983, -0.0365775841, 0.0, 0.0, 0.0, 0.0], [0.0, 0.0, 0.0125]),
+    "idler_pin": ([0.0, 0.0, 0.002, 0.0, -1.5707963268, 0.0], [0.0, 0.0, 0.016]),
+}
+#: Per-particle reason codes ("." ok, U unstable, T cannot grasp) and a weighted digest of the 40 poses X_GO, as
+#: computed by the numpy implementation before the numba kernels (σ = 8 mm in x, y and 0.8 rad in yaw, world).
+PINNED = {
+    "motor": (".............U..........................", [-8.828823685574, 14.007800233448, 5.231455204197]),
+    "bearing": ("." * 40, [4.278099021128, -63.633681544387, 21.139097517837]),
+    "panel_bearing": ("..............T..........T......T....T..", [-18.835246448385, 14.931099870548, 14.843923082766]),
+    "idler_pin": ("....T.........TT.................T..T...", [11.427491208946, 46.1809993512, -17.041659451777]),
+}
+DIGEST_WEIGHTS = np.random.default_rng(0).standard_normal((3, 3, 4))
+
+
+def pose_digest(out, reasons):
+    """Reason codes (first letter, "." for success) and three weighted sums of the poses' top rows."""
+    codes = "".join("." if r == "" else r[0] for r in reasons)
+    w = np.arange(1, len(out) + 1) / len(out)
+    return codes, np.einsum("n,nij,kij->k", w, out[:, :3, :], DIGEST_WEIGHTS)
+
+
+def world_particles(X_WO, X_WG, sigma, n=40, seed=11):
+    """``X_GO (n, 4, 4)`` for world perturbations ξ ~ N(0, diag(σ)²) of X_WO (x, y, yaw)."""
+    xi = np.random.default_rng(seed).standard_normal((n, 6)) * np.asarray(sigma)
+    return se3.inverse(X_WG) @ se3.exp(xi) @ X_WO
+
+
+@pytest.mark.parametrize("name", list(PINNED))
+def test_kernel_outcomes_equal_the_numpy_implementation(name):
+    from uamp_drake.parts import get_part
+
+    wo, tip = PINNED_SCENES[name]
+    X_WO, X_WG = se3.xyzrpy_to_matrix(np.array(wo)), se3.make_pose(R_TOP_DOWN, np.array(tip))
+    geom = part_geometry(get_part(name))
+    X_GO = world_particles(X_WO, X_WG, [8e-3, 8e-3, 0.0, 0.0, 0.0, 0.8])
+    out, reasons, _ = grasp_poses(geom, X_WG, X_GO, GripperModel(), Tolerances.for_size(geom.size),
+                                  split_rng=np.random.default_rng(3))
+    codes, digest = pose_digest(out, reasons)
+    assert codes == PINNED[name][0]
+    # Rounding-level differences only (ties within the 1e-9 rad angle tolerance may pick another point).
+    np.testing.assert_allclose(digest, PINNED[name][1], rtol=0, atol=1e-7)
+    assert np.allclose(out[reasons != ""], X_GO[reasons != ""])  # failed particles keep their pose
+
+
+def test_linear_kernel_motion_matches_the_numpy_implementation():
+    from uamp_drake.parts import get_part
+
+    wo, tip = PINNED_SCENES["motor"]
+    X_WO, X_WG = se3.xyzrpy_to_matrix(np.array(wo)), se3.make_pose(R_TOP_DOWN, np.array(tip))
+    belief = PoseBelief(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.05**2]), "W").transformed(se3.inverse(X_WG), "G")
+    lin = grasp_update(get_part("motor"), belief, X_WG, mode="linear")
+    _, digest = pose_digest(lin.belief.mean[None], [""])
+    np.testing.assert_allclose(digest, [-0.0299531583, -0.280786608489, -0.269198252571], rtol=0, atol=1e-9)
+    std = np.sqrt(np.clip(np.diag(lin.belief.cov), 0, None))
+    assert std[2] == pytest.approx(1e-3, rel=1e-9) and np.all(np.delete(std, 2) < 1e-12)  # only z_G stays open
+
+
+def test_hulls_intersect_matches_a_linear_program():
+    from scipy.optimize import linprog
+
+    from uamp_drake.actions._geometry import hulls_intersect
+
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        na, nb = rng.integers(1, 7, size=2)
+        a, b = rng.normal(size=(na, 2)), rng.normal(size=(nb, 2)) + rng.normal(size=2) * 1.5
+        # conv(A) ∩ conv(B) ≠ ∅ iff λ, μ >= 0 with Σλ = Σμ = 1 and Aᵀλ = Bᵀμ is feasible.
+        eq = np.block([[a.T, -b.T], [np.ones((1, na)), np.zeros((1, nb))], [np.zeros((1, na)), np.ones((1, nb))]])
+        feasible = linprog(np.zeros(na + nb), A_eq=eq, b_eq=[0, 0, 1, 1], bounds=(0, None)).status == 0
+        assert hulls_intersect(a, na, b, nb, 1e-9, 1e-12) == feasible
+    # Touching counts, whatever the order of the points: a vertex on an edge, collinear segments end to end.
+    square = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    for pts in (np.array([[1.0, 0.5], [2.0, 0.5]]), np.array([[2.0, 0.5], [1.0, 0.5]])):
+        assert hulls_intersect(square, 4, pts, 2, 1e-9, 1e-12)
+        assert not hulls_intersect(square, 4, pts + [1e-6, 0.0], 2, 1e-9, 1e-12)
+    seg = np.array([[0.0, 0.0], [1.0, 0.0]])
+    assert hulls_intersect(seg, 2, seg + [1.0, 0.0], 2, 1e-9, 1e-12)
+    assert not hulls_intersect(seg, 2, seg + [1.0 + 1e-6, 0.0], 2, 1e-9, 1e-12)
+    assert not hulls_intersect(seg, 1, seg[1:], 1, 1e-9, 1e-12)  # two distinct points
+    assert hulls_intersect(seg, 1, seg[:1] + 1e-13, 1, 1e-9, 1e-12)  # within tie
+
+
+def test_caliper_chain_turns_each_edge_flat_once():
+    from uamp_drake.actions._geometry import caliper_row
+
+    rng = np.random.default_rng(5)
+    for _ in range(50):
+        ang = np.sort(rng.uniform(0, 2 * np.pi, size=rng.integers(3, 12)))
+        P = np.c_[np.cos(ang), np.sin(ang)] * rng.uniform(0.5, 2.0)  # CCW convex polygon
+        n = len(P)
+        for fd, sign in ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)):
+            p0 = int(np.argmin(sign * P[:, 0]))  # the pad starts at the polygon's extreme point
+            pos, nxt, alpha = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n)
+            k = caliper_row(P, n, p0, fd, sign, pos, nxt, alpha)
+            assert 1 <= k <= n and pos[0] == p0 and np.array_equal(nxt[:k], (pos[:k] - int(fd)) % n)
+            assert np.all(np.diff(alpha[:k]) >= 0) and np.all((alpha[:k] >= 0) & (alpha[:k] < 2 * np.pi))
+            # At alpha_k (turned by fd·alpha_k about z) the edge pos -> nxt is parallel to the pad (x constant).
+            e = P[nxt[:k]] - P[pos[:k]]
+            c, s = np.cos(fd * alpha[:k]), np.sin(fd * alpha[:k])
+            assert np.allclose(c * e[:, 0] - s * e[:, 1], 0.0, atol=1e-12)
+    assert caliper_row(P[:1], 1, 0, 1.0, 1.0, pos, nxt, alpha) == 0
+
+
+def test_complex_step_atan2_gives_exact_derivatives():
+    from uamp_drake.actions._geometry import COMPLEX_STEP, atan2
+
+    y, x = np.array([0.3, -1.2, 2.0]), np.array([-0.7, 0.4, 1e-3])
+    assert np.array_equal(atan2(y, x), np.arctan2(y, x)) or np.allclose(atan2(y, x), np.arctan2(y, x), atol=1e-15)
+    dy = np.imag(atan2(y + 1j * COMPLEX_STEP, x + 0j)) / COMPLEX_STEP
+    dx = np.imag(atan2(y + 0j, x + 1j * COMPLEX_STEP)) / COMPLEX_STEP
+    np.testing.assert_allclose(dy, x / (x * x + y * y), rtol=1e-14)
+    np.testing.assert_allclose(dx, -y / (x * x + y * y), rtol=1e-14)
+    assert atan2(y, x).dtype == np.float64

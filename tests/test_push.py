@@ -130,3 +130,70 @@ def test_balanced_push_of_an_asymmetric_part():
     placed = X_WG @ out
     yaw = np.round(np.arctan2(placed[:, 1, 0], placed[:, 0, 0]), 6)
     assert len(set(yaw[reasons == ""])) >= 2
+
+
+# --- compiled kernels: outcomes pinned from the numpy implementation they replaced ----------------------------
+
+#: part: (X_WO as xyzrpy, end of the push: gripper position and heading), scenes of ``uamp bench actions``.
+PINNED_SCENES = {
+    "motor": ([-0.0205667163, 0.001058084, 0.0350433051, -0.2403941855, -0.1653938261, 0.0200211442],
+              [0.0198764176, 0.0107997925, 0.0, -2.6438716317]),
+    "bearing": ([0.0, 0.0, 0.0, 0.0, 1.5707963268, 0.0], [-0.0243179125, -0.019957195, 0.0, 0.687223393]),
+    "shaft": ([0.0, 6.1915e-05, 0.0, 0.0, -1.5707963268, 0.0], [0.009415377, 0.0012395579, 0.0, -3.0106929597]),
+    "base": ([-0.1000194642, 0.0578207074, 0.0, 1.5707963268, 0.0, 0.0], [0.0, -0.0502793973, 0.0, 1.5707963268]),
+}
+#: (part, σ_xy [m], σ_yaw [rad]): per-particle reason codes ("." ok, g not reached, T cannot be pushed) and a
+#: weighted digest of the 40 poses X_GO, as computed by the numpy implementation before the numba kernels.
+PINNED = {
+    ("motor", 2e-3, 0.1): ("." * 40, [-7.968582571316, 18.125155716617, 8.446635596304]),
+    ("bearing", 2e-3, 0.1): ("." * 40, [-34.348966793016, -50.878216090007, 45.487837418215]),
+    ("shaft", 2e-3, 0.1): ("....g" + "." * 35, [-22.625284774498, 36.799654794196, -17.51131846771]),
+    ("base", 2e-3, 0.1): ("..............g..g..gg...g......g....g..",
+                          [27.997659871924, 32.115078900054, 3.70014446414]),
+    ("base", 8e-3, 0.8): ("g..gTTgTgTggggTTTg.TTgTTg.g.TgggTT.TTTTg",
+                          [16.753028545158, 24.377869811793, 4.678824473001]),
+}
+DIGEST_WEIGHTS = np.random.default_rng(0).standard_normal((3, 3, 4))
+
+
+def pinned_scene(name):
+    wo, (x, y, z, heading) = PINNED_SCENES[name]
+    X_WG = se3.make_pose(se3.rot_z(heading) @ R_TOP_DOWN, np.array([x, y, z]))
+    return se3.xyzrpy_to_matrix(np.array(wo)), X_WG
+
+
+def pose_digest(out, reasons):
+    """Reason codes (first letter, "." for success) and three weighted sums of the poses' top rows."""
+    codes = "".join("." if r == "" else r[0] for r in reasons)
+    w = np.arange(1, len(out) + 1) / len(out)
+    return codes, np.einsum("n,nij,kij->k", w, out[:, :3, :], DIGEST_WEIGHTS)
+
+
+@pytest.mark.parametrize(("name", "sigma_xy", "sigma_yaw"), list(PINNED))
+def test_kernel_outcomes_equal_the_numpy_implementation(name, sigma_xy, sigma_yaw):
+    from uamp_drake.actions._geometry import part_geometry
+    from uamp_drake.parts import get_part
+
+    X_WO, X_WG = pinned_scene(name)
+    xi = np.random.default_rng(11).standard_normal((40, 6)) * np.array([sigma_xy, sigma_xy, 0, 0, 0, sigma_yaw])
+    X_GO = se3.inverse(X_WG) @ se3.exp(xi) @ X_WO
+    geom = part_geometry(get_part(name))
+    out, reasons, contacts = push_poses(geom, X_WG, X_GO, GripperModel(), Tolerances.for_size(geom.size),
+                                        split_rng=np.random.default_rng(3))
+    codes, digest = pose_digest(out, reasons)
+    assert codes == PINNED[(name, sigma_xy, sigma_yaw)][0]
+    np.testing.assert_allclose(digest, PINNED[(name, sigma_xy, sigma_yaw)][1], rtol=0, atol=1e-7)
+    assert np.allclose(out[reasons != ""], X_GO[reasons != ""])  # failed particles keep their pose
+    assert np.all(np.abs(contacts.fd) == 1.0)
+
+
+def test_linear_kernel_motion_matches_the_numpy_implementation():
+    from uamp_drake.parts import get_part
+
+    X_WO, X_WG = pinned_scene("motor")
+    belief = in_gripper(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.05**2]), X_WG)
+    lin = push_update(get_part("motor"), belief, X_WG, mode="linear")
+    _, digest = pose_digest(lin.belief.mean[None], [""])
+    np.testing.assert_allclose(digest, [-0.404298607458, 0.927862146362, 0.434683805963], rtol=0, atol=1e-9)
+    std = np.sqrt(np.clip(np.diag(lin.belief.cov), 0, None))
+    assert std[1] == pytest.approx(1e-3, rel=1e-9) and np.all(np.delete(std, 1) < 1e-12)  # only y_G stays open

@@ -141,7 +141,8 @@ def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, 
     for r in range(u.shape[0]):
         need_alt[r] = False
         code[r, :] = _OK
-        if skip[r]:
+        if skip[r]:  # failed already; contacts of no consequence
+            val[r, :, 0] = 1.0
             continue
         n = hn[r]
         xmin = np.inf

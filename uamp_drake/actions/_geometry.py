@@ -271,41 +271,31 @@ def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, n
     count : (N,) int
         Number of points in each set.
     """
-    points = np.ascontiguousarray(points, dtype=np.float64)
-    mask = np.ascontiguousarray(mask, dtype=np.bool_)
-    if points.ndim != 3 or points.shape[2] != 2 or mask.shape != points.shape[:2]:
-        raise ValueError(f"points must be (N, K, 2) with a matching (N, K) mask, got {points.shape}, {mask.shape}")
-    gap = np.empty(len(points))
-    count = np.empty(len(points), dtype=np.int64)
-    _gap_rows(points, mask, gap, count)
-    return gap, count
+    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), 4.0 * np.pi)  # finite sentinel
+    ang = np.sort(ang, axis=-1)
+    count = mask.sum(axis=-1)
+    k = ang.shape[-1]
+    diffs = np.diff(ang, axis=-1)
+    valid = np.arange(k - 1)[None, :] < (count[:, None] - 1)
+    inner = np.where(valid, diffs, -np.inf).max(axis=-1, initial=-np.inf)
+    last = np.take_along_axis(ang, np.clip(count - 1, 0, k - 1)[:, None], axis=-1)[:, 0]
+    wrap = ang[:, 0] + 2.0 * np.pi - last
+    gap = np.maximum(inner, wrap)
+    return np.where(count >= 2, gap, 2.0 * np.pi), count
 
 
-@numba.njit(**_JIT)
-def angular_gap(ang: np.ndarray, count: int) -> float:
-    """Largest gap [rad] between the angles ``ang[:count]`` around the circle (sorts them in place); 2π for
-    fewer than two angles."""
-    if count < 2:
-        return 2.0 * np.pi
-    a = ang[:count]
-    a.sort()
-    gap = a[0] + 2.0 * np.pi - a[count - 1]
-    for i in range(count - 1):
-        gap = max(gap, a[i + 1] - a[i])
-    return gap
+def strictly_inside(
+    point: np.ndarray, points: np.ndarray, mask: np.ndarray, angle_tol: float, tie: float
+) -> np.ndarray:
+    """True where ``point (N, 2)`` lies strictly inside the convex hull of the masked ``points (N, K, 2)``.
 
+    A point closer than ``tie`` to one of the set's points is on the boundary (not inside).
+    """
+    rel = points - point[:, None, :]
+    near = mask & (np.einsum("nkd,nkd->nk", rel, rel) < tie * tie)
+    gap, count = max_angular_gap(rel, mask)
+    return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
 
-@numba.njit(**_JIT)
-def _gap_rows(points: np.ndarray, mask: np.ndarray, gap: np.ndarray, count: np.ndarray) -> None:
-    ang = np.empty(points.shape[1])
-    for r in range(points.shape[0]):
-        c = 0
-        for k in range(points.shape[1]):
-            if mask[r, k]:
-                ang[c] = math.atan2(points[r, k, 1], points[r, k, 0])
-                c += 1
-        gap[r] = angular_gap(ang, c)
-        count[r] = c
 
 
 @numba.njit(**_JIT)

@@ -1,10 +1,14 @@
-"""Shared, vectorised geometry for the extrinsic action models (Place, Grasp, Push).
+"""Shared geometry for the extrinsic action models (Place, Grasp, Push).
 
-Everything here is batched over leading axes (particles) and, where marked *complex-safe*, accepts complex
+The numpy functions are batched over leading axes (particles) and, where marked *complex-safe*, accept complex
 arrays so that the linearised modes can differentiate the outcome maps by the **complex step**
 (``f'(x) = Im f(x + i h) / h`` with ``h = 1e-30``). Complex-step derivatives are exact to machine precision
 (no subtractive cancellation), which is why we use them instead of finite differences (ALGORITHMS.md §3.4).
-Branch decisions (signs, comparisons) are always taken on the real part.
+Branch decisions (signs, comparisons) are always taken on the real part. The compiled (numba) helpers work on one
+particle's arrays and are called from the grasp and push kernels: :func:`atan2_cs` (complex-safe scalar
+``atan2``, also the ufunc :func:`atan2`), :func:`hulls_intersect` and :func:`caliper_row`. Numba caches a kernel
+per file and does not notice edits to helpers it compiles in from other files: after changing one of these,
+delete the ``__pycache__/*.nbi``/``*.nbc`` caches of ``grasp`` and ``push`` too.
 
 Tolerances (ALGORITHMS.md §10.3 fix): the reference compares float32-mesh coordinates with an absolute 1e-9 m,
 which fails on CAD faces that are coplanar only to 1e-7…1e-6 m, and uses an absolute 1 mm acceptance slack that is
@@ -102,42 +106,6 @@ def atan2(y, x):
     return atan2_cs(y, x)
 
 
-def sabs(x: np.ndarray) -> np.ndarray:
-    """Complex-safe ``|x|`` (sign taken from the real part)."""
-    return x * np.where(np.real(x) < 0.0, -1.0, 1.0)
-
-
-def norm(v: np.ndarray) -> np.ndarray:
-    """Complex-safe Euclidean norm over the last axis."""
-    return np.sqrt(np.sum(v * v, axis=-1))
-
-
-def normalize(v: np.ndarray) -> np.ndarray:
-    """Complex-safe unit vectors over the last axis (zero vectors stay zero)."""
-    n = norm(v)
-    return v / np.where(np.real(n) > 0.0, n, 1.0)[..., None]
-
-
-def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Complex-safe cross product over the last axis."""
-    return np.stack(
-        [
-            a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-            a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-            a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0],
-        ],
-        axis=-1,
-    )
-
-
-def axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    """Complex-safe Rodrigues rotation ``(..., 3, 3)`` about unit ``axis (..., 3)`` by ``angle (...)``."""
-    c, s = np.cos(angle)[..., None, None], np.sin(angle)[..., None, None]
-    k = skew(axis)
-    outer = axis[..., :, None] * axis[..., None, :]
-    return c * np.eye(3) + s * k + (1.0 - c) * outer
-
-
 def rot_z(angle: np.ndarray) -> np.ndarray:
     """Complex-safe rotation about z, ``(..., 3, 3)``."""
     c, s = np.cos(angle), np.sin(angle)
@@ -162,11 +130,6 @@ def pose(rot: np.ndarray, trans: np.ndarray) -> np.ndarray:
     out[..., :3, 3] = trans
     out[..., 3, 3] = 1.0
     return out
-
-
-def so3_angle(rot: np.ndarray) -> np.ndarray:
-    """Rotation angles [rad] of ``rot (..., 3, 3)`` (real)."""
-    return np.arccos(np.clip((np.trace(rot, axis1=-2, axis2=-1) - 1.0) / 2.0, -1.0, 1.0))
 
 
 def transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
@@ -249,11 +212,6 @@ def robust_argmin(values: np.ndarray, tol: float) -> np.ndarray:
     return np.argmax(values <= vmin + tol, axis=-1)
 
 
-def take(points: np.ndarray, index: np.ndarray) -> np.ndarray:
-    """``points[n, index[n]]`` for ``points (N, K, D)`` and ``index (N,)`` -> ``(N, D)``."""
-    return np.take_along_axis(points, index[:, None, None], axis=1)[:, 0]
-
-
 def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Largest angular gap of 2-D points around the origin, per batch.
 
@@ -297,7 +255,6 @@ def strictly_inside(
     return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
 
 
-
 @numba.njit(**_JIT)
 def hulls_intersect(a: np.ndarray, na: int, b: np.ndarray, nb: int, angle_tol: float, tie: float) -> bool:
     """Whether the convex hulls of the 2-D point sets ``a[:na]`` and ``b[:nb]`` intersect (touching counts;
@@ -334,16 +291,6 @@ def hulls_intersect(a: np.ndarray, na: int, b: np.ndarray, nb: int, angle_tol: f
         return False
     span = math.atan2(abs(lo_x * hi_y - lo_y * hi_x), lo_x * hi_x + lo_y * hi_y)
     return span >= np.pi - angle_tol
-
-
-def compact(mask: np.ndarray, points: np.ndarray, k_max: int | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Gather the masked points of each batch to the front: ``(N, k, D)`` points and ``(N, k)`` mask."""
-    order = np.argsort(~mask, axis=-1, kind="stable")
-    k = int(mask.sum(axis=-1).max(initial=1)) if k_max is None else k_max
-    k = max(k, 1)
-    order = order[:, :k]
-    gathered = np.take_along_axis(points, order[..., None], axis=1)
-    return gathered, np.take_along_axis(mask, order, axis=1)
 
 
 # --- the part geometry the action models need ------------------------------------------------------

@@ -16,9 +16,16 @@ Unlike the reference (checks off in particle mode), unstable and undetermined pa
 action that might drop the part is invalid for the planner.
 
 Fixes of the reference (ALGORITHMS.md §10.3–10.4): the projected hull of the cut is built for all particles at
-once (:func:`._hull.hull_2d`) and the walk is evaluated as rotating calipers over its edges (:func:`_walk`), so it
-is bounded by construction (one turn) and contacts are indices of real points (no hull-to-mesh lookup); the pad
-contact sets of phase 5 are reduced to their extreme points; tolerances scale with the part.
+once (:func:`._hull.hull_2d`) and the walk is evaluated as rotating calipers over its edges (:func:`_grasp_walk`),
+so it is bounded by construction (one turn) and contacts are indices of real points (no hull-to-mesh lookup); large
+pad contact sets of phase 5 are reduced to their extreme points; tolerances scale with the part.
+
+Implementation: after the cut and the hull, phases 2–5 and the motion run in one compiled kernel over the
+particles (:func:`_grasp_rows`, numba); only the resolution of balanced starts (pose equivalence, random split)
+is numpy. The motion formula (:func:`_grasp_rotation`, :func:`_grasp_translation`) is written once for real and
+complex arguments: the linearised mode runs it on complex-step perturbations. The kernel compiles in helpers of
+:mod:`._geometry` and ``_hull._hull_rows``; numba's cache does not notice edits to them (delete this module's
+``__pycache__`` kernel caches after changing them).
 
 Balanced configurations (the reference decides them by rounding noise, §10.3) — a lever arm below
 ``Tolerances.balance`` (1e-6·size) is zero:

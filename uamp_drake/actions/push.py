@@ -16,8 +16,10 @@ CoG between its ends), "gripper does not reach the object" (the contact edge lie
 position), "Invalid gripper transform" (z_G not horizontal, all particles), "Balanced at the first rotation".
 
 Fixes of the reference (ALGORITHMS.md §10.3–10.4): the projected hull of the cut is built for all particles at
-once (:func:`._hull.hull_2d`) and the walk is evaluated over all its edges at once (rotating calipers), bounded by
-one turn; tolerances scale with the part. A CoG exactly in front of the first contact (lever arm below
+once (:func:`._hull.hull_2d`) and the walk is evaluated over its edges as rotating calipers (:func:`_push_walk`,
+compiled with the motion in one kernel over the particles, :func:`_push_rows`), bounded by one turn; tolerances
+scale with the part. The motion formula (:func:`_push_motion`) is written once for real and complex arguments (the
+linearised mode runs it on complex-step perturbations). A CoG exactly in front of the first contact (lever arm below
 ``Tolerances.balance`` = 1e-6·size; the reference decides it by rounding noise) has no torque, so the sense of the
 turn is undetermined: a sense in which an edge already lies flat on the face is taken; else, if both senses end
 in equivalent poses (:meth:`._geometry.PartGeometry.equivalent`: a round part pushed at a vertex of its

@@ -1,4 +1,4 @@
-"""Batched 2-D convex hulls and caliper chains (uamp_drake.actions._hull) against scipy / direct geometry."""
+"""Batched 2-D convex hulls (uamp_drake.actions._hull) against scipy / direct geometry."""
 
 import numpy as np
 import pytest
@@ -6,7 +6,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import ConvexHull
 
-from uamp_drake.actions._hull import caliper_chain, compact, hull_2d
+from uamp_drake.actions._hull import hull_2d
 
 
 def _same_ccw(mine, ref):
@@ -47,21 +47,6 @@ def test_degenerate_sets():
     assert count[2] == 0  # empty row
     assert count[3] == 4 and _same_ccw(idx[3, :4], [0, 1, 2, 3])
     assert count[4] == 2 and {tuple(xy[4, j]) for j in idx[4, :2]} == {(0.0, 0.0), (0.01, 0.0)}
-
-
-def test_compact_gathers_rows():
-    mask = np.array([[False, True, True], [False, False, False], [True, False, True]])
-    idx, valid = compact(mask)
-    assert idx.tolist() == [[1, 2], [0, 0], [0, 2]] and valid.tolist() == [[True, True], [False, False], [True, True]]
-
-
-def test_caliper_chain_angles_turn_once_around_a_square():
-    # Unit square (CCW from the lower left); the left pad starts at the lower-left corner and walks clockwise
-    # (fd = +1): edges become flat on the pad after 0, π/2, π, 3π/2.
-    square = np.array([[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]]])
-    pos, nxt, alpha, valid = caliper_chain(square, np.array([4]), np.array([0]), np.array([1.0]), 1.0)
-    assert valid.all() and pos[0].tolist() == [0, 3, 2, 1] and nxt[0].tolist() == [3, 2, 1, 0]
-    assert np.allclose(alpha[0], [0.0, np.pi / 2, np.pi, 3 * np.pi / 2])
 
 
 def test_degenerate_rows_among_large_sets():

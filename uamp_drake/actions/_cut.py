@@ -32,17 +32,22 @@ import numpy as np
 
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
+#: Smallest common core reduced to its hull vertices: below it scipy's ConvexHull (~3 µs a point, ~0.1 ms a call)
+#: costs more than the points it removes save downstream (measured on the bench scenes, ``uamp bench actions``).
+_CORE_REDUCE_MIN = 100
 
 
 def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Reduce the vertices inside the region for every particle to their convex-hull vertices.
 
+    Cores of fewer than ``_CORE_REDUCE_MIN`` vertices are kept whole (exact too: a superset of the hull vertices).
     Returns the kept core indices and a (V,) mask of the mesh vertices strictly inside that hull (by more than
-    1e-9 of the part size): such a vertex — and a crossing on an edge, or a corner on a triangle, all of whose
-    vertices are — is inside the cut's hull for every particle, so it can never matter and is not evaluated.
+    1e-9 of the part size; none when the core is kept whole): such a vertex — and a crossing on an edge, or a
+    corner on a triangle, all of whose vertices are — is inside the cut's hull for every particle, so it can never
+    matter and is not evaluated.
     """
     deep = np.zeros(len(vertices), dtype=bool)
-    if len(core) < 5:
+    if len(core) < _CORE_REDUCE_MIN:
         return core, deep
     from scipy.spatial import ConvexHull, QhullError
 

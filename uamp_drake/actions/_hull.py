@@ -34,28 +34,6 @@ _PRUNE_MIN = 16
 _EPS = np.finfo(np.float64).eps
 
 
-def compact(mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Indices of the True entries of each row of ``mask (N, M)``, gathered to the front.
-
-    Returns
-    -------
-    index : (N, K) int array
-        Column indices, in increasing order; padded with the row's first index (or 0 for empty rows).
-    valid : (N, K) bool array
-        Which entries of ``index`` are real. ``K`` is the largest row count (at least 1).
-    """
-    counts = mask.sum(axis=1)
-    k = max(int(counts.max(initial=0)), 1)
-    rows, cols = np.nonzero(mask)
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    slot = np.arange(len(rows)) - starts[rows]
-    index = np.zeros((len(mask), k), dtype=np.int64)
-    index[rows, slot] = cols
-    valid = np.arange(k)[None, :] < counts[:, None]
-    first = index[:, :1]
-    return np.where(valid, index, first), valid
-
-
 def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, np.ndarray]:
     """Counter-clockwise convex hulls of the masked 2-D points of each batch row.
 
@@ -121,35 +99,47 @@ def _straight(ox: float, oy: float, ax: float, ay: float, bx: float, by: float, 
 
 
 @numba.njit(cache=True)
-def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float) -> int:
+def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float, edge: np.ndarray) -> int:
     """Akl–Toussaint: drop (in place, order kept) the points farther than 2·``tie`` (plus rounding) inside every edge
-    of the polygon of the extreme points in the eight directions k·45°; returns the new count."""
-    ext = np.zeros(8, dtype=np.int64)
-    best = np.full(8, -np.inf)
-    for i in range(n):
+    of the polygon of the extreme points in the eight directions k·45°; returns the new count.
+
+    ``edge (8, 5)`` is scratch (per edge: origin x, y, direction x, y, threshold).
+    """
+    # Extreme point per direction k·45° (counter-clockwise from +x): the first point of largest x, x + y, y, ...
+    e0 = e1 = e2 = e3 = e4 = e5 = e6 = e7 = 0
+    b0, b1, b2, b3 = px[0], px[0] + py[0], py[0], py[0] - px[0]
+    b4, b5, b6, b7 = -px[0], -px[0] - py[0], -py[0], px[0] - py[0]
+    for i in range(1, n):
         x, y = px[i], py[i]
-        vals = (x, x + y, y, y - x, -x, -x - y, -y, x - y)  # directions k·45°, counter-clockwise
-        for k in range(8):
-            if vals[k] > best[k]:
-                best[k] = vals[k]
-                ext[k] = i
+        if x > b0:
+            b0, e0 = x, i
+        if x + y > b1:
+            b1, e1 = x + y, i
+        if y > b2:
+            b2, e2 = y, i
+        if y - x > b3:
+            b3, e3 = y - x, i
+        if -x > b4:
+            b4, e4 = -x, i
+        if -x - y > b5:
+            b5, e5 = -x - y, i
+        if -y > b6:
+            b6, e6 = -y, i
+        if x - y > b7:
+            b7, e7 = x - y, i
+    ext = (e0, e1, e2, e3, e4, e5, e6, e7)
     size = 0.0
     for k in range(8):
         size = max(size, abs(px[ext[k]]) + abs(py[ext[k]]))
     margin = 2.0 * tie + 16.0 * _EPS * size  # covers the rounding of the edge tests
-    ex = np.empty(8)
-    ey = np.empty(8)
-    dx = np.empty(8)
-    dy = np.empty(8)
-    lim = np.empty(8)
     n_edges = 0
     for k in range(8):
         a, b = ext[k], ext[(k + 1) % 8]
         ux, uy = px[b] - px[a], py[b] - py[a]
         length = np.sqrt(ux * ux + uy * uy)
         if length > 0.0:  # repeated extreme points add no edge
-            ex[n_edges], ey[n_edges], dx[n_edges], dy[n_edges] = px[a], py[a], ux, uy
-            lim[n_edges] = margin * length
+            edge[n_edges, 0], edge[n_edges, 1], edge[n_edges, 2], edge[n_edges, 3] = px[a], py[a], ux, uy
+            edge[n_edges, 4] = margin * length
             n_edges += 1
     if n_edges < 3:  # a point or a segment: nothing is strictly inside
         return n
@@ -158,7 +148,7 @@ def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float) -
         x, y = px[i], py[i]
         inside = True
         for e in range(n_edges):
-            if dx[e] * (y - ey[e]) - dy[e] * (x - ex[e]) <= lim[e]:
+            if edge[e, 2] * (y - edge[e, 1]) - edge[e, 3] * (x - edge[e, 0]) <= edge[e, 4]:
                 inside = False
                 break
         if not inside:
@@ -167,34 +157,49 @@ def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float) -
     return kept
 
 
+#: Runs of this many points are insertion-sorted before merging.
+_RUN = 16
+
+
+@numba.njit(cache=True, inline="always")
+def _before(ax: float, ay: float, bx: float, by: float) -> bool:
+    """Whether (ax, ay) sorts strictly before (bx, by): x, then y."""
+    return ax < bx or (ax == bx and ay < by)
+
+
 @numba.njit(cache=True)
-def _lex_sort(px: np.ndarray, py: np.ndarray, order: np.ndarray, tmp: np.ndarray, n: int) -> None:
-    """Sort ``order[:n]`` (positions into ``px``/``py``) by (x, y), stably: bottom-up merge sort."""
-    src, dst = order, tmp
-    in_tmp = False
-    width = 1
+def _lex_sort(sx: np.ndarray, sy: np.ndarray, sc: np.ndarray, tx: np.ndarray, ty: np.ndarray, tc: np.ndarray,
+              n: int) -> None:
+    """Sort the points ``sx, sy, sc[:n]`` (x, y, column) in place by (x, y), stably (equal points keep their
+    order): insertion sort of runs of ``_RUN``, then bottom-up merges through the scratch ``tx, ty, tc``."""
+    for lo in range(0, n, _RUN):
+        for i in range(lo + 1, min(lo + _RUN, n)):
+            x, y, c = sx[i], sy[i], sc[i]
+            j = i
+            while j > lo and _before(x, y, sx[j - 1], sy[j - 1]):
+                sx[j], sy[j], sc[j] = sx[j - 1], sy[j - 1], sc[j - 1]
+                j -= 1
+            sx[j], sy[j], sc[j] = x, y, c
+    ax, ay, ac, bx, by, bc = sx, sy, sc, tx, ty, tc
+    in_scratch = False
+    width = _RUN
     while width < n:
         for lo in range(0, n, 2 * width):
             mid = min(lo + width, n)
             hi = min(lo + 2 * width, n)
             i, j = lo, mid
             for k in range(lo, hi):
-                if i < mid and j < hi:
-                    a, b = src[i], src[j]
-                    take_b = px[b] < px[a] or (px[b] == px[a] and py[b] < py[a])
-                else:
-                    take_b = i >= mid
-                if take_b:
-                    dst[k] = src[j]
+                if j < hi and (i >= mid or _before(ax[j], ay[j], ax[i], ay[i])):
+                    bx[k], by[k], bc[k] = ax[j], ay[j], ac[j]
                     j += 1
                 else:
-                    dst[k] = src[i]
+                    bx[k], by[k], bc[k] = ax[i], ay[i], ac[i]
                     i += 1
-        src, dst = dst, src
-        in_tmp = not in_tmp
+        ax, ay, ac, bx, by, bc = bx, by, bc, ax, ay, ac
+        in_scratch = not in_scratch
         width *= 2
-    if in_tmp:
-        order[:n] = tmp[:n]
+    if in_scratch:
+        sx[:n], sy[:n], sc[:n] = ax[:n], ay[:n], ac[:n]
 
 
 @numba.njit(cache=True)
@@ -223,21 +228,40 @@ def _chain(sx: np.ndarray, sy: np.ndarray, n: int, st: np.ndarray) -> int:
 
 
 @numba.njit(cache=True)
-def _simplify(sx: np.ndarray, sy: np.ndarray, st: np.ndarray, h: int, tie: float) -> int:
+def _simplify(sx: np.ndarray, sy: np.ndarray, st: np.ndarray, h: int, tie: float, prv: np.ndarray,
+              nxt: np.ndarray) -> int:
     """Drop (in place, cyclically, until none is left) the vertices of the CCW polygon ``st[:h]`` that are no
-    extreme point within ``tie`` (:func:`_straight`); returns the new count, 1 if two remain within ``tie``."""
-    changed = True
-    while changed and h > 2:
-        changed = False
-        i = 0
-        while i < h and h > 2:
-            u, v, w = st[(i + h - 1) % h], st[i], st[(i + 1) % h]
-            if _straight(sx[u], sy[u], sx[v], sy[v], sx[w], sy[w], tie):
-                st[i : h - 1] = st[i + 1 : h].copy()
-                h -= 1
-                changed = True
-            else:
-                i += 1
+    extreme point within ``tie`` (:func:`_straight`); returns the new count, 1 if two remain within ``tie``.
+
+    Each pass visits the polygon from its first vertex on; a dropped vertex is unlinked (``prv``/``nxt``: scratch
+    links of at least ``h`` entries) and the pass goes on with its successor.
+    """
+    if h > 2:
+        for i in range(h):
+            prv[i], nxt[i] = i - 1, i + 1
+        prv[0], nxt[h - 1] = h - 1, 0
+        head = 0
+        changed = True
+        while changed and h > 2:
+            changed = False
+            node = head
+            for _ in range(h):  # every vertex present at the start of the pass, in order
+                if h <= 2:
+                    break
+                u, v, w = st[prv[node]], st[node], st[nxt[node]]
+                after = nxt[node]
+                if _straight(sx[u], sy[u], sx[v], sy[v], sx[w], sy[w], tie):
+                    nxt[prv[node]], prv[after] = after, prv[node]
+                    if node == head:
+                        head = after
+                    h -= 1
+                    changed = True
+                node = after
+        node = head
+        for i in range(h):  # the remaining vertices (positions in st, increasing) back to the front
+            prv[i] = st[node]
+            node = nxt[node]
+        st[:h] = prv[:h]
     if h == 2 and (sx[st[0]] - sx[st[1]]) ** 2 + (sy[st[0]] - sy[st[1]]) ** 2 <= tie * tie:
         h = 1
     return h
@@ -273,20 +297,17 @@ def _representative(
 
 @numba.njit(cache=True)
 def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, count: np.ndarray) -> int:
-    """Per row of ``xy (N, M, 2)``: gather, prune, sort, chain, representatives; fills ``index``/``count``.
+    """Per row of ``xy (N, M, 2)``: gather, prune, sort, chain, simplify, representatives; fills ``index``/``count``.
 
-    Returns the first row with a non-finite masked point (nothing is valid then), else -1.
+    All scratch is allocated once per call. Returns the first row with a non-finite masked point (nothing is valid
+    then), else -1.
     """
     n_rows, m = mask.shape
-    px = np.empty(m)
-    py = np.empty(m)
-    pc = np.empty(m, dtype=np.int64)
-    order = np.empty(m, dtype=np.int64)
-    tmp = np.empty(m, dtype=np.int64)
-    sx = np.empty(m)
-    sy = np.empty(m)
-    sc = np.empty(m, dtype=np.int64)
+    sx, sy, sc = np.empty(m), np.empty(m), np.empty(m, dtype=np.int64)
+    tx, ty, tc = np.empty(m), np.empty(m), np.empty(m, dtype=np.int64)
     st = np.empty(2 * m + 1, dtype=np.int64)
+    prv, nxt = np.empty(2 * m + 1, dtype=np.int64), np.empty(2 * m + 1, dtype=np.int64)
+    edge = np.empty((8, 5))
     for r in range(n_rows):
         n = 0
         for j in range(m):
@@ -294,47 +315,18 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
                 x, y = xy[r, j, 0], xy[r, j, 1]
                 if not (np.isfinite(x) and np.isfinite(y)):
                     return r
-                px[n], py[n], pc[n] = x, y, j
+                sx[n], sy[n], sc[n] = x, y, j
                 n += 1
         if n == 0:
             count[r] = 0
             index[r, :] = 0
             continue
         if n > _PRUNE_MIN:
-            n = _prune(px, py, pc, n, tie)
-        for i in range(n):
-            order[i] = i
-        _lex_sort(px, py, order, tmp, n)
-        for i in range(n):
-            o = order[i]
-            sx[i], sy[i], sc[i] = px[o], py[o], pc[o]
-        h = _simplify(sx, sy, st, _chain(sx, sy, n, st), tie)
+            n = _prune(sx, sy, sc, n, tie, edge)
+        _lex_sort(sx, sy, sc, tx, ty, tc, n)
+        h = _simplify(sx, sy, st, _chain(sx, sy, n, st), tie, prv, nxt)
         for k in range(h):
             index[r, k] = _representative(sx, sy, sc, n, st, h, k, tie)
         index[r, h:] = index[r, 0]
         count[r] = h
     return -1
-
-
-def caliper_chain(P, n, p0, fd, sign):
-    """Contact chain of one pad (grasp) or of the pusher face on the CCW hulls ``P (N, H, 2)`` with ``n (N,)`` vertices.
-
-    Starting at hull position ``p0`` and stepping by ``−fd`` (the reference's ``(L − fd) mod n``), returns per
-    step k the positions of the contact and of the next vertex, the absolute turn ``α_k`` (radians from the
-    original orientation) at which the edge between them lies flat on the pad, and which steps exist (within one
-    turn). ``sign`` = +1 for the left pad, −1 for the right pad (the walk on the point-reflected polygon).
-    """
-    rows = np.arange(len(P))[:, None]
-    k = np.arange(P.shape[1])[None, :]
-    nn = np.maximum(n, 1)[:, None]
-    step = fd.astype(np.int64)[:, None]
-    pos = (p0[:, None] - step * k) % nn
-    nxt = (p0[:, None] - step * (k + 1)) % nn
-    e = sign * (P[rows, nxt] - P[rows, pos])
-    raw = np.arctan2(e[..., 0], fd[:, None] * e[..., 1])
-    first = np.arctan2(np.maximum(e[:, 0, 0], 0.0), fd * e[:, 0, 1])
-    inc = np.mod(np.diff(raw, axis=1), 2.0 * np.pi)
-    inc = np.where(inc > 2.0 * np.pi - 1e-9, 0.0, inc)  # rounding on a straight turn
-    alpha = first[:, None] + np.concatenate([np.zeros((len(P), 1)), np.cumsum(inc, axis=1)], axis=1)
-    valid = (k < n[:, None]) & (n[:, None] >= 2) & (alpha < 2.0 * np.pi)
-    return pos, nxt, np.where(valid, alpha, np.inf), valid

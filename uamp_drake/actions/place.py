@@ -47,8 +47,6 @@ from dataclasses import dataclass
 
 import numba
 import numpy as np
-from numba import types
-from numba.extending import overload
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
@@ -82,24 +80,6 @@ class _Contacts:
 # --- per-element helpers, compiled for float64 (particles) and complex128 (complex step) -----------------------
 
 
-def _atan2(y, x):
-    """Complex-safe ``atan2`` (:func:`uamp_drake.actions._geometry.atan2`); compiled by the overload below."""
-    return geo.atan2(y, x)
-
-
-@overload(_atan2, jit_options=_JIT)
-def _atan2_compiled(y, x):
-    if isinstance(y, types.Complex) or isinstance(x, types.Complex):
-
-        def complex_step(y, x):  # real value from the real parts, first-order imaginary part
-            yr, xr = y.real, x.real
-            r2 = xr * xr + yr * yr
-            return np.arctan2(yr, xr) + 1j * ((xr * y.imag - yr * x.imag) / (r2 if r2 > 0.0 else 1.0))
-
-        return complex_step
-    return lambda y, x: np.arctan2(y, x)
-
-
 @numba.njit(**_JIT)
 def _sabs(x):
     """Complex-safe ``|x|`` (sign from the real part)."""
@@ -129,7 +109,7 @@ def _toward(ax, ay, d0, d1):
 @numba.njit(**_JIT)
 def _tilt_angle(ax, ay, d0, d1, d2):
     """Rotation [rad] about the horizontal unit axis ``a`` that brings the offset ``d`` down to the pivot height."""
-    return _atan2(_sabs(d2), _toward(ax, ay, d0, d1))
+    return geo.atan2_cs(_sabs(d2), _toward(ax, ay, d0, d1))
 
 
 @numba.njit(**_JIT)

@@ -193,6 +193,16 @@ def test_copies_between_two_close_vertices_go_to_the_nearer_one():
     assert count[0] == 3 and _same_ccw(idx[0, :3], [1, 4, 3])
 
 
+def test_equidistant_copy_between_diagonal_vertices_goes_to_neither():
+    # The short edge u-w of a needle triangle runs diagonally (1.77 tie long, 1.25 tie apart in x and in y); its
+    # midpoint (col 0) is within tie of both and equally near, so it represents neither, though u and w are not
+    # neighbours in x. Binary fractions of tie keep the distances exact.
+    tie = 2.0**-30
+    xy = np.array([[[0.625, 0.625], [0.0, 0.0], [1.25, 1.25], [0.625 + 2.0**20, 0.625 - 2.0**20]]]) * tie
+    idx, count = hull_2d(xy, np.ones((1, 4), dtype=bool), tie)
+    assert count[0] == 3 and _same_ccw(idx[0, :3], [1, 3, 2])
+
+
 def test_random_clusters_hull_contains_everything_within_tie():
     # Points snapped to a coarse lattice plus sub-tie jitter: many exact and near-exact copies and collinear runs.
     rng = np.random.default_rng(8)

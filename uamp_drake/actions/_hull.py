@@ -16,7 +16,7 @@ builds all of them in one compiled kernel (numba) that loops over the batch rows
    dropped onto; as chords can be dropped in turn, points may end up a few ``tie`` outside the polygon.
 6. **Representatives**: each hull vertex is replaced by the lowest-column point among the points coincident with
    it, i.e. within ``tie`` of it and strictly nearer to it than to any other hull vertex (so the choice does not
-   depend on the sort and no two vertices share a point).
+   depend on the sort and no two vertices share a point); only vertices within 2·``tie`` in x of it can be nearer.
 
 The result is the list of extreme points in counter-clockwise order from the lexicographically smallest point
 (x, then y; its successor if step 5 drops it), like the reference's CGAL hull. Degenerate rows: no point gives
@@ -267,15 +267,43 @@ def _simplify(sx: np.ndarray, sy: np.ndarray, st: np.ndarray, h: int, tie: float
     return h
 
 
+#: Relative margin on 2·``tie`` beyond which another hull vertex cannot be nearer to a point within ``tie`` of a
+#: vertex (covers the rounding of the distance tests, a few eps).
+_REACH = 1.0 + 1e-6
+
+
 @numba.njit(cache=True)
-def _representative(
-    sx: np.ndarray, sy: np.ndarray, sc: np.ndarray, n: int, st: np.ndarray, h: int, k: int, tie: float
-) -> int:
+def _near_vertices(sx: np.ndarray, n: int, s: int, k: int, tie: float, vid: np.ndarray, near: np.ndarray) -> int:
+    """Sorted positions (into ``near``) of the hull vertices other than ``k`` (at sorted position ``s``) within
+    2·``tie`` (times :data:`_REACH`) of it in x; returns their count. ``vid`` maps a sorted position to its vertex
+    number, -1 for no vertex. Only these can be nearer than vertex ``k`` to a point within ``tie`` of it."""
+    reach = 2.0 * tie * _REACH
+    vx = sx[s]
+    cnt = 0
+    for step in (-1, 1):
+        i = s + step
+        while 0 <= i < n and abs(sx[i] - vx) <= reach:
+            if vid[i] >= 0 and vid[i] != k:
+                near[cnt] = i
+                cnt += 1
+            i += step
+    return cnt
+
+
+@numba.njit(cache=True)
+def _representative(sx: np.ndarray, sy: np.ndarray, sc: np.ndarray, n: int, st: np.ndarray, k: int, tie: float,
+                    vid: np.ndarray, near: np.ndarray) -> int:
     """Lowest column among the sorted points within ``tie`` of hull vertex ``k`` and strictly nearer to it than
-    to any other hull vertex (``sx`` sorted ascending, so they are a contiguous run around it)."""
+    to any other hull vertex (``sx`` sorted ascending, so they are a contiguous run around it).
+
+    A point within ``tie`` of vertex ``k`` is strictly nearer to it than to any vertex more than 2·``tie`` away,
+    so only the vertices of :func:`_near_vertices` (found once, when first needed; ``near`` is scratch) are
+    compared: the same result as comparing all, at O(1) per vertex on polygons with well separated vertices.
+    """
     s = st[k]
     vx, vy = sx[s], sy[s]
     best = sc[s]
+    n_near = -1
     for step in (-1, 1):
         j = s + step
         while 0 <= j < n and abs(sx[j] - vx) <= tie:
@@ -284,9 +312,11 @@ def _representative(
                 if d2 <= tie * tie:
                     nearest = True
                     if d2 > 0.0:  # an exact copy is nearest to its vertex: hull vertices are distinct
-                        for o in range(h):
-                            q = st[o]
-                            if o != k and (sx[j] - sx[q]) ** 2 + (sy[j] - sy[q]) ** 2 <= d2:
+                        if n_near < 0:
+                            n_near = _near_vertices(sx, n, s, k, tie, vid, near)
+                        for o in range(n_near):
+                            q = near[o]
+                            if (sx[j] - sx[q]) ** 2 + (sy[j] - sy[q]) ** 2 <= d2:
                                 nearest = False
                                 break
                     if nearest:
@@ -308,6 +338,8 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
     st = np.empty(2 * m + 1, dtype=np.int64)
     prv, nxt = np.empty(2 * m + 1, dtype=np.int64), np.empty(2 * m + 1, dtype=np.int64)
     edge = np.empty((8, 5))
+    vid = np.full(m, -1, dtype=np.int64)  # sorted position -> hull vertex number (-1: none), reset after each row
+    near = np.empty(m, dtype=np.int64)
     for r in range(n_rows):
         n = 0
         for j in range(m):
@@ -326,7 +358,11 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
         _lex_sort(sx, sy, sc, tx, ty, tc, n)
         h = _simplify(sx, sy, st, _chain(sx, sy, n, st), tie, prv, nxt)
         for k in range(h):
-            index[r, k] = _representative(sx, sy, sc, n, st, h, k, tie)
+            vid[st[k]] = k
+        for k in range(h):
+            index[r, k] = _representative(sx, sy, sc, n, st, k, tie, vid, near)
+        for k in range(h):
+            vid[st[k]] = -1
         index[r, h:] = index[r, 0]
         count[r] = h
     return -1

@@ -9,26 +9,13 @@ from __future__ import annotations
 
 import argparse
 import json
-import time
 from collections.abc import Callable
 
 import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief, fit_belief
-from uamp_drake.benchmarks._timing import median_ms
-
-
-def _median_cpu_ms(fn: Callable[[], object], repeats: int = 200, warmup: int = 2) -> float:
-    """Median process CPU time of ``fn()`` over ``repeats`` calls, in milliseconds."""
-    for _ in range(warmup):
-        fn()
-    times = np.empty(repeats)
-    for i in range(repeats):
-        start = time.process_time()
-        fn()
-        times[i] = time.process_time() - start
-    return float(np.median(times) * 1e3)
+from uamp_drake.benchmarks._timing import median_cpu_ms, median_ms
 
 
 def run(n_batch: int = 1000, n_fit: int = 100, seed: int = 0, cpu: bool = False) -> dict[str, float]:
@@ -38,7 +25,9 @@ def run(n_batch: int = 1000, n_fit: int = 100, seed: int = 0, cpu: bool = False)
     poses = se3.exp(xi)
     belief = PoseBelief(se3.xyzrpy_to_matrix([0.1, 0.0, 0.2, 0.1, 0.2, 0.3]), np.diag([1e-5] * 3 + [1e-3] * 3))
     particles = belief.sample(n_fit, rng)
-    timer = _median_cpu_ms if cpu else median_ms
+    def timer(fn: Callable[[], object]) -> float:
+        return median_cpu_ms(fn, repeats=200) if cpu else median_ms(fn)
+
     return {
         f"exp_{n_batch}_ms": timer(lambda: se3.exp(xi)),
         f"log_{n_batch}_ms": timer(lambda: se3.log(poses)),

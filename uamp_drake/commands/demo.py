@@ -42,7 +42,6 @@ from pathlib import Path
 import numpy as np
 
 from uamp_drake import se3
-from uamp_drake.belief import PoseBelief
 
 #: where the gripper holds the part at the start (world, metres): over the table, in the arm's workspace
 DEMO_GRIPPER_XYZ = (0.45, 0.0, 0.25)
@@ -88,19 +87,10 @@ def demo_root_state(part, grasp_model, rng: np.random.Generator, X_WG0: np.ndarr
 
     Returns the :class:`uamp_drake.planner.PlannerState` and the fraction of prior particles whose grasp failed.
     """
-    from uamp_drake.experiments.table1 import SIGMA0, initial_grasp_name
-    from uamp_drake.planner import PlannerState
+    from uamp_drake.experiments.table1 import initial_state
 
-    X_WG0 = demo_gripper_pose() if X_WG0 is None else np.asarray(X_WG0, dtype=float)
-    name = initial_grasp_name(part.name)
-    if name not in part.grasps:
-        raise KeyError(f"part {part.name!r} has no grasp {name!r}; grasps are {list(part.grasps)}")
-    prior = PoseBelief(se3.inverse(part.grasps[name]), SIGMA0, "G")
-    result = grasp_model(prior, X_WG0, rng)
-    if result.belief is None:
-        raise RuntimeError(f"{part.name}: every particle of the initial grasp {name!r} failed "
-                           f"({', '.join(result.reasons)})")
-    return PlannerState(result.belief, X_WG0, True), result.failure_fraction
+    X_WG0 = demo_gripper_pose() if X_WG0 is None else X_WG0
+    return initial_state(part, grasp_model, rng, X_WG0=X_WG0)
 
 
 def stability_cost(part, *, weight: float = 0.1) -> Callable:

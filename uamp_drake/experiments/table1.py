@@ -74,17 +74,18 @@ def gripper_pointing_down() -> np.ndarray:
 
 
 def initial_state(
-    part, grasp_model, rng: np.random.Generator, *, grasp_name: str | None = None
+    part, grasp_model, rng: np.random.Generator, *, grasp_name: str | None = None, X_WG0: np.ndarray | None = None
 ) -> tuple[PlannerState, float]:
-    """Held state after the initial grasp: prior ``(X_OG⁻¹, Σ₀)`` in G, grasped at ``G₀``, failures dropped.
+    """Held state after the initial grasp: prior ``(X_OG⁻¹, Σ₀)`` in G, grasped at ``X_WG0``, failures dropped.
 
-    ``grasp_model(belief_GO, X_WG, rng) -> ActionResult`` is the grasp update with its parameters bound.
-    Returns the state and the fraction of prior particles whose grasp failed.
+    ``grasp_model(belief_GO, X_WG, rng) -> ActionResult`` is the grasp update with its parameters bound;
+    ``X_WG0`` defaults to :func:`gripper_pointing_down` (``G₀``). Returns the state and the fraction of prior
+    particles whose grasp failed.
     """
     grasp_name = grasp_name or initial_grasp_name(part.name)
     if grasp_name not in part.grasps:
         raise KeyError(f"part {part.name!r} has no grasp {grasp_name!r}; grasps are {list(part.grasps)}")
-    G0 = gripper_pointing_down()
+    G0 = gripper_pointing_down() if X_WG0 is None else np.asarray(X_WG0, dtype=float)
     prior = PoseBelief(se3.inverse(part.grasps[grasp_name]), SIGMA0, "G")
     result = grasp_model(prior, G0, rng)
     if result.belief is None:

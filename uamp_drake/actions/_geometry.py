@@ -482,6 +482,43 @@ class ActionFailed(RuntimeError):
 # --- rotating-calipers contact chain (grasp, push) ---------------------------------------------------
 
 
+def resolve_balanced(
+    geom: PartGeometry, G_W: np.ndarray, C: np.ndarray, bal: np.ndarray, code: np.ndarray, motion: np.ndarray,
+    turn: np.ndarray, take_alt: np.ndarray, tol: Tolerances, on_balance: str,
+    split_rng: np.random.Generator | None, *, ok: int, balanced: int,
+) -> np.ndarray:
+    """Which balanced particles take the second turning sense (grasp's first rotation, push; §10.3).
+
+    ``bal (K,)`` are the particle rows whose start is balanced, ``code (N, 2)`` the outcome codes of both senses
+    (``ok`` = success; rows of ``bal`` that end undetermined get ``balanced`` in sense 1 when ``on_balance ==
+    "fail"``), ``motion (N, 2, 4, 4)`` the rotated-frame motions, ``C (N, 4, 4)`` the particles in that frame,
+    ``turn (K, 2)`` the turn angle of each sense [rad] and ``take_alt (K,)`` the rows already decided for sense 1
+    (an edge lies flat there). The rest: if both senses end in equivalent poses (:meth:`PartGeometry.equivalent`,
+    a round or symmetric part) the smaller turn is taken; if one fails and the other does not, or they end
+    differently, the outcome is undetermined: it fails (``"fail"``, a single pose) or goes either way (``"split"``:
+    a fair coin per row from ``split_rng``, drawn when some row is still open, else by particle parity).
+    """
+    use_alt = take_alt.copy()
+    open_ = ~use_alt
+    if not open_.any():
+        return use_alt
+    cur, alt = code[bal, 0], code[bal, 1]
+    both = open_ & (cur == ok) & (alt == ok)
+    same = np.zeros(len(bal), dtype=bool)
+    if both.any():
+        G_inv, C_b = inverse(G_W), C[bal[both]]
+        same[both] = geom.equivalent(G_inv @ motion[bal[both], 0] @ C_b, G_inv @ motion[bal[both], 1] @ C_b,
+                                     10.0 * tol.contact)
+    use_alt |= same & (turn[:, 1] < turn[:, 0] - tol.angle)
+    # Both senses failing is a determined failure and keeps its reason.
+    undetermined = open_ & ~same & ((cur == ok) | (alt == ok))
+    if on_balance == "fail":
+        code[bal[undetermined], 1] = balanced
+        return use_alt | undetermined
+    coin = split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1
+    return use_alt | (undetermined & coin)
+
+
 @numba.njit(**_JIT)
 def caliper_row(P: np.ndarray, n: int, p0: int, fd: float, sign: float, pos: np.ndarray, nxt: np.ndarray,
                 alpha: np.ndarray) -> int:

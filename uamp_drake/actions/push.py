@@ -229,25 +229,9 @@ def push_poses(
     slot = np.zeros(n, dtype=np.int64)
     bal = np.flatnonzero(need_alt)
     if len(bal):
-        cur, alt = code[bal, 0], code[bal, 1]
-        use_alt = (alt == _OK) & (val[bal, 1, 1] < tol.flat_angle)
-        open_ = ~use_alt
-        both = open_ & (cur == _OK) & (alt == _OK)
-        same = np.zeros(len(bal), dtype=bool)
-        if both.any():
-            G_inv = geo.inverse(G_W)
-            C_b = C[bal[both]]
-            same[both] = geom.equivalent(G_inv @ motion[bal[both], 0] @ C_b, G_inv @ motion[bal[both], 1] @ C_b,
-                                         10.0 * tol.contact)
-        use_alt |= same & (val[bal, 1, 1] < val[bal, 0, 1] - tol.angle)
-        # One sense fails and the other does not, or they end differently: undetermined. (Both failing is a
-        # determined failure and keeps its reason.)
-        undetermined = open_ & ~same & ((cur == _OK) | (alt == _OK))
-        if on_balance == "fail":  # a single pose (linear mode): undetermined
-            code[bal[undetermined], 1] = _BALANCED
-            use_alt |= undetermined
-        else:  # an unstable equilibrium: perturbations below the model's resolution decide, either way
-            use_alt |= undetermined & (split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1)
+        flat_alt = (code[bal, 1] == _OK) & (val[bal, 1, 1] < tol.flat_angle)
+        use_alt = geo.resolve_balanced(geom, G_W, C, bal, code, motion, val[bal, :, 1], flat_alt, tol, on_balance,
+                                       split_rng, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
     ok = reasons == ""
     reasons[ok] = _REASONS[code[rows, slot]][ok]

@@ -22,6 +22,63 @@ def to_gripper(X_WO, cov_w):
     return PoseBelief(X_WO, cov_w, "W").transformed(se3.inverse(X_WG), "G")
 
 
+# --- numpy references of the kernel's selection rules (independent of the compiled code) ----------------------
+
+
+def robust_argmin(values: np.ndarray, tol: float) -> np.ndarray:
+    """Index of the first entry within ``tol`` of the minimum along the last axis.
+
+    The vectorised counterpart of the reference's sequential "replace only if smaller by more than tol" rule:
+    a run of near-equal minima keeps the earliest index, so ties are resolved deterministically by vertex order.
+    Entries that are ``inf`` are never chosen unless all are.
+    """
+    vmin = np.min(values, axis=-1, keepdims=True)
+    return np.argmax(values <= vmin + tol, axis=-1)
+
+
+def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Largest angular gap of 2-D points around the origin, per batch.
+
+    Parameters
+    ----------
+    points : (N, K, 2) array
+    mask : (N, K) bool
+        Which points belong to each set.
+
+    Returns
+    -------
+    gap : (N,) array
+        Radians in [0, 2π]; 2π for sets of fewer than two points. The origin is strictly inside the convex hull
+        of the set iff ``gap < π``, and inside or on the boundary iff ``gap <= π``.
+    count : (N,) int
+        Number of points in each set.
+    """
+    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), 4.0 * np.pi)  # finite sentinel
+    ang = np.sort(ang, axis=-1)
+    count = mask.sum(axis=-1)
+    k = ang.shape[-1]
+    diffs = np.diff(ang, axis=-1)
+    valid = np.arange(k - 1)[None, :] < (count[:, None] - 1)
+    inner = np.where(valid, diffs, -np.inf).max(axis=-1, initial=-np.inf)
+    last = np.take_along_axis(ang, np.clip(count - 1, 0, k - 1)[:, None], axis=-1)[:, 0]
+    wrap = ang[:, 0] + 2.0 * np.pi - last
+    gap = np.maximum(inner, wrap)
+    return np.where(count >= 2, gap, 2.0 * np.pi), count
+
+
+def strictly_inside(
+    point: np.ndarray, points: np.ndarray, mask: np.ndarray, angle_tol: float, tie: float
+) -> np.ndarray:
+    """True where ``point (N, 2)`` lies strictly inside the convex hull of the masked ``points (N, K, 2)``.
+
+    A point closer than ``tie`` to one of the set's points is on the boundary (not inside).
+    """
+    rel = points - point[:, None, :]
+    near = mask & (np.einsum("nkd,nkd->nk", rel, rel) < tie * tie)
+    gap, count = max_angular_gap(rel, mask)
+    return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
+
+
 @pytest.mark.parametrize("mode", ["particles", "linear"])
 def test_tilted_cube_lands_face_down(mode):
     X_WO = se3.xyzrpy_to_matrix(np.array([0.01, 0.02, 0.1, 0.3, -0.2, 0.4]))
@@ -236,7 +293,6 @@ def test_phase2_skipped_with_a_face_level_under_the_cog():
 
 
 def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
-    from uamp_drake.actions._geometry import robust_argmin
     from uamp_drake.actions.place import _pseudo_angles, _refine_min_angle
 
     rng = np.random.default_rng(0)
@@ -264,7 +320,6 @@ def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
 
 def test_stability_test_is_strictly_inside():
     # _stable against the numpy strictly_inside on random contact sets, CoG inside, outside and on the boundary.
-    from uamp_drake.actions._geometry import strictly_inside
     from uamp_drake.actions.place import _Scratch, _stable
 
     rng = np.random.default_rng(1)

@@ -198,63 +198,6 @@ def lie_jacobian(perturbed_out: np.ndarray, mean_out: np.ndarray) -> np.ndarray:
     return np.imag(vee(perturbed_out @ inverse(mean_out))).T / COMPLEX_STEP
 
 
-# --- robust selections ----------------------------------------------------------------------------
-
-
-def robust_argmin(values: np.ndarray, tol: float) -> np.ndarray:
-    """Index of the first entry within ``tol`` of the minimum along the last axis.
-
-    The vectorised counterpart of the reference's sequential "replace only if smaller by more than tol" rule:
-    a run of near-equal minima keeps the earliest index, so ties are resolved deterministically by vertex order.
-    Entries that are ``inf`` are never chosen unless all are.
-    """
-    vmin = np.min(values, axis=-1, keepdims=True)
-    return np.argmax(values <= vmin + tol, axis=-1)
-
-
-def max_angular_gap(points: np.ndarray, mask: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Largest angular gap of 2-D points around the origin, per batch.
-
-    Parameters
-    ----------
-    points : (N, K, 2) array
-    mask : (N, K) bool
-        Which points belong to each set.
-
-    Returns
-    -------
-    gap : (N,) array
-        Radians in [0, 2π]; 2π for sets of fewer than two points. The origin is strictly inside the convex hull
-        of the set iff ``gap < π``, and inside or on the boundary iff ``gap <= π``.
-    count : (N,) int
-        Number of points in each set.
-    """
-    ang = np.where(mask, np.arctan2(points[..., 1], points[..., 0]), 4.0 * np.pi)  # finite sentinel
-    ang = np.sort(ang, axis=-1)
-    count = mask.sum(axis=-1)
-    k = ang.shape[-1]
-    diffs = np.diff(ang, axis=-1)
-    valid = np.arange(k - 1)[None, :] < (count[:, None] - 1)
-    inner = np.where(valid, diffs, -np.inf).max(axis=-1, initial=-np.inf)
-    last = np.take_along_axis(ang, np.clip(count - 1, 0, k - 1)[:, None], axis=-1)[:, 0]
-    wrap = ang[:, 0] + 2.0 * np.pi - last
-    gap = np.maximum(inner, wrap)
-    return np.where(count >= 2, gap, 2.0 * np.pi), count
-
-
-def strictly_inside(
-    point: np.ndarray, points: np.ndarray, mask: np.ndarray, angle_tol: float, tie: float
-) -> np.ndarray:
-    """True where ``point (N, 2)`` lies strictly inside the convex hull of the masked ``points (N, K, 2)``.
-
-    A point closer than ``tie`` to one of the set's points is on the boundary (not inside).
-    """
-    rel = points - point[:, None, :]
-    near = mask & (np.einsum("nkd,nkd->nk", rel, rel) < tie * tie)
-    gap, count = max_angular_gap(rel, mask)
-    return (count >= 3) & (gap < np.pi - angle_tol) & ~near.any(axis=-1)
-
-
 @numba.njit(**_JIT)
 def hulls_intersect(a: np.ndarray, na: int, b: np.ndarray, nb: int, angle_tol: float, tie: float) -> bool:
     """Whether the convex hulls of the 2-D point sets ``a[:na]`` and ``b[:nb]`` intersect (touching counts;

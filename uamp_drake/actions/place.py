@@ -201,7 +201,7 @@ def _pseudo_angles(y, x) -> tuple[float, float]:
 def _refine_min_angle(pseudo, pmin, y, x, sign, tol, cand_index, cand_angle) -> tuple[int, float, float]:
     """Robust argmin of ``atan2(y_k, sign·x_k)`` given the pseudo-angles ``pseudo`` (∞ for excluded vertices).
 
-    The rule of :func:`~uamp_drake.actions._geometry.robust_argmin`: the first ``k`` within ``tol`` of the minimum.
+    The reference's rule: the first ``k`` within ``tol`` of the minimum (ties go to the earliest vertex).
     An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``_PSEUDO_SLACK``) of
     the smallest one ``pmin``, so ``atan2`` is only evaluated for those candidates. Returns (index, its angle, the
     minimum); (0, ∞, ∞) when every vertex is excluded.
@@ -322,7 +322,7 @@ def _stable(w, g, motion, i1, contact, angle_tol, tie, s) -> bool:
 
     Vertices within ``contact`` of the lowest contact's height are on the support; the CoG is strictly inside
     their hull iff there are at least three, none within ``tie`` of it, and their largest angular gap around it is
-    below π − ``angle_tol`` (:func:`~uamp_drake.actions._geometry.strictly_inside`). The gap of the extreme points
+    below π − ``angle_tol``. The gap of the extreme points
     in ±x, ±y is decided first: adding points only splits gaps (also in floating point: the angles are the same
     numbers), so if it is already small enough so is the full set's.
     """

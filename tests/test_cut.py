@@ -6,7 +6,7 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from uamp_drake import se3
-from uamp_drake.actions._cut import cut_points, edge_faces, mesh_edges, silhouette_candidates
+from uamp_drake.actions._cut import cut, cut_points, edge_faces, mesh_edges, silhouette_candidates
 
 
 def _mesh():
@@ -247,3 +247,64 @@ def test_distance_ranges_settle_the_same_sides_as_the_exact_range(spread):
         assert np.array_equal(dmax > t, hi > t) and np.array_equal(dmax >= t, hi >= t)
     exact = (dmin != dmax) | (lo == hi)
     assert np.array_equal(dmin[exact], lo[exact]) and np.array_equal(dmax[exact], hi[exact])
+
+
+def test_twins_of_a_box_seen_along_an_edge():
+    # A box seen along z, cut by z >= -0.2 and x >= -0.4: the crossings of the two vertical edges at x = 0.5 with
+    # z = -0.2 repeat the top vertices above them (lower columns). Other repeated projections (crossings of the
+    # x = -0.4 plane, corners) are not looked for; a twin always repeats an earlier point.
+    box = trimesh.creation.box((1.0, 2.0, 1.0))
+    edges = mesh_edges(box.faces)
+    planes = np.array([[[0.0, 0.0, 1.0, 0.2], [1.0, 0.0, 0.0, 0.4]]])
+    out = cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 2.0]))
+    pts, twin = out.points[0][out.mask[0]], out.twin[0][out.mask[0]]
+    np.testing.assert_array_equal(pts[twin], [[0.5, -1.0, -0.2], [0.5, 1.0, -0.2]])
+    xy = pts[:, :2]
+    for k in np.flatnonzero(twin):
+        assert np.any(np.all(xy[:k] == xy[k], axis=1))
+    dropped = cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 1.0]), drop_twins=True)
+    np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~twin])
+    plain = cut(box.vertices, edges, box.faces, planes)
+    assert not plain.twin.any() and plain.points_R is None
+    np.testing.assert_array_equal(plain.points, out.points)
+    with pytest.raises(ValueError, match="view"):
+        cut(box.vertices, edges, box.faces, planes, view=np.zeros(3))
+
+
+@pytest.mark.parametrize("name", ["idler_spacer", "bearing", "shaft", "panel_motor", "motor_pulley"])
+def test_twins_change_no_projected_hull(name):
+    """On the grasp and push scenes of ``uamp bench actions`` (parts resting on a face, yaw noise), leaving the
+    twins out of the projected hull gives the same hull vertices (same columns, same cyclic order), and ``X_RO``
+    the transformed points."""
+    from uamp_drake.actions import _geometry as geo
+    from uamp_drake.actions._hull import hull_2d
+    from uamp_drake.actions.push import horizontal_frame, region_planes
+    from uamp_drake.benchmarks.actions import scenes
+    from uamp_drake.gripper import GripperModel
+    from uamp_drake.parts import get_part
+
+    part = get_part(name)
+    geom = geo.part_geometry(part)
+    tie = geo.Tolerances.for_size(geom.size).tie
+    g = GripperModel()
+    regions = {"grasp": (1, [(0, g.x_min, g.reach), (2, -g.half_width, g.half_width)]),
+               "push": (2, [(0, g.x_min, g.reach), (1, -g.pad_thickness, g.pad_thickness)])}
+    n_twins = 0
+    for action, (axis, bounds) in regions.items():
+        _, belief, X_WG, _ = scenes(part)[action]
+        X_GO = belief.sample(40, np.random.default_rng(2))
+        C = horizontal_frame(X_WG, axis) @ X_GO
+        view = geo.common_row(C, 2)
+        assert view is not None
+        out = cut(*geom.cut_mesh, region_planes(X_GO, bounds), view=view, X_RO=C)
+        n_twins += out.twin.sum()
+        np.testing.assert_allclose(out.points_R, geo.transform_points(C, out.points), rtol=0, atol=1e-15)
+        full = hull_2d(out.points_R[..., :2], out.mask, tie)
+        reduced = hull_2d(out.points_R[..., :2], out.mask & ~out.twin, tie)
+        np.testing.assert_array_equal(full[1], reduced[1])
+        for a, b, h in zip(full[0], reduced[0], full[1], strict=True):
+            # The same cycle; it may start elsewhere (a twin can be the lexicographically smallest point by a
+            # rounding error, and its vertex the first).
+            a, b = list(a[:h]), list(b[:h])
+            assert a == b[b.index(a[0]):] + b[: b.index(a[0])], action
+    assert n_twins > 0

@@ -27,11 +27,14 @@ of planes by pair.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
+_PARALLEL_SIN = 1e-12  # an edge within this angle [rad] of the view direction projects onto a point
 #: Smallest common core reduced to its hull vertices: below it scipy's ConvexHull (~3 µs a point, ~0.1 ms a call)
 #: costs more than the points it removes save downstream (measured on the bench scenes, ``uamp bench actions``).
 _CORE_REDUCE_MIN = 100
@@ -134,6 +137,15 @@ def silhouette_candidates(
     return vertex_keep, edge_keep
 
 
+class Cut(NamedTuple):
+    """The per-particle cut (:func:`cut`)."""
+
+    points: np.ndarray  #: (N, K, 3) candidate points (object frame) [m], gathered to the front of each row
+    mask: np.ndarray  #: (N, K) bool, which candidates exist (a row with none has an empty cut)
+    twin: np.ndarray  #: (N, K) bool, candidates whose projection along ``view`` repeats an earlier candidate's
+    points_R: np.ndarray | None  #: (N, K, 3) the points in frame R (``X_RO`` given), else None
+
+
 def cut_points(
     vertices: np.ndarray,
     edges: np.ndarray,
@@ -141,6 +153,23 @@ def cut_points(
     planes: np.ndarray,
     outline: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
+    """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle: ``(points (N, K,
+    3), mask (N, K))`` of :func:`cut` (which documents the arguments)."""
+    out = cut(vertices, edges, faces, planes, outline)
+    return out.points, out.mask
+
+
+def cut(
+    vertices: np.ndarray,
+    edges: np.ndarray,
+    faces: np.ndarray,
+    planes: np.ndarray,
+    outline: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+    *,
+    view: np.ndarray | None = None,
+    drop_twins: bool = False,
+    X_RO: np.ndarray | None = None,
+) -> Cut:
     """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle.
 
     Parameters
@@ -157,28 +186,56 @@ def cut_points(
         When only the hull of the cut's projection along some direction matters (push): the vertices and edges
         that can be on the outline (:func:`silhouette_candidates`) and which planes are parallel to the
         direction; other vertices, and crossings of other edges with those planes, are skipped.
+    view : (3,) array, optional
+        A projection direction (object frame) common to all particles. A crossing on a mesh edge parallel to it
+        (to 1e-12 rad) projects onto the same point as the edge's earlier candidates; when one of them (an end
+        vertex, or the crossing with an earlier plane) is a candidate of the particle, the crossing is a
+        **twin**: it is in the hull of the projection only where that earlier candidate is, and is never the
+        lowest column among the points coinciding with a vertex of that hull (:func:`._hull.hull_2d`).
+    drop_twins : bool
+        Leave the twins out (when only the projection's hull matters) instead of flagging them.
+    X_RO : (N, 4, 4) array, optional
+        Per particle, a pose of the object in a frame R: the points are also returned in R.
 
     Returns
     -------
-    points : (N, K, 3) array
-        Candidate points (object frame) [m], gathered to the front of each row (K >= 1).
-    mask : (N, K) bool
-        Which candidates exist for each particle. A particle with no point has an empty cut.
+    Cut
+        ``points``, ``mask``, ``twin`` (all False without ``view``) and ``points_R``.
 
     Candidate edges and triangles are first narrowed with the per-vertex range of the signed distances over the
     particles; the compiled kernel then evaluates only those, particle by particle.
     """
     vertices, edges, faces, planes = _checked_mesh(vertices, edges, faces, planes)
     vertex_keep, edge_keep, parallel = _checked_outline(outline, len(vertices), len(edges), planes.shape[1])
+    view = _checked_view(view)
+    if X_RO is not None:
+        X_RO = np.asarray(X_RO, dtype=np.float64)
+        if X_RO.shape != (len(planes), 4, 4):
+            raise ValueError(f"X_RO must have shape ({len(planes)}, 4, 4), got {X_RO.shape}")
     if len(planes) == 0:
-        return np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool)
+        empty = np.zeros((0, 1, 3))
+        return Cut(empty, np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool),
+                   None if X_RO is None else empty.copy())
     dmin, dmax = _distance_ranges(vertices, planes)
     always = np.all(dmin >= 0.0, axis=0)
     core, deep = _core_hull(vertices, np.flatnonzero(always & vertex_keep))
-    return _cut_kernel(
+    X = np.zeros((len(planes), 4, 4)) if X_RO is None else np.ascontiguousarray(X_RO)
+    points, mask, twin, points_R = _cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel,
+        vertex_keep, edge_keep, parallel, view, drop_twins, X, X_RO is not None,
     )  # fmt: skip
+    return Cut(points, mask, twin, points_R if X_RO is not None else None)
+
+
+def _checked_view(view: np.ndarray | None) -> np.ndarray:
+    """``view`` as a unit (3,) float array; zeros (no direction) for None."""
+    if view is None:
+        return _read_only(np.zeros(3))
+    view = np.asarray(view, dtype=np.float64)
+    norm = float(np.linalg.norm(view)) if view.shape == (3,) else 0.0
+    if view.shape != (3,) or not np.isfinite(norm) or norm == 0.0:
+        raise ValueError(f"view must be a finite nonzero (3,) direction, got {view!r}")
+    return _read_only(view / norm)
 
 
 def _checked_mesh(vertices, edges, faces, planes) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -281,22 +338,83 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
 
 
 @numba.njit(cache=True)
-def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel):
-    """Candidate selection and per-particle evaluation of :func:`cut_points`; returns ``(points, mask)``."""
-    xyz, some, edge_loc, n_edge, face_loc, n_face = _select(
-        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel
+def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
+                view, drop_twins, X, transform):
+    """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, twin, points_R)``
+    (``points_R`` only if ``transform``, else an empty array)."""
+    group = _projection_groups(vertices, view)
+    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group
     )
-    buf, counts = _evaluate(planes, vertices[core], xyz, some, edge_loc, n_edge, face_loc, n_face)
-    return _gather(buf, counts)
+    # The core's twins are the same for every particle.
+    core_group = group[core]
+    core_twin = np.zeros(core.shape[0], dtype=np.bool_)
+    seen = np.zeros(vertices.shape[0], dtype=np.bool_)
+    for k in range(core.shape[0]):
+        core_twin[k] = seen[core_group[k]]
+        seen[core_group[k]] = True
+    if drop_twins:
+        keep = ~core_twin
+        core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
+    buf, flags, counts = _evaluate(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge,
+                                   face_loc, n_face, edge_along, group_local, drop_twins, vertices.shape[0])
+    return _gather(buf, flags, counts, X, transform)
 
 
 @numba.njit(cache=True)
-def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel):
+def _projection_groups(vertices: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """Per vertex, a group number (a vertex index) shared by the vertices whose projections along the unit
+    ``view`` coincide (to ``_PARALLEL_SIN`` times the mesh size, chained); each vertex alone without a view."""
+    n = vertices.shape[0]
+    root = np.arange(n)
+    if view[0] == 0.0 and view[1] == 0.0 and view[2] == 0.0:
+        return root
+    # An orthonormal basis (e1, e2) of the plane normal to the view.
+    k = 0 if abs(view[0]) <= abs(view[1]) and abs(view[0]) <= abs(view[2]) else (1 if abs(view[1]) <= abs(view[2])
+                                                                              else 2)
+    a = np.zeros(3)
+    a[k] = 1.0
+    e1 = a - (a @ view) * view
+    e1 /= np.sqrt(e1 @ e1)
+    e2 = np.array([view[1] * e1[2] - view[2] * e1[1], view[2] * e1[0] - view[0] * e1[2],
+                   view[0] * e1[1] - view[1] * e1[0]])
+    px, py = vertices @ e1, vertices @ e2
+    size = 0.0
+    for c in range(3):
+        size = max(size, np.max(vertices[:, c]) - np.min(vertices[:, c]))
+    tol = _PARALLEL_SIN * size
+    order = np.argsort(px)
+    for s in range(n):
+        i = order[s]
+        t = s + 1
+        while t < n and px[order[t]] - px[i] <= tol:
+            j = order[t]
+            if abs(py[j] - py[i]) <= tol:
+                ri, rj = _find(root, i), _find(root, j)
+                root[max(ri, rj)] = min(ri, rj)
+            t += 1
+    for v in range(n):
+        root[v] = _find(root, v)
+    return root
+
+
+@numba.njit(cache=True, inline="always")
+def _find(root: np.ndarray, v: int) -> int:
+    """Union-find root of ``v`` (with path halving)."""
+    while root[v] != v:
+        root[v] = root[root[v]]
+        v = root[v]
+    return v
+
+
+@numba.njit(cache=True)
+def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group):
     """The candidates that can contribute for some particle, over a compact table of the vertices they use.
 
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
     plane the straddling edges ``(P, E', 2)`` and per pair of planes the straddling triangles ``(P(P-1)/2, F', 3)``
-    (local indices into ``xyz``, with their counts).
+    (local indices into ``xyz``, with their counts); per straddling edge, whether it is parallel to ``view`` (its
+    crossings can be twins) ``(P, E')``; per used vertex, its projection group (:func:`_projection_groups`) ``(L,)``.
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -333,9 +451,11 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
 
     # Edges crossing plane p for some particle whose points can satisfy the other planes.
     n_edge = np.zeros(n_planes, dtype=np.int64)
+    has_view = view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0
     for count_only in (True, False):
         if not count_only:
             edge_loc = np.empty((n_planes, np.max(n_edge) if n_planes else 0, 2), dtype=np.int64)
+            edge_along = np.zeros((n_planes, np.max(n_edge) if n_planes else 0), dtype=np.bool_)
             n_edge[:] = 0
         for e in range(edges.shape[0]):
             a, b = edges[e, 0], edges[e, 1]
@@ -349,6 +469,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                     n_local = _use(a, local, used, n_local)
                     n_local = _use(b, local, used, n_local)
                     edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
+                    edge_along[p, n_edge[p]] = has_view and _along(vertices[a], vertices[b], view)
                 n_edge[p] += 1
 
     # Triangles straddling both planes of a pair for some particle.
@@ -374,22 +495,42 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                                 face_loc[pair, n_face[pair], k] = local[faces[f, k]]
                         n_face[pair] += 1
                     pair += 1
-    return vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face
+    return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along,
+            group[used[:n_local]])
+
+
+@numba.njit(cache=True, inline="always")
+def _along(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> bool:
+    """Whether the segment ``a → b`` is parallel to the unit ``view`` (to ``_PARALLEL_SIN``)."""
+    dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    cx, cy, cz = dy * view[2] - dz * view[1], dz * view[0] - dx * view[2], dx * view[1] - dy * view[0]
+    return cx * cx + cy * cy + cz * cz <= _PARALLEL_SIN**2 * (dx * dx + dy * dy + dz * dz)
 
 
 @numba.njit(cache=True)
-def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
+def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
+              group_local, drop_twins, n_vert):
     """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
-    of planes by pair. Returns the points of all particles back to back ``(M, 3)`` and the count per particle."""
+    of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is a twin
+    (:func:`cut`; left out if ``drop_twins``) ``(M,)`` and the count per particle.
+
+    Twins: a vertex whose projection group already has a point of the particle (the core's twins are given), a
+    crossing on an edge parallel to the view whose end vertices' groups already have one."""
     n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
     row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
+    row_twin = np.zeros(row.shape[0], dtype=np.bool_)
     row[:n_core] = core_xyz
+    row_twin[:n_core] = core_twin
     buf = np.empty((n_part * (n_core + 16), 3))
+    flags = np.empty(buf.shape[0], dtype=np.bool_)
     counts = np.zeros(n_part, dtype=np.int64)
     dist = np.empty((n_planes, n_local))
     x_l, y_l, z_l = xyz[:, 0].copy(), xyz[:, 1].copy(), xyz[:, 2].copy()
+    stamp = np.zeros(n_vert, dtype=np.int64)  # per projection group, the last particle (+1) with a point on it
     total = 0
     for i in range(n_part):
+        for k in range(n_core):
+            stamp[core_group[k]] = i + 1
         for p in range(n_planes):
             a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
             dist_p = dist[p]
@@ -401,7 +542,13 @@ def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
             for p in range(n_planes):
                 ok = ok and dist[p, j] >= 0.0
             if ok:
+                g = group_local[j]
+                twin = stamp[g] == i + 1
+                stamp[g] = i + 1
+                if twin and drop_twins:
+                    continue
                 row[n, 0], row[n, 1], row[n, 2] = xyz[j, 0], xyz[j, 1], xyz[j, 2]
+                row_twin[n] = twin
                 n += 1
         for p in range(n_planes):
             for k in range(n_edge[p]):
@@ -414,7 +561,15 @@ def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
                 y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
                 z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
                 if _inside_others(planes, i, x, y, z, p, p):
+                    twin = False
+                    if edge_along[p, k]:
+                        ga, gb = group_local[a], group_local[b]
+                        twin = stamp[ga] == i + 1 or stamp[gb] == i + 1
+                        stamp[ga], stamp[gb] = i + 1, i + 1
+                    if twin and drop_twins:
+                        continue
                     row[n, 0], row[n, 1], row[n, 2] = x, y, z
+                    row_twin[n] = twin
                     n += 1
         pair = 0
         for p in range(n_planes):
@@ -424,36 +579,56 @@ def _evaluate(planes, core_xyz, xyz, some, edge_loc, n_edge, face_loc, n_face):
                                           dist, p, q)
                     if ok and _inside_others(planes, i, x, y, z, p, q):
                         row[n, 0], row[n, 1], row[n, 2] = x, y, z
+                        row_twin[n] = False
                         n += 1
                 pair += 1
         if total + n > buf.shape[0]:  # grow to the total extrapolated from the particles so far, and some
             grown = np.empty((int(1.25 * (total + n) * n_part / (i + 1)) + n, 3))
             grown[:total] = buf[:total]
             buf = grown
+            grown_flags = np.empty(grown.shape[0], dtype=np.bool_)
+            grown_flags[:total] = flags[:total]
+            flags = grown_flags
         buf[total : total + n] = row[:n]
+        flags[total : total + n] = row_twin[:n]
         total += n
         counts[i] = n
-    return buf, counts
+    return buf, flags, counts
 
 
 @numba.njit(cache=True)
-def _gather(buf: np.ndarray, counts: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows ``(N, K, 3)`` and mask ``(N, K)`` (K >= 1) from back-to-back points ``buf`` and their ``counts``."""
+def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray, X: np.ndarray, transform: bool):
+    """Rows ``(N, K, 3)``, mask and twin flags ``(N, K)`` (K >= 1) from back-to-back points ``buf``, ``flags`` and
+    their ``counts``; with ``transform``, also the rows moved by the poses ``X (N, 4, 4)`` (else an empty array)."""
     n_part = counts.shape[0]
     width = 1
     for i in range(n_part):
         width = max(width, counts[i])
     points = np.empty((n_part, width, 3))
+    moved = np.empty((n_part if transform else 0, width, 3))
     mask = np.empty((n_part, width), dtype=np.bool_)
+    twin = np.empty((n_part, width), dtype=np.bool_)
     row = 0
     for i in range(n_part):
-        for k in range(width):
-            inside = k < counts[i]
-            for r in range(3):
-                points[i, k, r] = buf[row, r] if inside else 0.0
-            mask[i, k] = inside
-            row += inside
-    return points, mask
+        c = counts[i]
+        for k in range(c):
+            points[i, k, 0], points[i, k, 1], points[i, k, 2] = buf[row + k, 0], buf[row + k, 1], buf[row + k, 2]
+            mask[i, k] = True
+            twin[i, k] = flags[row + k]
+        points[i, c:] = 0.0
+        mask[i, c:] = False
+        twin[i, c:] = False
+        row += c
+        if transform:
+            r00, r01, r02, t0 = X[i, 0, 0], X[i, 0, 1], X[i, 0, 2], X[i, 0, 3]
+            r10, r11, r12, t1 = X[i, 1, 0], X[i, 1, 1], X[i, 1, 2], X[i, 1, 3]
+            r20, r21, r22, t2 = X[i, 2, 0], X[i, 2, 1], X[i, 2, 2], X[i, 2, 3]
+            for k in range(width):
+                x, y, z = points[i, k, 0], points[i, k, 1], points[i, k, 2]
+                moved[i, k, 0] = r00 * x + r01 * y + r02 * z + t0
+                moved[i, k, 1] = r10 * x + r11 * y + r12 * z + t1
+                moved[i, k, 2] = r20 * x + r21 * y + r22 * z + t2
+    return points, mask, twin, moved
 
 
 @numba.njit(cache=True, inline="always")

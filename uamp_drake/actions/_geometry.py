@@ -137,6 +137,15 @@ def transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     return p @ np.swapaxes(X[..., :3, :3], -1, -2) + X[..., None, :3, 3]
 
 
+def common_row(X: np.ndarray, i: int, tol: float = 1e-14) -> np.ndarray | None:
+    """Row ``i`` of the rotations of the poses ``X (N, 4, 4)`` (e.g. a world axis in the object frames) if it is
+    the same for all of them (to ``tol``), else None."""
+    row = X[:, i, :3]
+    if len(row) == 0 or np.max(np.abs(row - row[0])) > tol:
+        return None
+    return row[0].copy()
+
+
 def inverse(X: np.ndarray) -> np.ndarray:
     """Complex-safe inverse of homogeneous transforms."""
     rt = np.swapaxes(X[..., :3, :3], -1, -2)

@@ -61,7 +61,7 @@ import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
-from uamp_drake.actions._cut import cut_points
+from uamp_drake.actions._cut import cut
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
 from uamp_drake.actions._hull import _hull_rows, hull_2d
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
@@ -441,18 +441,21 @@ def grasp_poses(
     if G_W is None:
         reasons[:] = INVALID_TRANSFORM
         return X_GO.copy(), reasons, None
+    C = np.ascontiguousarray(G_W @ X_GO)
     if legacy_x_closing:
         pts = np.broadcast_to(geom.hull_vertices, (n,) + geom.hull_vertices.shape)
         mask = np.ones(pts.shape[:2], dtype=bool)
+        u = np.ascontiguousarray(geo.transform_points(C, pts))
+        hull_mask = mask
     else:
         vertices, edges, faces = geom.cut_mesh
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
-        pts, mask = cut_points(vertices, edges, faces, region_planes(X_GO, bounds))
-    C = np.ascontiguousarray(G_W @ X_GO)
-    u = np.ascontiguousarray(geo.transform_points(C, pts))
+        pts, mask, twin, u = cut(vertices, edges, faces, region_planes(X_GO, bounds), view=geo.common_row(C, 2),
+                                 X_RO=C)
+        hull_mask = mask & ~twin  # a twin repeats an earlier point's projection: it changes no hull
     # Projected hull (CCW), for all particles at once.
-    hidx, hn = hull_2d(u[..., :2], mask, tol.tie)
+    hidx, hn = hull_2d(u[..., :2], hull_mask, tol.tie)
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)
     idx = np.zeros((n, 2, 7), dtype=np.int64)

@@ -37,7 +37,7 @@ import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
-from uamp_drake.actions._cut import cut_points, silhouette_candidates
+from uamp_drake.actions._cut import cut, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
 from uamp_drake.actions._hull import hull_2d
 from uamp_drake.actions.result import ActionResult
@@ -199,20 +199,21 @@ def push_poses(
     vertices, edges, faces = geom.cut_mesh
     bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
     planes = region_planes(X_GO, bounds)
+    C = np.ascontiguousarray(G_W @ X_GO)
+    view_O = C[:, 2, :3]  # world vertical in the object frame
     outline = None
     if geom.edge_faces is not None:  # only the projection on the table matters: skip what projects inside
-        view_O = (G_W @ X_GO)[:, 2, :3]  # world vertical in the object frame
         keep_v, keep_e = silhouette_candidates(vertices, edges, faces, geom.edge_faces, view_O)
         vertical = np.abs(np.einsum("npk,nk->np", planes[..., :3], view_O)) < 1e-9
         outline = (keep_v, keep_e, vertical.all(axis=0))
-    pts, mask = cut_points(vertices, edges, faces, planes, outline)
+    # Only the projection's hull matters: twins (points repeating an earlier one's projection) are left out.
+    pts, mask, _, u = cut(vertices, edges, faces, planes, outline, view=geo.common_row(C, 2), drop_twins=True,
+                          X_RO=C)
     center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
     for i in np.flatnonzero(bad):
         reasons[i] = cannot_push(float(center_y[i]))
 
-    C = G_W @ X_GO
-    u = np.ascontiguousarray(geo.transform_points(C, pts))
     c2 = C[:, :3, :3] @ geom.cog + C[:, :3, 3]
     hidx, hn = hull_2d(u[..., :2], mask, tol.tie)
     x_face = G_W[0, 3] + gripper.half_width

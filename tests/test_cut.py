@@ -257,25 +257,25 @@ def test_twins_of_a_box_seen_along_an_edge():
     edges = mesh_edges(box.faces)
     planes = np.array([[[0.0, 0.0, 1.0, 0.2], [1.0, 0.0, 0.0, 0.4]]])
     out = cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 2.0]))
-    pts, twin = out.points[0][out.mask[0]], out.twin[0][out.mask[0]]
+    pts, twin = out.points[0][out.mask[0]], out.redundant[0][out.mask[0]]
     np.testing.assert_array_equal(pts[twin], [[0.5, -1.0, -0.2], [0.5, 1.0, -0.2]])
     xy = pts[:, :2]
     for k in np.flatnonzero(twin):
         assert np.any(np.all(xy[:k] == xy[k], axis=1))
-    dropped = cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 1.0]), drop_twins=True)
+    dropped = cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 1.0]), drop_redundant=True)
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~twin])
     plain = cut(box.vertices, edges, box.faces, planes)
-    assert not plain.twin.any() and plain.points_R is None
+    assert not plain.redundant.any() and plain.points_R is None
     np.testing.assert_array_equal(plain.points, out.points)
     with pytest.raises(ValueError, match="view"):
         cut(box.vertices, edges, box.faces, planes, view=np.zeros(3))
 
 
 @pytest.mark.parametrize("name", ["idler_spacer", "bearing", "shaft", "panel_motor", "motor_pulley"])
-def test_twins_change_no_projected_hull(name):
+def test_redundant_points_change_no_projected_hull(name):
     """On the grasp and push scenes of ``uamp bench actions`` (parts resting on a face, yaw noise), leaving the
-    twins out of the projected hull gives the same hull vertices (same columns, same cyclic order), and ``X_RO``
-    the transformed points."""
+    redundant points (twins, inner line points) out of the projected hull gives the same hull vertices (same
+    columns, same cyclic order), and ``X_RO`` the transformed points."""
     from uamp_drake.actions import _geometry as geo
     from uamp_drake.actions._hull import hull_2d
     from uamp_drake.actions.push import horizontal_frame, region_planes
@@ -289,22 +289,43 @@ def test_twins_change_no_projected_hull(name):
     g = GripperModel()
     regions = {"grasp": (1, [(0, g.x_min, g.reach), (2, -g.half_width, g.half_width)]),
                "push": (2, [(0, g.x_min, g.reach), (1, -g.pad_thickness, g.pad_thickness)])}
-    n_twins = 0
+    n_redundant = 0
     for action, (axis, bounds) in regions.items():
         _, belief, X_WG, _ = scenes(part)[action]
         X_GO = belief.sample(40, np.random.default_rng(2))
         C = horizontal_frame(X_WG, axis) @ X_GO
         view = geo.common_row(C, 2)
         assert view is not None
-        out = cut(*geom.cut_mesh, region_planes(X_GO, bounds), view=view, X_RO=C)
-        n_twins += out.twin.sum()
+        out = cut(*geom.cut_mesh, region_planes(X_GO, bounds), view=view, tie=tie, X_RO=C)
+        n_redundant += out.redundant.sum()
         np.testing.assert_allclose(out.points_R, geo.transform_points(C, out.points), rtol=0, atol=1e-15)
         full = hull_2d(out.points_R[..., :2], out.mask, tie)
-        reduced = hull_2d(out.points_R[..., :2], out.mask & ~out.twin, tie)
+        reduced = hull_2d(out.points_R[..., :2], out.mask & ~out.redundant, tie)
         np.testing.assert_array_equal(full[1], reduced[1])
         for a, b, h in zip(full[0], reduced[0], full[1], strict=True):
-            # The same cycle; it may start elsewhere (a twin can be the lexicographically smallest point by a
-            # rounding error, and its vertex the first).
+            # The same cycle; it may start elsewhere (a redundant point can be the lexicographically smallest
+            # one by a rounding error, and its vertex the first).
             a, b = list(a[:h]), list(b[:h])
             assert a == b[b.index(a[0]):] + b[: b.index(a[0])], action
-    assert n_twins > 0
+    assert n_redundant > 0
+
+
+def test_inner_points_of_a_line_plane():
+    # A subdivided box seen along z, cut by the vertical plane x >= -0.4: its crossings project onto the line
+    # x = -0.4, y in [-1, 1]; with a tie, those farther than 2·tie from both ends are flagged too (besides the
+    # twins, which are flagged without a tie).
+    box = trimesh.creation.box((1.0, 2.0, 1.0)).subdivide().subdivide()
+    edges = mesh_edges(box.faces)
+    planes = np.array([[[1.0, 0.0, 0.0, 0.4]]])
+    view = np.array([0.0, 0.0, 1.0])
+    with_tie = cut(box.vertices, edges, box.faces, planes, view=view, tie=1e-9)
+    twins_only = cut(box.vertices, edges, box.faces, planes, view=view)
+    np.testing.assert_array_equal(with_tie.points, twins_only.points)
+    m = with_tie.mask[0]
+    pts, red, twin = with_tie.points[0][m], with_tie.redundant[0][m], twins_only.redundant[0][m]
+    on_line = np.abs(pts[:, 0] + 0.4) < 1e-12
+    inner = on_line & (np.abs(np.abs(pts[:, 1]) - 1.0) > 1e-6)
+    assert inner.sum() > 5 and np.all(red[inner]) and np.all(red[twin])
+    assert not np.any(red & ~twin & ~inner)
+    dropped = cut(box.vertices, edges, box.faces, planes, view=view, tie=1e-9, drop_redundant=True)
+    np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])

@@ -35,6 +35,7 @@ import numpy as np
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
 _PARALLEL_SIN = 1e-12  # an edge within this angle [rad] of the view direction projects onto a point
+_EPS = np.finfo(np.float64).eps
 #: Smallest common core reduced to its hull vertices: below it scipy's ConvexHull (~3 µs a point, ~0.1 ms a call)
 #: costs more than the points it removes save downstream (measured on the bench scenes, ``uamp bench actions``).
 _CORE_REDUCE_MIN = 100
@@ -122,18 +123,34 @@ def silhouette_candidates(
     mean = d.mean(axis=0)
     mean /= np.linalg.norm(mean)
     spread = float(np.sqrt(max(0.0, 1.0 - np.min(d @ mean) ** 2)))  # sin of the largest deviation
-    n = np.cross(vertices[faces[:, 1]] - vertices[faces[:, 0]], vertices[faces[:, 2]] - vertices[faces[:, 0]])
-    norm = np.linalg.norm(n, axis=1)
-    s = (n @ mean) / np.where(norm > 0.0, norm, 1.0)
-    sign = np.where(s > spread + 1e-9, 1, np.where(s < -spread - 1e-9, -1, 0))
-    sign[norm <= 0.0] = 0
-    f0, f1 = adjacency[:, 0], adjacency[:, 1]
-    same = (f0 >= 0) & (f1 >= 0) & (sign[np.maximum(f0, 0)] == sign[np.maximum(f1, 0)]) & (
-        sign[np.maximum(f0, 0)] != 0
-    )
-    edge_keep = ~same
-    vertex_keep = np.zeros(len(vertices), dtype=bool)
-    vertex_keep[edges[edge_keep].ravel()] = True
+    return _silhouette(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(edges, dtype=np.int64),
+                       np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(adjacency, dtype=np.int64),
+                       mean, spread)
+
+
+@numba.njit(cache=True)
+def _silhouette(vertices, edges, faces, adjacency, mean, spread) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`silhouette_candidates` for the mean view ``mean`` (unit) and the sine ``spread`` of the largest
+    deviation from it: a triangle faces the view (+1), away (-1) or neither (0: within ``spread`` + 1e-9 of
+    edge-on, or degenerate); an edge between two triangles facing the same way (not 0) is skipped."""
+    sign = np.zeros(faces.shape[0], dtype=np.int64)
+    for f in range(faces.shape[0]):
+        a, b, c = vertices[faces[f, 0]], vertices[faces[f, 1]], vertices[faces[f, 2]]
+        ux, uy, uz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+        vx, vy, vz = c[0] - a[0], c[1] - a[1], c[2] - a[2]
+        nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+        norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+        if norm > 0.0:
+            cos = (nx * mean[0] + ny * mean[1] + nz * mean[2]) / norm
+            sign[f] = 1 if cos > spread + 1e-9 else (-1 if cos < -spread - 1e-9 else 0)
+    edge_keep = np.ones(edges.shape[0], dtype=np.bool_)
+    vertex_keep = np.zeros(vertices.shape[0], dtype=np.bool_)
+    for e in range(edges.shape[0]):
+        f0, f1 = adjacency[e, 0], adjacency[e, 1]
+        if f0 >= 0 and f1 >= 0 and sign[f0] == sign[f1] and sign[f0] != 0:
+            edge_keep[e] = False
+        else:
+            vertex_keep[edges[e, 0]] = vertex_keep[edges[e, 1]] = True
     return vertex_keep, edge_keep
 
 
@@ -142,7 +159,7 @@ class Cut(NamedTuple):
 
     points: np.ndarray  #: (N, K, 3) candidate points (object frame) [m], gathered to the front of each row
     mask: np.ndarray  #: (N, K) bool, which candidates exist (a row with none has an empty cut)
-    twin: np.ndarray  #: (N, K) bool, candidates whose projection along ``view`` repeats an earlier candidate's
+    redundant: np.ndarray  #: (N, K) bool, candidates that change no vertex of the hull of the projection (``view``)
     points_R: np.ndarray | None  #: (N, K, 3) the points in frame R (``X_RO`` given), else None
 
 
@@ -167,7 +184,8 @@ def cut(
     outline: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
     *,
     view: np.ndarray | None = None,
-    drop_twins: bool = False,
+    tie: float = 0.0,
+    drop_redundant: bool = False,
     X_RO: np.ndarray | None = None,
 ) -> Cut:
     """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle.
@@ -187,20 +205,29 @@ def cut(
         that can be on the outline (:func:`silhouette_candidates`) and which planes are parallel to the
         direction; other vertices, and crossings of other edges with those planes, are skipped.
     view : (3,) array, optional
-        A projection direction (object frame) common to all particles. A crossing on a mesh edge parallel to it
-        (to 1e-12 rad) projects onto the same point as the edge's earlier candidates; when one of them (an end
-        vertex, or the crossing with an earlier plane) is a candidate of the particle, the crossing is a
-        **twin**: it is in the hull of the projection only where that earlier candidate is, and is never the
-        lowest column among the points coinciding with a vertex of that hull (:func:`._hull.hull_2d`).
-    drop_twins : bool
-        Leave the twins out (when only the projection's hull matters) instead of flagging them.
+        A projection direction (object frame) common to all particles. Candidates that cannot change the vertices
+        of :func:`._hull.hull_2d` of the projection (tolerance ``tie``) are flagged **redundant**:
+
+        * *twins*: a vertex whose projection coincides (to 1e-12 of the mesh size) with an earlier candidate's,
+          and a crossing on a mesh edge parallel to the view (to 1e-12 rad) when an earlier candidate is on the
+          same projected point (an end vertex, or the crossing with an earlier plane). A twin is in the hull
+          only where that earlier point is, and is never the lowest column among the points coinciding with a
+          hull vertex;
+        * *inner line points*: the candidates on a plane parallel to the view (for every particle) project onto
+          a line; those farther than 2·``tie`` (and rounding) from both extreme ones along it lie inside the
+          segment between them, so are no hull vertex and not within ``tie`` of one (up to rounding-level
+          bulges that the hull's ``tie`` simplification removes anyway).
+    tie : float
+        The hull's tolerance [m] (inner line points are only looked for when it is > 0).
+    drop_redundant : bool
+        Leave the redundant candidates out (when only the projection's hull matters) instead of flagging them.
     X_RO : (N, 4, 4) array, optional
         Per particle, a pose of the object in a frame R: the points are also returned in R.
 
     Returns
     -------
     Cut
-        ``points``, ``mask``, ``twin`` (all False without ``view``) and ``points_R``.
+        ``points``, ``mask``, ``redundant`` (all False without ``view``) and ``points_R``.
 
     Candidate edges and triangles are first narrowed with the per-vertex range of the signed distances over the
     particles; the compiled kernel then evaluates only those, particle by particle.
@@ -208,6 +235,9 @@ def cut(
     vertices, edges, faces, planes = _checked_mesh(vertices, edges, faces, planes)
     vertex_keep, edge_keep, parallel = _checked_outline(outline, len(vertices), len(edges), planes.shape[1])
     view = _checked_view(view)
+    tie = float(tie)
+    if not np.isfinite(tie) or tie < 0.0:
+        raise ValueError(f"tie must be a finite length >= 0, got {tie}")
     if X_RO is not None:
         X_RO = np.asarray(X_RO, dtype=np.float64)
         if X_RO.shape != (len(planes), 4, 4):
@@ -220,11 +250,15 @@ def cut(
     always = np.all(dmin >= 0.0, axis=0)
     core, deep = _core_hull(vertices, np.flatnonzero(always & vertex_keep))
     X = np.zeros((len(planes), 4, 4)) if X_RO is None else np.ascontiguousarray(X_RO)
-    points, mask, twin, points_R = _cut_kernel(
+    # Planes parallel to the view for every particle: their candidates project onto a line.
+    line = np.zeros(planes.shape[1], dtype=bool)
+    if view.any() and tie > 0.0:
+        line = np.max(np.abs(planes[..., :3] @ view), axis=0) <= _PARALLEL_SIN
+    points, mask, redundant, points_R = _cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, drop_twins, X, X_RO is not None,
+        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant, X, X_RO is not None,
     )  # fmt: skip
-    return Cut(points, mask, twin, points_R if X_RO is not None else None)
+    return Cut(points, mask, redundant, points_R if X_RO is not None else None)
 
 
 def _checked_view(view: np.ndarray | None) -> np.ndarray:
@@ -339,9 +373,9 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
 
 @numba.njit(cache=True)
 def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
-                view, drop_twins, X, transform):
-    """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, twin, points_R)``
-    (``points_R`` only if ``transform``, else an empty array)."""
+                view, line, tie, drop_redundant, X, transform):
+    """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, redundant,
+    points_R)`` (``points_R`` only if ``transform``, else an empty array)."""
     group = _projection_groups(vertices, view)
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group
@@ -353,11 +387,12 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     for k in range(core.shape[0]):
         core_twin[k] = seen[core_group[k]]
         seen[core_group[k]] = True
-    if drop_twins:
+    if drop_redundant:
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
     buf, flags, counts = _evaluate(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge,
-                                   face_loc, n_face, edge_along, group_local, drop_twins, vertices.shape[0])
+                                   face_loc, n_face, edge_along, group_local, view, line, tie, drop_redundant,
+                                   vertices.shape[0])
     return _gather(buf, flags, counts, X, transform)
 
 
@@ -509,16 +544,19 @@ def _along(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
-              group_local, drop_twins, n_vert):
+              group_local, view, line, tie, drop_redundant, n_vert):
     """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
-    of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is a twin
-    (:func:`cut`; left out if ``drop_twins``) ``(M,)`` and the count per particle.
+    of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is redundant
+    (:func:`cut`; left out if ``drop_redundant``) ``(M,)`` and the count per particle.
 
     Twins: a vertex whose projection group already has a point of the particle (the core's twins are given), a
-    crossing on an edge parallel to the view whose end vertices' groups already have one."""
+    crossing on an edge parallel to the view whose end vertices' groups already have one. Inner line points: on a
+    ``line`` plane, farther than 2·``tie`` (and rounding) from both extremes of the plane's points along it."""
     n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
     row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
     row_twin = np.zeros(row.shape[0], dtype=np.bool_)
+    row_on = np.zeros(row.shape[0], dtype=np.int64)  # bit p: the point is a crossing or corner of plane p
+    has_line = np.any(line)
     row[:n_core] = core_xyz
     row_twin[:n_core] = core_twin
     buf = np.empty((n_part * (n_core + 16), 3))
@@ -545,11 +583,13 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 g = group_local[j]
                 twin = stamp[g] == i + 1
                 stamp[g] = i + 1
-                if twin and drop_twins:
+                if twin and drop_redundant:
                     continue
                 row[n, 0], row[n, 1], row[n, 2] = xyz[j, 0], xyz[j, 1], xyz[j, 2]
                 row_twin[n] = twin
+                row_on[n] = 0
                 n += 1
+        first_on_plane = n  # crossings and corners from here on
         for p in range(n_planes):
             for k in range(n_edge[p]):
                 a, b = edge_loc[p, k, 0], edge_loc[p, k, 1]
@@ -566,10 +606,11 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                         ga, gb = group_local[a], group_local[b]
                         twin = stamp[ga] == i + 1 or stamp[gb] == i + 1
                         stamp[ga], stamp[gb] = i + 1, i + 1
-                    if twin and drop_twins:
+                    if twin and drop_redundant:
                         continue
                     row[n, 0], row[n, 1], row[n, 2] = x, y, z
                     row_twin[n] = twin
+                    row_on[n] = 1 << p
                     n += 1
         pair = 0
         for p in range(n_planes):
@@ -580,8 +621,12 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                     if ok and _inside_others(planes, i, x, y, z, p, q):
                         row[n, 0], row[n, 1], row[n, 2] = x, y, z
                         row_twin[n] = False
+                        row_on[n] = (1 << p) | (1 << q)
                         n += 1
                 pair += 1
+        if has_line:
+            n = _inner_line_points(row, row_twin, row_on, n, first_on_plane, planes[i], view, line, tie,
+                                   drop_redundant)
         if total + n > buf.shape[0]:  # grow to the total extrapolated from the particles so far, and some
             grown = np.empty((int(1.25 * (total + n) * n_part / (i + 1)) + n, 3))
             grown[:total] = buf[:total]
@@ -594,6 +639,41 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
         total += n
         counts[i] = n
     return buf, flags, counts
+
+
+@numba.njit(cache=True)
+def _inner_line_points(row, redundant, on, n, start, planes, view, line, tie, drop) -> int:
+    """Flag (or, with ``drop``, remove, order kept) the inner line points among ``row[start:n]`` (bits ``on``) of
+    one particle (:func:`_evaluate`); returns the new count."""
+    for p in range(planes.shape[0]):
+        if not line[p]:
+            continue
+        # The direction of the plane's line in the projection: view × n (unit: n ⟂ view).
+        dx = view[1] * planes[p, 2] - view[2] * planes[p, 1]
+        dy = view[2] * planes[p, 0] - view[0] * planes[p, 2]
+        dz = view[0] * planes[p, 1] - view[1] * planes[p, 0]
+        lo, hi, big = np.inf, -np.inf, 0.0
+        for k in range(start, n):
+            if on[k] & (1 << p):
+                s = dx * row[k, 0] + dy * row[k, 1] + dz * row[k, 2]
+                lo, hi = min(lo, s), max(hi, s)
+                big = max(big, abs(row[k, 0]) + abs(row[k, 1]) + abs(row[k, 2]))
+        margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big  # the rounding of s and of the projections
+        for k in range(start, n):
+            if on[k] & (1 << p):
+                s = dx * row[k, 0] + dy * row[k, 1] + dz * row[k, 2]
+                if lo + margin < s < hi - margin:
+                    redundant[k] = True
+    if not drop:
+        return n
+    kept = start
+    for k in range(start, n):
+        if not redundant[k]:
+            row[kept] = row[k]
+            redundant[kept] = False
+            on[kept] = on[k]
+            kept += 1
+    return kept
 
 
 @numba.njit(cache=True)

@@ -451,9 +451,9 @@ def grasp_poses(
         vertices, edges, faces = geom.cut_mesh
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
-        pts, mask, twin, u = cut(vertices, edges, faces, region_planes(X_GO, bounds), view=geo.common_row(C, 2),
-                                 X_RO=C)
-        hull_mask = mask & ~twin  # a twin repeats an earlier point's projection: it changes no hull
+        pts, mask, redundant, u = cut(vertices, edges, faces, region_planes(X_GO, bounds),
+                                      view=geo.common_row(C, 2), tie=tol.tie, X_RO=C)
+        hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
     hidx, hn = hull_2d(u[..., :2], hull_mask, tol.tie)
     code = np.empty((n, 2), dtype=np.int64)

@@ -6,7 +6,7 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from uamp_drake import se3
-from uamp_drake.actions._cut import cut, cut_points, edge_faces, mesh_edges, silhouette_candidates
+from uamp_drake.actions._cut import cut, edge_faces, mesh_edges, silhouette_candidates
 
 
 def _mesh():
@@ -51,8 +51,8 @@ def test_outline_pruning_keeps_the_projected_hull():
     keep_v, keep_e = silhouette_candidates(mesh.vertices, edges, mesh.faces, edge_faces(mesh.faces, edges), view_O)
     assert keep_e.mean() < 0.9  # something is skipped
     parallel = np.array([True, True, False])
-    full, mask_f = cut_points(mesh.vertices, edges, mesh.faces, planes)
-    pruned, mask_p = cut_points(mesh.vertices, edges, mesh.faces, planes, (keep_v, keep_e, parallel))
+    full, mask_f = cut(mesh.vertices, edges, mesh.faces, planes)[:2]
+    pruned, mask_p = cut(mesh.vertices, edges, mesh.faces, planes, (keep_v, keep_e, parallel))[:2]
     assert mask_p.sum() < mask_f.sum()
     for i in range(len(X_GO)):
         a = (full[i][mask_f[i]] @ X_GO[i, :3, :3].T + X_GO[i, :3, 3])[:, 1:]
@@ -66,7 +66,7 @@ def test_cut_hull_matches_a_dense_reference():
     # The 3-D hull of the cut points equals that of the mesh clipped by the planes (trimesh slice_plane).
     mesh = _mesh()
     X_GO, planes = _planes(np.random.default_rng(1), 5)
-    pts, mask = cut_points(mesh.vertices, mesh_edges(mesh.faces), mesh.faces, planes)
+    pts, mask = cut(mesh.vertices, mesh_edges(mesh.faces), mesh.faces, planes)[:2]
     for i in range(len(X_GO)):
         v, f = mesh.vertices, mesh.faces
         for p in planes[i]:
@@ -136,7 +136,7 @@ def test_planes_through_vertices_exactly():
     planes = np.array([[[1.0, -1.0, 0.5, 0.0], [-1.0, -1.0, 0.0, 0.3]]])
     planes[..., :3] /= np.linalg.norm(planes[..., :3], axis=-1, keepdims=True)
     planes[0, 1, 3] = 0.3 / np.sqrt(2.0)
-    pts, mask = cut_points(v, mesh_edges(f), f, planes)
+    pts, mask = cut(v, mesh_edges(f), f, planes)[:2]
     got = pts[0][mask[0]]
     assert np.min(np.linalg.norm(got - [0.15, 0.15, 0.0], axis=1)) < 1e-12  # the corner on face ABC
     assert abs(ConvexHull(got).volume - _convex_cut_volume(v, planes[0])) < 1e-12
@@ -144,7 +144,7 @@ def test_planes_through_vertices_exactly():
     box = trimesh.creation.box((2.0, 2.0, 2.0))
     edges = mesh_edges(box.faces)
     on_faces = np.array([[[1.0, 0.0, 0.0, 1.0], [0.0, 0.0, -1.0, 1.0]], [[1.0, 0.0, 0.0, 0.0], [0.0, 0.0, -1.0, 1.0]]])
-    pts, mask = cut_points(box.vertices, edges, box.faces, on_faces)
+    pts, mask = cut(box.vertices, edges, box.faces, on_faces)[:2]
     assert abs(ConvexHull(pts[0][mask[0]]).volume - 8.0) < 1e-12
     assert abs(ConvexHull(pts[1][mask[1]]).volume - 4.0) < 1e-12
 
@@ -155,25 +155,25 @@ def test_empty_cut_and_particles_with_different_counts():
     _, planes = _planes(np.random.default_rng(2), 6)
     planes[2, 0, 3] = -1.0  # particle 2: a half-space 1 m beyond the part, nothing inside
     planes[4, 2, 3] += 0.006  # particle 4: a deeper slab than the others
-    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, planes)
+    pts, mask = cut(mesh.vertices, edges, mesh.faces, planes)[:2]
     counts = mask.sum(axis=1)
     assert counts[2] == 0 and len(set(counts.tolist())) > 2
     assert np.array_equal(mask, np.arange(mask.shape[1])[None] < counts[:, None])  # gathered to the front
     assert mask.shape[1] == counts.max() and np.all(pts[~mask] == 0.0)
     # Rows do not depend on the other particles' order, and the output is deterministic.
     perm = np.array([5, 3, 0, 2, 4, 1])
-    pts_p, mask_p = cut_points(mesh.vertices, edges, mesh.faces, planes[perm])
+    pts_p, mask_p = cut(mesh.vertices, edges, mesh.faces, planes[perm])[:2]
     assert np.array_equal(mask_p, mask[perm]) and np.array_equal(pts_p, pts[perm])
-    again, mask_again = cut_points(mesh.vertices, edges, mesh.faces, planes)
+    again, mask_again = cut(mesh.vertices, edges, mesh.faces, planes)[:2]
     assert np.array_equal(again, pts) and np.array_equal(mask_again, mask)
     # Each particle alone gives a point set with the same hull.
     for i in np.flatnonzero(counts):
-        alone, m = cut_points(mesh.vertices, edges, mesh.faces, planes[i : i + 1])
+        alone, m = cut(mesh.vertices, edges, mesh.faces, planes[i : i + 1])[:2]
         assert abs(ConvexHull(alone[0][m[0]]).volume - ConvexHull(pts[i][mask[i]]).volume) < 1e-18
     # Every particle empty: one padded column, nothing set.
-    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, np.tile([[[0.0, 0.0, 1.0, -1.0]]], (3, 1, 1)))
+    pts, mask = cut(mesh.vertices, edges, mesh.faces, np.tile([[[0.0, 0.0, 1.0, -1.0]]], (3, 1, 1)))[:2]
     assert pts.shape == (3, 1, 3) and not mask.any()
-    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, np.zeros((0, 3, 4)))
+    pts, mask = cut(mesh.vertices, edges, mesh.faces, np.zeros((0, 3, 4)))[:2]
     assert pts.shape == (0, 1, 3) and mask.shape == (0, 1)
 
 
@@ -182,14 +182,14 @@ def test_all_vertices_inside():
     mesh = _mesh()
     edges = mesh_edges(mesh.faces)
     far = np.tile([[[0.0, 0.0, 1.0, 1.0], [1.0, 0.0, 0.0, 1.0]]], (4, 1, 1))
-    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, far)
+    pts, mask = cut(mesh.vertices, edges, mesh.faces, far)[:2]
     hull_idx = np.sort(ConvexHull(mesh.vertices).vertices)
     for i in range(4):
         assert np.allclose(pts[i][mask[i]], mesh.vertices[hull_idx], atol=0.0)
     # One particle with everything inside among particles that cut: its hull is the part's hull.
     _, planes = _planes(np.random.default_rng(3), 5)
     planes[1] = [[0.0, 0.0, 1.0, 1.0]] * 3
-    pts, mask = cut_points(mesh.vertices, edges, mesh.faces, planes)
+    pts, mask = cut(mesh.vertices, edges, mesh.faces, planes)[:2]
     assert abs(ConvexHull(pts[1][mask[1]]).volume - ConvexHull(mesh.vertices).volume) < 1e-18
     assert all(ConvexHull(pts[i][mask[i]]).volume < 0.9 * ConvexHull(mesh.vertices).volume for i in (0, 2, 3, 4))
 
@@ -200,28 +200,28 @@ def test_bad_input_is_named():
     planes = np.zeros((2, 1, 4))
     planes[..., 2] = 1.0
     with pytest.raises(ValueError, match="planes"):
-        cut_points(v, e, f, planes[..., :3])
+        cut(v, e, f, planes[..., :3])
     with pytest.raises(ValueError, match="vertices"):
-        cut_points(v[:, :2], e, f, planes)
+        cut(v[:, :2], e, f, planes)
     with pytest.raises(ValueError, match="faces"):
-        cut_points(v, e, f + 1, planes)
+        cut(v, e, f + 1, planes)
     with pytest.raises(ValueError, match="edges"):
-        cut_points(v, e.astype(float), f, planes)
+        cut(v, e.astype(float), f, planes)
     with pytest.raises(ValueError, match="finite"):
-        cut_points(v, e, f, np.full((2, 1, 4), np.nan))
+        cut(v, e, f, np.full((2, 1, 4), np.nan))
     with pytest.raises(ValueError, match="edge_keep"):
-        cut_points(v, e, f, planes, (np.ones(4, bool), np.ones(3, bool), np.zeros(1, bool)))
+        cut(v, e, f, planes, (np.ones(4, bool), np.ones(3, bool), np.zeros(1, bool)))
     with pytest.raises(ValueError, match="at most 21 planes"):
-        cut_points(v, e, f, np.tile(planes[:, :1], (1, 22, 1)))
+        cut(v, e, f, np.tile(planes[:, :1], (1, 22, 1)))
 
 
 def test_one_plane_and_no_plane():
     # No corners without a pair of planes; without planes everything is inside.
     box = trimesh.creation.box((2.0, 2.0, 2.0))
     edges = mesh_edges(box.faces)
-    pts, mask = cut_points(box.vertices, edges, box.faces, np.array([[[0.0, 0.0, 1.0, 0.5]], [[0.0, 0.0, -1.0, 0.0]]]))
+    pts, mask = cut(box.vertices, edges, box.faces, np.array([[[0.0, 0.0, 1.0, 0.5]], [[0.0, 0.0, -1.0, 0.0]]]))[:2]
     assert [ConvexHull(pts[i][mask[i]]).volume for i in range(2)] == pytest.approx([6.0, 4.0], abs=1e-12)
-    pts, mask = cut_points(box.vertices, edges, box.faces, np.zeros((2, 0, 4)))
+    pts, mask = cut(box.vertices, edges, box.faces, np.zeros((2, 0, 4)))[:2]
     assert mask.all() and abs(ConvexHull(pts[0]).volume - 8.0) < 1e-12
 
 

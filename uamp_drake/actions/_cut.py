@@ -163,19 +163,6 @@ class Cut(NamedTuple):
     points_R: np.ndarray | None  #: (N, K, 3) the points in frame R (``X_RO`` given), else None
 
 
-def cut_points(
-    vertices: np.ndarray,
-    edges: np.ndarray,
-    faces: np.ndarray,
-    planes: np.ndarray,
-    outline: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle: ``(points (N, K,
-    3), mask (N, K))`` of :func:`cut` (which documents the arguments)."""
-    out = cut(vertices, edges, faces, planes, outline)
-    return out.points, out.mask
-
-
 def cut(
     vertices: np.ndarray,
     edges: np.ndarray,

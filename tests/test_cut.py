@@ -313,7 +313,7 @@ def test_redundant_points_change_no_projected_hull(name):
 def test_inner_points_of_a_line_plane():
     # A subdivided box seen along z, cut by the vertical plane x >= -0.4: its crossings project onto the line
     # x = -0.4, y in [-1, 1]; with a tie, those farther than 2·tie from both ends are flagged too (besides the
-    # twins, which are flagged without a tie).
+    # twins, which are flagged without a tie, and the core points inside the core's projected hull).
     box = trimesh.creation.box((1.0, 2.0, 1.0)).subdivide().subdivide()
     edges = mesh_edges(box.faces)
     planes = np.array([[[1.0, 0.0, 0.0, 0.4]]])
@@ -326,6 +326,12 @@ def test_inner_points_of_a_line_plane():
     on_line = np.abs(pts[:, 0] + 0.4) < 1e-12
     inner = on_line & (np.abs(np.abs(pts[:, 1]) - 1.0) > 1e-6)
     assert inner.sum() > 5 and np.all(red[inner]) and np.all(red[twin])
-    assert not np.any(red & ~twin & ~inner)
+    # Every other flagged point (inner line or core points) is farther than the tie from every hull vertex.
+    from uamp_drake.actions._hull import hull_2d
+
+    index, count = hull_2d(pts[None, :, :2], np.ones((1, len(pts)), dtype=bool), 1e-9)
+    corners = pts[index[0, : count[0]], :2]
+    gap = np.min(np.linalg.norm(pts[:, None, :2] - corners[None], axis=-1), axis=1)
+    assert np.all(gap[red & ~twin] > 1e-9)
     dropped = cut(box.vertices, edges, box.faces, planes, view=view, tie=1e-9, drop_redundant=True)
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])

@@ -32,6 +32,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from uamp_drake.actions._hull import _hull_rows
+
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
 _PARALLEL_SIN = 1e-12  # an edge within this angle [rad] of the view direction projects onto a point
@@ -203,9 +205,11 @@ def cut(
         * *inner line points*: the candidates on a plane parallel to the view (for every particle) project onto
           a line; those farther than 2·``tie`` (and rounding) from both extreme ones along it lie inside the
           segment between them, so are no hull vertex and not within ``tie`` of one (up to rounding-level
-          bulges that the hull's ``tie`` simplification removes anyway).
+          bulges that the hull's ``tie`` simplification removes anyway);
+        * *inner core points*: core points (inside the region for every particle) whose projection is inside the
+          polygon of the core's projected hull by more than 2·``tie`` — inside every particle's projected hull.
     tie : float
-        The hull's tolerance [m] (inner line points are only looked for when it is > 0).
+        The hull's tolerance [m] (inner line and core points are only looked for when it is > 0).
     drop_redundant : bool
         Leave the redundant candidates out (when only the projection's hull matters) instead of flagging them.
     X_RO : (N, 4, 4) array, optional
@@ -367,13 +371,16 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group
     )
-    # The core's twins are the same for every particle.
+    # The core's redundant points are the same for every particle: twins, and (with a tie) the points inside the
+    # hull of the core's projection by more than 2·tie, which are inside every particle's projected hull.
     core_group = group[core]
     core_twin = np.zeros(core.shape[0], dtype=np.bool_)
     seen = np.zeros(vertices.shape[0], dtype=np.bool_)
     for k in range(core.shape[0]):
         core_twin[k] = seen[core_group[k]]
         seen[core_group[k]] = True
+    if tie > 0.0 and (view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0) and core.shape[0] > 3:
+        _mark_inner_core(vertices[core], view, tie, core_twin)
     if drop_redundant:
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
@@ -384,14 +391,9 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
 
 
 @numba.njit(cache=True)
-def _projection_groups(vertices: np.ndarray, view: np.ndarray) -> np.ndarray:
-    """Per vertex, a group number (a vertex index) shared by the vertices whose projections along the unit
-    ``view`` coincide (to ``_PARALLEL_SIN`` times the mesh size, chained); each vertex alone without a view."""
-    n = vertices.shape[0]
-    root = np.arange(n)
-    if view[0] == 0.0 and view[1] == 0.0 and view[2] == 0.0:
-        return root
-    # An orthonormal basis (e1, e2) of the plane normal to the view.
+def _projected(points: np.ndarray, view: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coordinates ``(x (M,), y (M,))`` of ``points (M, 3)`` in an orthonormal basis of the plane normal to the
+    unit ``view`` (their projection along it, up to a rigid motion of the plane)."""
     k = 0 if abs(view[0]) <= abs(view[1]) and abs(view[0]) <= abs(view[2]) else (1 if abs(view[1]) <= abs(view[2])
                                                                               else 2)
     a = np.zeros(3)
@@ -400,7 +402,49 @@ def _projection_groups(vertices: np.ndarray, view: np.ndarray) -> np.ndarray:
     e1 /= np.sqrt(e1 @ e1)
     e2 = np.array([view[1] * e1[2] - view[2] * e1[1], view[2] * e1[0] - view[0] * e1[2],
                    view[0] * e1[1] - view[1] * e1[0]])
-    px, py = vertices @ e1, vertices @ e2
+    return points @ e1, points @ e2
+
+
+@numba.njit(cache=True)
+def _mark_inner_core(core_xyz: np.ndarray, view: np.ndarray, tie: float, redundant: np.ndarray) -> None:
+    """Set ``redundant`` for the core points whose projection is inside the convex polygon of the core's
+    projected hull vertices (:func:`._hull.hull_2d`) by more than 2·``tie`` (and rounding): they are inside every
+    particle's projected hull by that much, so neither a vertex of it nor within ``tie`` of one."""
+    px, py = _projected(core_xyz, view)
+    m = core_xyz.shape[0]
+    xy = np.empty((1, m, 2))
+    xy[0, :, 0], xy[0, :, 1] = px, py
+    index, count = np.zeros((1, m), dtype=np.int64), np.zeros(1, dtype=np.int64)
+    _hull_rows(xy, np.ones((1, m), dtype=np.bool_), tie, index, count)
+    h = count[0]
+    if h < 3:
+        return
+    big = 0.0
+    for k in range(m):
+        big = max(big, abs(px[k]) + abs(py[k]))
+    margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big
+    for k in range(m):
+        inside = True
+        for e in range(h):
+            a, b = index[0, e], index[0, (e + 1) % h]
+            ux, uy = px[b] - px[a], py[b] - py[a]
+            # CCW polygon: the interior is on the left of each edge.
+            if ux * (py[k] - py[a]) - uy * (px[k] - px[a]) <= margin * np.sqrt(ux * ux + uy * uy):
+                inside = False
+                break
+        if inside:
+            redundant[k] = True
+
+
+@numba.njit(cache=True)
+def _projection_groups(vertices: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """Per vertex, a group number (a vertex index) shared by the vertices whose projections along the unit
+    ``view`` coincide (to ``_PARALLEL_SIN`` times the mesh size, chained); each vertex alone without a view."""
+    n = vertices.shape[0]
+    root = np.arange(n)
+    if view[0] == 0.0 and view[1] == 0.0 and view[2] == 0.0:
+        return root
+    px, py = _projected(vertices, view)
     size = 0.0
     for c in range(3):
         size = max(size, np.max(vertices[:, c]) - np.min(vertices[:, c]))

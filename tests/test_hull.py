@@ -227,6 +227,7 @@ def test_random_clusters_hull_contains_everything_within_tie():
     ("xy", "mask", "tie", "match"),
     [
         (np.zeros((2, 3)), np.ones((2, 3), dtype=bool), 1e-9, "shape"),
+        (np.zeros((2, 3, 1)), np.ones((2, 3), dtype=bool), 1e-9, "D >= 2"),
         (np.zeros((2, 3, 2)), np.ones((2, 4), dtype=bool), 1e-9, "mask must have shape"),
         (np.zeros((2, 3, 2)), np.ones((2, 3)), 1e-9, "boolean"),
         (np.zeros((2, 3, 2)), np.ones((2, 3), dtype=bool), -1.0, "tie"),
@@ -238,6 +239,15 @@ def test_random_clusters_hull_contains_everything_within_tie():
 def test_bad_input_is_rejected(xy, mask, tie, match):
     with pytest.raises(ValueError, match=match):
         hull_2d(xy, mask, tie)
+
+
+def test_extra_coordinates_are_ignored():
+    # 3-D points: the hull of their projection along z, the same as of their first two coordinates.
+    rng = np.random.default_rng(5)
+    xyz = rng.normal(size=(4, 30, 3))
+    mask = rng.random((4, 30)) < 0.8
+    for a, b in zip(hull_2d(xyz, mask, 1e-12), hull_2d(xyz[..., :2].copy(), mask, 1e-12), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 def test_non_finite_points_outside_the_mask_are_ignored():

@@ -39,8 +39,9 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
 
     Parameters
     ----------
-    xy : (N, M, 2) real array
-        Points [m] in any planar frame (the hull is invariant to it).
+    xy : (N, M, D) real array, D >= 2
+        Points [m] in any planar frame (the hull is invariant to it): x, y are the first two coordinates (3-D
+        points give the hull of their projection along the third axis without a copy).
     mask : (N, M) bool array
         Which points exist (rows with no point give an empty hull). Masked points must be finite.
     tie : float
@@ -57,8 +58,8 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
     """
     xy = np.asarray(xy)
     mask = np.asarray(mask)
-    if xy.ndim != 3 or xy.shape[2] != 2:
-        raise ValueError(f"xy must have shape (N, M, 2), got {xy.shape}")
+    if xy.ndim != 3 or xy.shape[2] < 2:
+        raise ValueError(f"xy must have shape (N, M, D) with D >= 2, got {xy.shape}")
     if not np.isrealobj(xy):
         raise ValueError(f"xy must be real, got dtype {xy.dtype}")
     if mask.shape != xy.shape[:2]:
@@ -327,7 +328,7 @@ def _representative(sx: np.ndarray, sy: np.ndarray, sc: np.ndarray, n: int, st: 
 
 @numba.njit(cache=True)
 def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, count: np.ndarray) -> int:
-    """Per row of ``xy (N, M, 2)``: gather, prune, sort, chain, simplify, representatives; fills ``index``/``count``.
+    """Per row of ``xy (N, M, D >= 2)``: gather, prune, sort, chain, simplify, representatives; fills ``index``/``count``.
 
     All scratch is allocated once per call. Returns the first row with a non-finite masked point (nothing is valid
     then), else -1.

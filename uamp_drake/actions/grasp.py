@@ -455,7 +455,7 @@ def grasp_poses(
                                       view=geo.common_row(C, 2), tie=tol.tie, X_RO=C)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
-    hidx, hn = hull_2d(u[..., :2], hull_mask, tol.tie)
+    hidx, hn = hull_2d(u, hull_mask, tol.tie)
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)
     idx = np.zeros((n, 2, 7), dtype=np.int64)

@@ -215,7 +215,7 @@ def push_poses(
         reasons[i] = cannot_push(float(center_y[i]))
 
     c2 = C[:, :3, :3] @ geom.cog + C[:, :3, 3]
-    hidx, hn = hull_2d(u[..., :2], mask, tol.tie)
+    hidx, hn = hull_2d(u, mask, tol.tie)
     x_face = G_W[0, 3] + gripper.half_width
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)

@@ -326,12 +326,15 @@ def test_inner_points_of_a_line_plane():
     on_line = np.abs(pts[:, 0] + 0.4) < 1e-12
     inner = on_line & (np.abs(np.abs(pts[:, 1]) - 1.0) > 1e-6)
     assert inner.sum() > 5 and np.all(red[inner]) and np.all(red[twin])
-    # Every other flagged point (inner line or core points) is farther than the tie from every hull vertex.
+    # Every other flagged point (inner line or core points) is farther than the tie from every hull vertex, or a
+    # copy of an earlier point's projection (a twin near an end of the line).
     from uamp_drake.actions._hull import hull_2d
 
     index, count = hull_2d(pts[None, :, :2], np.ones((1, len(pts)), dtype=bool), 1e-9)
     corners = pts[index[0, : count[0]], :2]
     gap = np.min(np.linalg.norm(pts[:, None, :2] - corners[None], axis=-1), axis=1)
-    assert np.all(gap[red & ~twin] > 1e-9)
+    for k in np.flatnonzero(red & ~twin):
+        copy = np.any(np.linalg.norm(pts[:k, :2] - pts[k, :2], axis=1) <= 1e-12)
+        assert gap[k] > 1e-9 or copy
     dropped = cut(box.vertices, edges, box.faces, planes, view=view, tie=1e-9, drop_redundant=True)
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])

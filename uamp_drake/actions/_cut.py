@@ -38,6 +38,7 @@ _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
 _PARALLEL_SIN = 1e-12  # an edge within this angle [rad] of the view direction projects onto a point
 _EPS = np.finfo(np.float64).eps
+_LINE_ENDS_MAX = 32  # distinct places near the ends of a line compared for twins (beyond, none flagged)
 #: Smallest common core reduced to its hull vertices: below it scipy's ConvexHull (~3 µs a point, ~0.1 ms a call)
 #: costs more than the points it removes save downstream (measured on the bench scenes, ``uamp bench actions``).
 _CORE_REDUCE_MIN = 100
@@ -205,7 +206,8 @@ def cut(
         * *inner line points*: the candidates on a plane parallel to the view (for every particle) project onto
           a line; those farther than 2·``tie`` (and rounding) from both extreme ones along it lie inside the
           segment between them, so are no hull vertex and not within ``tie`` of one (up to rounding-level
-          bulges that the hull's ``tie`` simplification removes anyway);
+          bulges that the hull's ``tie`` simplification removes anyway); near the ends, a point at the same place
+          along the line as an earlier one (to rounding) is that point's twin;
         * *inner core points*: core points (inside the region for every particle) whose projection is inside the
           polygon of the core's projected hull by more than 2·``tie`` — inside every particle's projected hull.
     tie : float
@@ -675,7 +677,9 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
 @numba.njit(cache=True)
 def _inner_line_points(row, redundant, on, n, start, planes, view, line, tie, drop) -> int:
     """Flag (or, with ``drop``, remove, order kept) the inner line points among ``row[start:n]`` (bits ``on``) of
-    one particle (:func:`_evaluate`); returns the new count."""
+    one particle (:func:`_evaluate`), and the twins among the points near the ends of a line (at the same place
+    along it as an earlier one, to rounding); returns the new count."""
+    seen = np.empty(_LINE_ENDS_MAX)  # distinct places along the line near its ends
     for p in range(planes.shape[0]):
         if not line[p]:
             continue
@@ -689,12 +693,26 @@ def _inner_line_points(row, redundant, on, n, start, planes, view, line, tie, dr
                 s = dx * row[k, 0] + dy * row[k, 1] + dz * row[k, 2]
                 lo, hi = min(lo, s), max(hi, s)
                 big = max(big, abs(row[k, 0]) + abs(row[k, 1]) + abs(row[k, 2]))
-        margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big  # the rounding of s and of the projections
+        rounding = 64.0 * _EPS * big  # of s and of the projections
+        margin = 2.0 * tie * (1.0 + 1e-6) + rounding
+        n_seen = 0
         for k in range(start, n):
             if on[k] & (1 << p):
                 s = dx * row[k, 0] + dy * row[k, 1] + dz * row[k, 2]
                 if lo + margin < s < hi - margin:
                     redundant[k] = True
+                    continue
+                # Near an end: a point at the same place along the line as an earlier one is its twin.
+                twin = False
+                for j in range(n_seen):
+                    if abs(s - seen[j]) <= rounding:
+                        twin = True
+                        break
+                if twin:
+                    redundant[k] = True
+                elif n_seen < seen.shape[0]:
+                    seen[n_seen] = s
+                    n_seen += 1
     if not drop:
         return n
     kept = start

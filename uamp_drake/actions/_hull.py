@@ -328,7 +328,8 @@ def _representative(sx: np.ndarray, sy: np.ndarray, sc: np.ndarray, n: int, st: 
 
 @numba.njit(cache=True)
 def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, count: np.ndarray) -> int:
-    """Per row of ``xy (N, M, D >= 2)``: gather, prune, sort, chain, simplify, representatives; fills ``index``/``count``.
+    """Per row of ``xy (N, M, D >= 2)``: gather, prune, sort, chain, simplify, representatives; fills ``index`` and
+    ``count``.
 
     All scratch is allocated once per call. Returns the first row with a non-finite masked point (nothing is valid
     then), else -1.

@@ -267,14 +267,18 @@ def test_caliper_chain_turns_each_edge_flat_once():
         for fd, sign in ((1.0, 1.0), (-1.0, 1.0), (1.0, -1.0), (-1.0, -1.0)):
             p0 = int(np.argmin(sign * P[:, 0]))  # the pad starts at the polygon's extreme point
             pos, nxt, alpha = np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n)
-            k = caliper_row(P, n, p0, fd, sign, pos, nxt, alpha)
+            k = caliper_row(P, n, p0, fd, sign, pos, nxt, alpha, n)
             assert 1 <= k <= n and pos[0] == p0 and np.array_equal(nxt[:k], (pos[:k] - int(fd)) % n)
+            # A limit gives the first steps of the same chain.
+            head = (np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n))
+            k2 = caliper_row(P, n, p0, fd, sign, *head, 2)
+            assert k2 == min(k, 2) and np.array_equal(head[2][:k2], alpha[:k2])
             assert np.all(np.diff(alpha[:k]) >= 0) and np.all((alpha[:k] >= 0) & (alpha[:k] < 2 * np.pi))
             # At alpha_k (turned by fd·alpha_k about z) the edge pos -> nxt is parallel to the pad (x constant).
             e = P[nxt[:k]] - P[pos[:k]]
             c, s = np.cos(fd * alpha[:k]), np.sin(fd * alpha[:k])
             assert np.allclose(c * e[:, 0] - s * e[:, 1], 0.0, atol=1e-12)
-    assert caliper_row(P[:1], 1, 0, 1.0, 1.0, pos, nxt, alpha) == 0
+    assert caliper_row(P[:1], 1, 0, 1.0, 1.0, pos, nxt, alpha, 1) == 0
 
 
 def test_complex_step_atan2_gives_exact_derivatives():
@@ -287,3 +291,27 @@ def test_complex_step_atan2_gives_exact_derivatives():
     np.testing.assert_allclose(dy, x / (x * x + y * y), rtol=1e-14)
     np.testing.assert_allclose(dx, -y / (x * x + y * y), rtol=1e-14)
     assert atan2(y, x).dtype == np.float64
+
+
+def test_walk_over_the_first_events_decides_as_the_whole_walk():
+    from uamp_drake.actions.grasp import _grasp_walk, _grasp_walk_events
+
+    rng = np.random.default_rng(8)
+    decided_early = 0
+    for _ in range(300):
+        n = int(rng.integers(3, 40))
+        ang = np.sort(rng.uniform(0, 2 * np.pi, size=n))
+        P = np.c_[np.cos(ang) * rng.uniform(0.5, 2.0), np.sin(ang)]  # CCW convex polygon (an ellipse's points)
+        pL0, pR0 = int(np.argmin(P[:, 0])), int(np.argmax(P[:, 0]))
+        fd = float(rng.choice([-1.0, 1.0]))
+        accept = float(rng.choice([0.0, 0.05, 0.3]))
+        scratch = [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n)] * 2
+        whole, ok = _grasp_walk_events(P, n, pL0, pR0, fd, accept, 1e-12, *scratch, n)
+        assert ok
+        assert _grasp_walk(P, n, pL0, pR0, fd, accept, 1e-12, *scratch) == whole
+        for limit in (1, 2, 5, 8):
+            head, decided = _grasp_walk_events(P, n, pL0, pR0, fd, accept, 1e-12, *scratch, limit)
+            if decided:
+                decided_early += 1
+                assert head == whole
+    assert decided_early > 50

@@ -245,6 +245,11 @@ def hulls_intersect(a: np.ndarray, na: int, b: np.ndarray, nb: int, angle_tol: f
     return span >= np.pi - angle_tol
 
 
+#: Contact-chain steps evaluated first by the walks; the rest only when the walk needs them (rarely: the first
+#: events usually decide), with the same result.
+WALK_FIRST = 8
+
+
 # --- the part geometry the action models need ------------------------------------------------------
 
 
@@ -473,16 +478,16 @@ def resolve_balanced(
 
 @numba.njit(**_JIT)
 def caliper_row(P: np.ndarray, n: int, p0: int, fd: float, sign: float, pos: np.ndarray, nxt: np.ndarray,
-                alpha: np.ndarray) -> int:
+                alpha: np.ndarray, limit: int) -> int:
     """Contact chain of one pad (grasp) or of the pusher face on one CCW hull ``P[:n]`` (compiled, one row).
 
     Starting at hull position ``p0`` and stepping by ``−fd`` (the reference's ``(L − fd) mod n``), fills per step
     k the positions of the contact (``pos[k]``) and of the next vertex (``nxt[k]``) and the absolute turn
     ``alpha[k]`` [rad from the original orientation] at which the edge between them lies flat on the pad, for
-    the steps within one turn; returns their number (0 for fewer than two vertices). ``sign`` = +1 for the left
-    pad (and the pusher), −1 for the right pad (the walk on the point-reflected polygon). ``alpha`` is
-    non-decreasing: the turns between successive edges are taken modulo 2π (a rounding of a straight turn to
-    2π is zero).
+    the steps within one turn, at most ``limit``; returns their number (0 for fewer than two vertices): the chain is
+    complete when that is below ``limit`` or ``limit >= n``. ``sign`` = +1 for the left pad (and the pusher), −1
+    for the right pad (the walk on the point-reflected polygon). ``alpha`` is non-decreasing: the turns between
+    successive edges are taken modulo 2π (a rounding of a straight turn to 2π is zero).
     """
     if n < 2:
         return 0
@@ -491,7 +496,7 @@ def caliper_row(P: np.ndarray, n: int, p0: int, fd: float, sign: float, pos: np.
     first = 0.0
     total = 0.0
     raw_prev = 0.0
-    for k in range(n):
+    for k in range(min(n, limit)):
         a, b = (p0 - step * k) % n, (p0 - step * (k + 1)) % n
         ex, ey = sign * (P[b, 0] - P[a, 0]), sign * (P[b, 1] - P[a, 1])
         raw = math.atan2(ex, fd * ey)
@@ -505,4 +510,4 @@ def caliper_row(P: np.ndarray, n: int, p0: int, fd: float, sign: float, pos: np.
         if not turn < two_pi:
             return k
         pos[k], nxt[k], alpha[k] = a, b, turn
-    return n
+    return min(n, limit)

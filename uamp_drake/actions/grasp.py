@@ -160,16 +160,33 @@ def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
     Rotating-calipers form of the reference's walk: every edge of each pad's chain is an event at the angle that
     makes it flat; the opposite contact at that angle is the opposite chain advanced past all its earlier events
     (ties: the left pad goes first, as in the reference). The first accepted event wins. Bounded by construction
-    (one turn), unlike the reference's open loop (§10.4). Returns (angle, side, h1, h2, h3, ok), ``h*`` hull
-    positions of the contacts (t1, t2 on the flat pad, t3 opposite).
+    (one turn), unlike the reference's open loop (§10.4). The first ``geo.WALK_FIRST`` events of each pad are
+    evaluated first, all of them only if the outcome depends on later ones. Returns (angle, side, h1, h2, h3,
+    ok), ``h*`` hull positions of the contacts (t1, t2 on the flat pad, t3 opposite).
     """
-    nl = geo.caliper_row(P, n, pL0, fd, 1.0, posL, nxtL, aL)
-    nr = geo.caliper_row(P, n, pR0, fd, -1.0, posR, nxtR, aR)
+    limit = geo.WALK_FIRST
+    while True:
+        result, decided = _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR, limit)
+        if decided:
+            return result
+        limit = n
+
+
+@numba.njit(**_JIT)
+def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR, limit):
+    """:func:`_grasp_walk` over the first ``limit`` events of each pad: ``(result, decided)``, ``decided`` False
+    when the outcome depends on events beyond them (then the caller evaluates all)."""
+    nl = geo.caliper_row(P, n, pL0, fd, 1.0, posL, nxtL, aL, limit)
+    nr = geo.caliper_row(P, n, pR0, fd, -1.0, posR, nxtR, aR, limit)
+    whole_l, whole_r = nl < limit or limit >= n, nr < limit or limit >= n
+    undecided = (0.0, -1.0, pL0, pL0, pR0, False), False
     step = 1 if fd > 0.0 else -1
-    kl, c = -1, 0
+    kl, c, h3 = -1, 0, pR0
     for k in range(nl):  # left pad events; the opposite contact: right chain past its events before aL[k]
         while c < nr and aR[c] < aL[k]:
             c += 1
+        if c == nr and not whole_r:
+            return undecided
         a = fd * aL[k]
         sn, cs = np.sin(a), np.cos(a)
         o = (pR0 - step * c) % n
@@ -180,12 +197,16 @@ def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
             kl = k
             h3 = o
             break
+    if kl < 0 and not whole_l:
+        return undecided
     c = 0
     for k in range(nr):  # right pad events before the accepted left one (the left pad wins ties)
         if kl >= 0 and not aR[k] < aL[kl]:
             break
         while c < nl and aL[c] <= aR[k]:
             c += 1
+        if c == nl and not whole_l:
+            return undecided
         a = fd * aR[k]
         sn, cs = np.sin(a), np.cos(a)
         o = (pL0 - step * c) % n
@@ -193,10 +214,13 @@ def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
         ynr = fd * (sn * P[nxtR[k], 0] + cs * P[nxtR[k], 1])
         yl = fd * (sn * P[o, 0] + cs * P[o, 1])
         if ynr - accept <= yl and yl <= yr + accept and ynr + tie < yr:
-            return aR[k], 1.0, posR[k], nxtR[k], o, True
+            return (aR[k], 1.0, posR[k], nxtR[k], o, True), True
+    else:
+        if not whole_r:  # right events beyond the computed ones may precede the accepted left one
+            return undecided
     if kl >= 0:
-        return aL[kl], -1.0, posL[kl], nxtL[kl], h3, True
-    return 0.0, -1.0, pL0, pL0, pR0, False
+        return (aL[kl], -1.0, posL[kl], nxtL[kl], h3, True), True
+    return (0.0, -1.0, pL0, pL0, pR0, False), True
 
 
 @numba.njit(**_JIT)

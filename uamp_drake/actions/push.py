@@ -113,16 +113,22 @@ def _push_motions(u1, u2, c2, fd, x_face, out) -> None:
 def _push_walk(P, n, L0, cx, cy, fd, accept, tie, pos, nxt, alpha):
     """Phases 2–3 on one CCW hull ``P[:n]``: the first edge from the first contact ``L0`` (in the sense ``fd``)
     that lies on the face with the CoG's projection ``(cx, cy)`` between its ends (ALGORITHMS.md §5.3 step 4),
-    over the rotating-calipers events (one turn at most). Returns (alpha, L, nl, ok) with hull positions."""
-    for k in range(geo.caliper_row(P, n, L0, fd, 1.0, pos, nxt, alpha)):
-        a = fd * alpha[k]
-        sn, cs = np.sin(a), np.cos(a)
-        yl = fd * (sn * P[pos[k], 0] + cs * P[pos[k], 1])
-        yn = fd * (sn * P[nxt[k], 0] + cs * P[nxt[k], 1])
-        yc = fd * (sn * cx + cs * cy)
-        if yl - accept <= yc and yc <= yn + accept and yl + tie < yn:
-            return alpha[k], pos[k], nxt[k], True
-    return 0.0, L0, L0, False
+    over the rotating-calipers events (one turn at most; the first ``geo.WALK_FIRST`` events, then the others if
+    none of those is accepted). Returns (alpha, L, nl, ok) with hull positions."""
+    done, limit = 0, geo.WALK_FIRST
+    while True:
+        count = geo.caliper_row(P, n, L0, fd, 1.0, pos, nxt, alpha, limit)
+        for k in range(done, count):
+            a = fd * alpha[k]
+            sn, cs = np.sin(a), np.cos(a)
+            yl = fd * (sn * P[pos[k], 0] + cs * P[pos[k], 1])
+            yn = fd * (sn * P[nxt[k], 0] + cs * P[nxt[k], 1])
+            yc = fd * (sn * cx + cs * cy)
+            if yl - accept <= yc and yc <= yn + accept and yl + tie < yn:
+                return alpha[k], pos[k], nxt[k], True
+        if count < limit or limit >= n:  # the whole chain
+            return 0.0, L0, L0, False
+        done, limit = count, n
 
 
 @numba.njit(**_JIT)

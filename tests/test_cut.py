@@ -265,7 +265,7 @@ def test_twins_of_a_box_seen_along_an_edge():
     dropped = cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 1.0]), drop_redundant=True)
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~twin])
     plain = cut(box.vertices, edges, box.faces, planes)
-    assert not plain.redundant.any() and plain.points_R is None
+    assert not plain.redundant.any()
     np.testing.assert_array_equal(plain.points, out.points)
     with pytest.raises(ValueError, match="view"):
         cut(box.vertices, edges, box.faces, planes, view=np.zeros(3))
@@ -275,7 +275,7 @@ def test_twins_of_a_box_seen_along_an_edge():
 def test_redundant_points_change_no_projected_hull(name):
     """On the grasp and push scenes of ``uamp bench actions`` (parts resting on a face, yaw noise), leaving the
     redundant points (twins, inner line points) out of the projected hull gives the same hull vertices (same
-    columns, same cyclic order), and ``X_RO`` the transformed points."""
+    columns, same cyclic order)."""
     from uamp_drake.actions import _geometry as geo
     from uamp_drake.actions._hull import hull_2d
     from uamp_drake.actions.push import horizontal_frame, region_planes
@@ -296,11 +296,11 @@ def test_redundant_points_change_no_projected_hull(name):
         C = horizontal_frame(X_WG, axis) @ X_GO
         view = geo.common_row(C, 2)
         assert view is not None
-        out = cut(*geom.cut_mesh, region_planes(X_GO, bounds), view=view, tie=tie, X_RO=C)
+        out = cut(*geom.cut_mesh, region_planes(X_GO, bounds), view=view, tie=tie)
         n_redundant += out.redundant.sum()
-        np.testing.assert_allclose(out.points_R, geo.transform_points(C, out.points), rtol=0, atol=1e-15)
-        full = hull_2d(out.points_R[..., :2], out.mask, tie)
-        reduced = hull_2d(out.points_R[..., :2], out.mask & ~out.redundant, tie)
+        u = geo.transform_points(C, out.points)
+        full = hull_2d(u, out.mask, tie)
+        reduced = hull_2d(u, out.mask & ~out.redundant, tie)
         np.testing.assert_array_equal(full[1], reduced[1])
         for a, b, h in zip(full[0], reduced[0], full[1], strict=True):
             # The same cycle; it may start elsewhere (a redundant point can be the lexicographically smallest

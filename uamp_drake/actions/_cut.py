@@ -163,7 +163,6 @@ class Cut(NamedTuple):
     points: np.ndarray  #: (N, K, 3) candidate points (object frame) [m], gathered to the front of each row
     mask: np.ndarray  #: (N, K) bool, which candidates exist (a row with none has an empty cut)
     redundant: np.ndarray  #: (N, K) bool, candidates that change no vertex of the hull of the projection (``view``)
-    points_R: np.ndarray | None  #: (N, K, 3) the points in frame R (``X_RO`` given), else None
 
 
 def cut(
@@ -176,7 +175,6 @@ def cut(
     view: np.ndarray | None = None,
     tie: float = 0.0,
     drop_redundant: bool = False,
-    X_RO: np.ndarray | None = None,
 ) -> Cut:
     """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle.
 
@@ -214,13 +212,10 @@ def cut(
         The hull's tolerance [m] (inner line and core points are only looked for when it is > 0).
     drop_redundant : bool
         Leave the redundant candidates out (when only the projection's hull matters) instead of flagging them.
-    X_RO : (N, 4, 4) array, optional
-        Per particle, a pose of the object in a frame R: the points are also returned in R.
-
     Returns
     -------
     Cut
-        ``points``, ``mask``, ``redundant`` (all False without ``view``) and ``points_R``.
+        ``points``, ``mask`` and ``redundant`` (all False without ``view``).
 
     Candidate edges and triangles are first narrowed with the per-vertex range of the signed distances over the
     particles; the compiled kernel then evaluates only those, particle by particle.
@@ -231,27 +226,19 @@ def cut(
     tie = float(tie)
     if not np.isfinite(tie) or tie < 0.0:
         raise ValueError(f"tie must be a finite length >= 0, got {tie}")
-    if X_RO is not None:
-        X_RO = np.asarray(X_RO, dtype=np.float64)
-        if X_RO.shape != (len(planes), 4, 4):
-            raise ValueError(f"X_RO must have shape ({len(planes)}, 4, 4), got {X_RO.shape}")
     if len(planes) == 0:
-        empty = np.zeros((0, 1, 3))
-        return Cut(empty, np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool),
-                   None if X_RO is None else empty.copy())
+        return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
     dmin, dmax = _distance_ranges(vertices, planes)
     always = np.all(dmin >= 0.0, axis=0)
     core, deep = _core_hull(vertices, np.flatnonzero(always & vertex_keep))
-    X = np.zeros((len(planes), 4, 4)) if X_RO is None else np.ascontiguousarray(X_RO)
     # Planes parallel to the view for every particle: their candidates project onto a line.
     line = np.zeros(planes.shape[1], dtype=bool)
     if view.any() and tie > 0.0:
         line = np.max(np.abs(planes[..., :3] @ view), axis=0) <= _PARALLEL_SIN
-    points, mask, redundant, points_R = _cut_kernel(
+    return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant, X, X_RO is not None,
-    )  # fmt: skip
-    return Cut(points, mask, redundant, points_R if X_RO is not None else None)
+        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
+    ))  # fmt: skip
 
 
 def _checked_view(view: np.ndarray | None) -> np.ndarray:
@@ -366,9 +353,8 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
 
 @numba.njit(cache=True)
 def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
-                view, line, tie, drop_redundant, X, transform):
-    """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, redundant,
-    points_R)`` (``points_R`` only if ``transform``, else an empty array)."""
+                view, line, tie, drop_redundant):
+    """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group
@@ -389,7 +375,7 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     buf, flags, counts = _evaluate(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge,
                                    face_loc, n_face, edge_along, group_local, view, line, tie, drop_redundant,
                                    vertices.shape[0])
-    return _gather(buf, flags, counts, X, transform)
+    return _gather(buf, flags, counts)
 
 
 @numba.njit(cache=True)
@@ -587,11 +573,11 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     ``line`` plane, farther than 2·``tie`` (and rounding) from both extremes of the plane's points along it."""
     n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
     row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
-    row_twin = np.zeros(row.shape[0], dtype=np.bool_)
+    row_flag = np.zeros(row.shape[0], dtype=np.bool_)
     row_on = np.zeros(row.shape[0], dtype=np.int64)  # bit p: the point is a crossing or corner of plane p
     has_line = np.any(line)
     row[:n_core] = core_xyz
-    row_twin[:n_core] = core_twin
+    row_flag[:n_core] = core_twin
     buf = np.empty((n_part * (n_core + 16), 3))
     flags = np.empty(buf.shape[0], dtype=np.bool_)
     counts = np.zeros(n_part, dtype=np.int64)
@@ -619,7 +605,7 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 if twin and drop_redundant:
                     continue
                 row[n, 0], row[n, 1], row[n, 2] = xyz[j, 0], xyz[j, 1], xyz[j, 2]
-                row_twin[n] = twin
+                row_flag[n] = twin
                 row_on[n] = 0
                 n += 1
         first_on_plane = n  # crossings and corners from here on
@@ -642,7 +628,7 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                     if twin and drop_redundant:
                         continue
                     row[n, 0], row[n, 1], row[n, 2] = x, y, z
-                    row_twin[n] = twin
+                    row_flag[n] = twin
                     row_on[n] = 1 << p
                     n += 1
         pair = 0
@@ -653,12 +639,12 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                                           dist, p, q)
                     if ok and _inside_others(planes, i, x, y, z, p, q):
                         row[n, 0], row[n, 1], row[n, 2] = x, y, z
-                        row_twin[n] = False
+                        row_flag[n] = False
                         row_on[n] = (1 << p) | (1 << q)
                         n += 1
                 pair += 1
         if has_line:
-            n = _inner_line_points(row, row_twin, row_on, n, first_on_plane, planes[i], view, line, tie,
+            n = _inner_line_points(row, row_flag, row_on, n, first_on_plane, planes[i], view, line, tie,
                                    drop_redundant)
         if total + n > buf.shape[0]:  # grow to the total extrapolated from the particles so far, and some
             grown = np.empty((int(1.25 * (total + n) * n_part / (i + 1)) + n, 3))
@@ -668,7 +654,7 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
             grown_flags[:total] = flags[:total]
             flags = grown_flags
         buf[total : total + n] = row[:n]
-        flags[total : total + n] = row_twin[:n]
+        flags[total : total + n] = row_flag[:n]
         total += n
         counts[i] = n
     return buf, flags, counts
@@ -726,38 +712,28 @@ def _inner_line_points(row, redundant, on, n, start, planes, view, line, tie, dr
 
 
 @numba.njit(cache=True)
-def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray, X: np.ndarray, transform: bool):
-    """Rows ``(N, K, 3)``, mask and twin flags ``(N, K)`` (K >= 1) from back-to-back points ``buf``, ``flags`` and
-    their ``counts``; with ``transform``, also the rows moved by the poses ``X (N, 4, 4)`` (else an empty array)."""
+def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray):
+    """Rows ``(N, K, 3)``, mask and redundant flags ``(N, K)`` (K >= 1) from back-to-back points ``buf``,
+    ``flags`` and their ``counts``."""
     n_part = counts.shape[0]
     width = 1
     for i in range(n_part):
         width = max(width, counts[i])
     points = np.empty((n_part, width, 3))
-    moved = np.empty((n_part if transform else 0, width, 3))
     mask = np.empty((n_part, width), dtype=np.bool_)
-    twin = np.empty((n_part, width), dtype=np.bool_)
+    redundant = np.empty((n_part, width), dtype=np.bool_)
     row = 0
     for i in range(n_part):
         c = counts[i]
         for k in range(c):
             points[i, k, 0], points[i, k, 1], points[i, k, 2] = buf[row + k, 0], buf[row + k, 1], buf[row + k, 2]
             mask[i, k] = True
-            twin[i, k] = flags[row + k]
+            redundant[i, k] = flags[row + k]
         points[i, c:] = 0.0
         mask[i, c:] = False
-        twin[i, c:] = False
+        redundant[i, c:] = False
         row += c
-        if transform:
-            r00, r01, r02, t0 = X[i, 0, 0], X[i, 0, 1], X[i, 0, 2], X[i, 0, 3]
-            r10, r11, r12, t1 = X[i, 1, 0], X[i, 1, 1], X[i, 1, 2], X[i, 1, 3]
-            r20, r21, r22, t2 = X[i, 2, 0], X[i, 2, 1], X[i, 2, 2], X[i, 2, 3]
-            for k in range(width):
-                x, y, z = points[i, k, 0], points[i, k, 1], points[i, k, 2]
-                moved[i, k, 0] = r00 * x + r01 * y + r02 * z + t0
-                moved[i, k, 1] = r10 * x + r11 * y + r12 * z + t1
-                moved[i, k, 2] = r20 * x + r21 * y + r22 * z + t2
-    return points, mask, twin, moved
+    return points, mask, redundant
 
 
 @numba.njit(cache=True, inline="always")

@@ -475,8 +475,9 @@ def grasp_poses(
         vertices, edges, faces = geom.cut_mesh
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
-        pts, mask, redundant, u = cut(vertices, edges, faces, region_planes(X_GO, bounds),
-                                      view=geo.common_row(C, 2), tie=tol.tie, X_RO=C)
+        pts, mask, redundant = cut(vertices, edges, faces, region_planes(X_GO, bounds),
+                                   view=geo.common_row(C, 2), tie=tol.tie)
+        u = np.ascontiguousarray(geo.transform_points(C, pts))
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
     hidx, hn = hull_2d(u, hull_mask, tol.tie)

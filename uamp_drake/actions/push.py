@@ -213,8 +213,9 @@ def push_poses(
         vertical = np.abs(np.einsum("npk,nk->np", planes[..., :3], view_O)) < 1e-9
         outline = (keep_v, keep_e, vertical.all(axis=0))
     # Only the projection's hull matters: points that change none of its vertices are left out.
-    pts, mask, _, u = cut(vertices, edges, faces, planes, outline, view=geo.common_row(C, 2), tie=tol.tie,
-                          drop_redundant=True, X_RO=C)
+    pts, mask, _ = cut(vertices, edges, faces, planes, outline, view=geo.common_row(C, 2), tie=tol.tie,
+                       drop_redundant=True)
+    u = np.ascontiguousarray(geo.transform_points(C, pts))
     center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
     for i in np.flatnonzero(bad):

@@ -22,6 +22,7 @@ from matplotlib.colors import to_rgb
 from matplotlib.figure import Figure
 
 from uamp_drake import se3
+from uamp_drake.actions._geometry import transform_points
 from uamp_drake.belief import PoseBelief
 
 #: world axes (horizontal, vertical) of each view and their labels
@@ -74,11 +75,6 @@ def ghost_poses(belief: PoseBelief, n: int, rng: np.random.Generator, *, exagger
     return se3.exp(exaggerate * belief.sample_twists(n, rng)) @ belief.mean
 
 
-def _transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Points ``p (K,3)`` in the object frame mapped by poses ``X (...,4,4)``: shape (..., K, 3)."""
-    return p @ np.swapaxes(X[..., :3, :3], -1, -2) + X[..., None, :3, 3]
-
-
 #: mesh edges whose faces meet at more than this angle are drawn as feature lines [rad]
 FEATURE_ANGLE = np.radians(20.0)
 
@@ -112,7 +108,7 @@ def outline_segments(part, X_WO: np.ndarray, view: str = "top") -> np.ndarray:
     facing = normals_W[..., 3 - a - b] > 0.0  # component along the viewing axis (the axis not drawn)
     silhouette = facing[:, es.faces[:, 0]] != facing[:, es.faces[:, 1]]  # (N, A)
     keep = silhouette | es.sharp[None, :]
-    verts = _transform_points(X, np.asarray(part.vertices))[..., [a, b]]  # (N, V, 2)
+    verts = transform_points(X, np.asarray(part.vertices))[..., [a, b]]  # (N, V, 2)
     segments = verts[:, es.edges]  # (N, A, 2, 2)
     return segments[keep]
 
@@ -120,7 +116,7 @@ def outline_segments(part, X_WO: np.ndarray, view: str = "top") -> np.ndarray:
 def mesh_triangles(part, X_WO: np.ndarray, view: str = "top") -> np.ndarray:
     """Projected mesh triangles (F, 3, 2) of the part at ``X_WO`` in ``view`` [m]; their union is the silhouette."""
     a, b = _view_axes(view)
-    verts = _transform_points(np.asarray(X_WO, dtype=float), np.asarray(part.vertices))[:, [a, b]]
+    verts = transform_points(np.asarray(X_WO, dtype=float), np.asarray(part.vertices))[:, [a, b]]
     return verts[np.asarray(part.faces)]
 
 
@@ -165,7 +161,7 @@ def draw_belief(
     ax.add_collection(LineCollection(mean_lines, colors=color, linewidths=1.2, zorder=4))
     origins = ghosts[:, [a, b], 3] * scale
     ax.scatter(origins[:, 0], origins[:, 1], s=4, color="k", alpha=0.5, zorder=5)
-    cog = _transform_points(belief.mean, np.asarray(part.cog)[None])[0, [a, b]] * scale
+    cog = transform_points(belief.mean, np.asarray(part.cog)[None])[0, [a, b]] * scale
     ax.plot(*cog, marker="+", color="k", markersize=8, zorder=6)
     everything = np.concatenate([tris.reshape(-1, 2), ghost_lines.reshape(-1, 2)])
     if X_WO_true is not None:

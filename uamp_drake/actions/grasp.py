@@ -294,20 +294,25 @@ def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, xy, vals,
 
 
 @numba.njit(**_JIT)
-def _pads_intersect(uf, mask, on_t1_left, x1, x3, accept, angle_tol, tie, pad) -> bool:
-    """Phase 5 of one row (final points ``uf (M, 3)``): whether the convex hulls of the points on the two pads
-    (within ``accept`` of the pad planes through the contacts, x = ``x1`` on the t1 pad and ``x3`` opposite)
-    intersect in the pad plane (y, z), by :func:`._geometry.hulls_intersect` (``pad (2, M, 2)`` is scratch). When
+def _pads_intersect(uf, u, out, mask, on_t1_left, x1, x3, accept, angle_tol, tie, pad) -> bool:
+    """Phase 5 of one row (points ``u (M, 3)`` moved by ``out (4, 4)``, their final x in ``uf[:, 0]``): whether
+    the convex hulls of the points on the two pads (within ``accept`` of the pad planes through the contacts,
+    x = ``x1`` on the t1 pad and ``x3`` opposite) intersect in the pad plane (final y, z), by
+    :func:`._geometry.hulls_intersect` (``pad (2, M, 2)`` is scratch). When
     the pairs of contacts exceed ``_PAIRS_MAX``, the larger contact set (then the other) is reduced to the extreme
     points of its projection first (the test only depends on those)."""
     xl, xr = (x1, x3) if on_t1_left else (x3, x1)
     counts = np.zeros(2, dtype=np.int64)
     for j in range(uf.shape[0]):
         if mask[j]:
-            for s in range(2):
-                if (uf[j, 0] <= xl + accept) if s == 0 else (uf[j, 0] >= xr - accept):
-                    pad[s, counts[s], 0], pad[s, counts[s], 1] = uf[j, 1], uf[j, 2]
-                    counts[s] += 1
+            on_l, on_r = uf[j, 0] <= xl + accept, uf[j, 0] >= xr - accept
+            if on_l or on_r:
+                y = out[1, 0] * u[j, 0] + out[1, 1] * u[j, 1] + out[1, 2] * u[j, 2] + out[1, 3]
+                z = out[2, 0] * u[j, 0] + out[2, 1] * u[j, 1] + out[2, 2] * u[j, 2] + out[2, 3]
+                for s in range(2):
+                    if on_l if s == 0 else on_r:
+                        pad[s, counts[s], 0], pad[s, counts[s], 1] = y, z
+                        counts[s] += 1
     first = 0 if counts[0] >= counts[1] else 1
     for s in (first, 1 - first):
         cnt = counts[s]
@@ -421,13 +426,13 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
                 _grasp_translation(u[r, t1], u[r, t3], c_w, sup[low1[r], 2], sup[low], x_center, out)
                 ix[_T1], ix[_T2], ix[_T3], ix[_T4], ix[_SAME], ix[_LOW] = t1, t2, t3, t4, same, low
                 vl[_SIGMA2] = sigma2
-                # Phase 5: the hulls of the points on the two pads must intersect.
+                # Phase 5: the hulls of the points on the two pads must intersect (final x of every point; y, z
+                # only of those on a pad).
                 for j in range(m):
                     if mask[r, j]:
-                        for i in range(3):
-                            ur[j, i] = (out[i, 0] * u[r, j, 0] + out[i, 1] * u[r, j, 1] + out[i, 2] * u[r, j, 2]
-                                        + out[i, 3])
-                if _pads_intersect(ur, mask[r], side < 0.0, ur[t1, 0], ur[t3, 0], accept, angle_tol, tie, pad):
+                        ur[j, 0] = out[0, 0] * u[r, j, 0] + out[0, 1] * u[r, j, 1] + out[0, 2] * u[r, j, 2] + out[0, 3]
+                if _pads_intersect(ur, u[r], out, mask[r], side < 0.0, ur[t1, 0], ur[t3, 0], accept, angle_tol, tie,
+                                   pad):
                     code[r, slot] = _OK
             if slot == 1 or not balanced or (ok and angle < flat):
                 break

@@ -56,6 +56,7 @@ The linearised second angle uses the absolute value the reference forgot (§10.4
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numba
 import numpy as np
@@ -84,6 +85,40 @@ _T1, _T2, _T3, _T4, _SAME, _LOW, _WALK_OK = range(7)
 _SIDE, _FD, _SIGMA2, _ANGLE = range(4)
 #: Phase 5 tests at most this many pairs of pad contacts; beyond, a contact set is reduced to its extreme points.
 _PAIRS_MAX = 4096
+
+
+@dataclass(frozen=True)
+class FixedContacts:
+    """The contacts and discrete choices of each grasped pose, which the linearised mode keeps fixed (gathered
+    only when asked for: the particle mode never does)."""
+
+    cut: np.ndarray  #: (N, K, 3) the cut points (object frame)
+    ix: np.ndarray  #: (N, 7) the integer branch fields of the chosen outcome
+    vl: np.ndarray  #: (N, 4) its real branch fields
+    low1_index: np.ndarray  #: (N,) the lowest hull vertex before the grasp
+    hull_vertices: np.ndarray  #: (K', 3) the part's hull vertices (object frame)
+    G_W: np.ndarray  #: (4, 4) the rotated world frame W' of the pads
+
+    @property
+    def points(self) -> np.ndarray:
+        """(N, 4, 3) the contacts t1, t2, t3, t4 (object frame; t4 = t1's slot 0 when there is none)."""
+        rows = np.arange(len(self.ix))
+        return self.cut[rows[:, None], self.ix[:, [_T1, _T2, _T3, _T4]].clip(min=0)]
+
+    @property
+    def low1(self) -> np.ndarray:
+        """(N, 3) the lowest hull vertex before the grasp."""
+        return self.hull_vertices[self.low1_index]
+
+    @property
+    def low2(self) -> np.ndarray:
+        """(N, 3) the lowest hull vertex after the rotation."""
+        return self.hull_vertices[self.ix[:, _LOW]]
+
+    @property
+    def choices(self) -> tuple[np.ndarray, ...]:
+        """(side, fd, sigma2, same_pad, has_t4), each (N,)."""
+        return (self.vl[:, _SIDE], self.vl[:, _FD], self.vl[:, _SIGMA2], self.ix[:, _SAME] == 1, self.ix[:, _T4] >= 0)
 
 
 @numba.njit(**_JIT)
@@ -459,7 +494,8 @@ def grasp_poses(
 
     Returns
     -------
-    X_GO_new : (N, 4, 4), reasons : (N,) object ("" = ok), and the fixed-contact data used by the linear mode.
+    X_GO_new : (N, 4, 4), reasons : (N,) object ("" = ok), and the :class:`FixedContacts` used by the linear mode
+    (None for an invalid gripper transform).
     """
     if on_balance not in ("split", "fail"):
         raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
@@ -511,14 +547,7 @@ def grasp_poses(
     out = geo.inverse(G_W) @ motion[rows, slot] @ C
     failed = reasons != ""
     out[failed] = X_GO[failed]
-    fixed = {
-        "points": pts[rows[:, None], ix[:, [_T1, _T2, _T3, _T4]].clip(min=0)],
-        "low1": geom.hull_vertices[low1],
-        "low2": geom.hull_vertices[ix[:, _LOW]],
-        "choices": (vl[:, _SIDE], vl[:, _FD], vl[:, _SIGMA2], ix[:, _SAME] == 1, ix[:, _T4] >= 0),
-        "G_W": G_W,
-    }
-    return out, reasons, fixed
+    return out, reasons, FixedContacts(pts, ix, vl, low1, geom.hull_vertices, G_W)
 
 
 def grasp_update(
@@ -568,13 +597,13 @@ def grasp_update(
         )
         if reasons[0]:
             return linear_result(None, None, str(reasons[0]))
-        G_W = fixed["G_W"]
+        G_W = fixed.G_W
         C_b = G_W @ geo.lie_perturbations(mean)
-        p = geo.transform_points(C_b, np.repeat(fixed["points"], 6, axis=0))
+        p = geo.transform_points(C_b, np.repeat(fixed.points, 6, axis=0))
         c = geo.transform_points(C_b, geom.cog[None, None])[:, 0]
-        low1 = geo.transform_points(C_b, fixed["low1"][:, None].repeat(6, axis=0))[:, 0, 2]
-        low2 = geo.transform_points(C_b, fixed["low2"][:, None].repeat(6, axis=0))[:, 0]
-        side, fd, sigma2, same_pad, has_t4 = (v[0] for v in fixed["choices"])
+        low1 = geo.transform_points(C_b, fixed.low1[:, None].repeat(6, axis=0))[:, 0, 2]
+        low2 = geo.transform_points(C_b, fixed.low2[:, None].repeat(6, axis=0))[:, 0]
+        side, fd, sigma2, same_pad, has_t4 = (v[0] for v in fixed.choices)
         motion = np.empty((6, 4, 4), dtype=complex)
         _grasp_motions(p, c, low1, low2, float(side), float(fd), float(sigma2), bool(same_pad), bool(has_t4),
                        float(G_W[0, 3]), motion)

@@ -66,16 +66,19 @@ def horizontal_frame(X_WG: np.ndarray, axis: int) -> np.ndarray | None:
 
 
 def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
-    """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi``."""
-    rot, trans = X_GO[:, :3, :3], X_GO[:, :3, 3]
-    planes = []
+    """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi`` (per bound, the
+    upper plane first; infinite bounds give none)."""
+    sides = []
     for axis, lo, hi in bounds:
-        row, off = rot[:, axis], trans[:, axis]
         if np.isfinite(hi):
-            planes.append(np.concatenate([-row, (hi - off)[:, None]], axis=1))
+            sides.append((axis, -1.0, hi))
         if np.isfinite(lo):
-            planes.append(np.concatenate([row, (off - lo)[:, None]], axis=1))
-    return np.stack(planes, axis=1)
+            sides.append((axis, 1.0, lo))
+    planes = np.empty((len(X_GO), len(sides), 4))
+    for k, (axis, sign, bound) in enumerate(sides):
+        planes[:, k, :3] = X_GO[:, axis, :3] if sign > 0 else -X_GO[:, axis, :3]
+        planes[:, k, 3] = X_GO[:, axis, 3] - bound if sign > 0 else bound - X_GO[:, axis, 3]
+    return planes
 
 
 _OK, _COG_OUTSIDE, _NOT_REACHED, _BALANCED = 0, 1, 2, 3

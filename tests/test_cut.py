@@ -269,6 +269,8 @@ def test_twins_of_a_box_seen_along_an_edge():
     np.testing.assert_array_equal(plain.points, out.points)
     with pytest.raises(ValueError, match="view"):
         cut(box.vertices, edges, box.faces, planes, view=np.zeros(3))
+    with pytest.raises(ValueError, match="tie"):
+        cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 1.0]), tie=-1.0)
 
 
 @pytest.mark.parametrize("name", ["idler_spacer", "bearing", "shaft", "panel_motor", "motor_pulley"])

@@ -212,6 +212,7 @@ def cut(
         The hull's tolerance [m] (inner line and core points are only looked for when it is > 0).
     drop_redundant : bool
         Leave the redundant candidates out (when only the projection's hull matters) instead of flagging them.
+
     Returns
     -------
     Cut

@@ -20,7 +20,9 @@ once (:func:`._hull.hull_2d`) and the walk is evaluated as rotating calipers ove
 so it is bounded by construction (one turn) and contacts are indices of real points (no hull-to-mesh lookup); large
 pad contact sets of phase 5 are reduced to their extreme points; tolerances scale with the part.
 
-Implementation: after the cut and the hull, phases 2–5 and the motion run in one compiled kernel over the
+Implementation: the projected hull skips the cut points that cannot change it (``redundant`` of :func:`._cut.cut`:
+projections repeated, inside a segment of a vertical cut plane, or deep inside the always-cut core), phases 4–5
+still use every point. After the cut and the hull, phases 2–5 and the motion run in one compiled kernel over the
 particles (:func:`_grasp_rows`, numba); only the resolution of balanced starts (pose equivalence, random split)
 is numpy. The motion formula (:func:`_grasp_rotation`, :func:`_grasp_translation`) is written once for real and
 complex arguments: the linearised mode runs it on complex-step perturbations. The kernel compiles in helpers of
@@ -101,7 +103,8 @@ class FixedContacts:
 
     @property
     def points(self) -> np.ndarray:
-        """(N, 4, 3) the contacts t1, t2, t3, t4 (object frame; t4 = t1's slot 0 when there is none)."""
+        """(N, 4, 3) the contacts t1, t2, t3, t4 (object frame; without a fourth contact, t4 is the first cut point,
+        unused)."""
         rows = np.arange(len(self.ix))
         return self.cut[rows[:, None], self.ix[:, [_T1, _T2, _T3, _T4]].clip(min=0)]
 

@@ -175,7 +175,7 @@ def _bearing_plate_sequence(part, prior: PoseBelief, validity):
     from uamp_drake.planner import Planner, PlannerState, default_action_models
 
     models = default_action_models(part, kinds=("grasp", "place", "push"))
-    planner = Planner(part, models, seed=0, validity=validity, pusher_half_width=0.0085, n_push=1000)  # every edge
+    planner = Planner(part, models, seed=0, validity=validity, pusher_half_width=0.0085, n_push=None)  # every edge
     root = PlannerState(prior, np.eye(4), False)
     grasp = next(a for a in planner.candidates(root, ["grasp"]) if a.label == "default_grasp")
     held = planner.apply(root, grasp)

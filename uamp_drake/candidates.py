@@ -134,9 +134,10 @@ def _pose(R: np.ndarray, p: np.ndarray) -> np.ndarray:
     return X
 
 
-def random_subset(n: int, k: int, rng: np.random.Generator) -> np.ndarray:
-    """Sorted indices of a uniform random ``k``-subset of ``range(n)`` (all of them, no draw, if ``n <= k``)."""
-    if n <= k:
+def random_subset(n: int, k: int | None, rng: np.random.Generator) -> np.ndarray:
+    """Sorted indices of a uniform random ``k``-subset of ``range(n)`` (all of them, no draw, if ``k`` is None or
+    ``n <= k``)."""
+    if k is None or n <= k:
         return np.arange(n)
     return np.sort(rng.choice(n, size=k, replace=False))
 
@@ -326,14 +327,14 @@ def grasp_poses(part, X_WO: np.ndarray, *, skip: frozenset[str] = frozenset()) -
 
 def push_poses(
     part, X_WO: np.ndarray, cov_W: np.ndarray, rng: np.random.Generator, *, support_z: float = 0.0,
-    pusher_half_width: float, n_candidates: int = 10, n_sigma: float = 4.0,
+    pusher_half_width: float, n_candidates: int | None = 10, n_sigma: float = 4.0,
 ) -> list[tuple[int, np.ndarray]]:
     """End-of-push gripper poses along edges of the part's projected hull (§6.3 step 5).
 
-    Only edges onto which the projected CoG falls are used (from a random subset of ``n_candidates`` edges). The
-    pusher (the closed fingers' side face, at ``z_G = +pusher_half_width``) ends ``n_sigma`` standard deviations of
-    the edge's position inside the nominal edge. The gripper points down (x_G = -z_W) and pushes along z_G = -ν,
-    where ν is the edge's outward normal.
+    Only edges onto which the projected CoG falls are used (from a random subset of ``n_candidates`` edges; every
+    edge for None). The pusher (the closed fingers' side face, at ``z_G = +pusher_half_width``) ends ``n_sigma``
+    standard deviations of the edge's position inside the nominal edge. The gripper points down (x_G = -z_W) and
+    pushes along z_G = -ν, where ν is the edge's outward normal.
 
     Parameters
     ----------

@@ -290,7 +290,8 @@ class Planner:
     looked_point : (3,) world point at which Look presents the part's CoG to the camera [m].
     validity : optional ``validity(state, action) -> bool`` (e.g. a Drake collision check); False ⇒ never chosen.
     seed : seed of the planner's random numbers.
-    n_touch, n_push, n_look : candidate counts (random subsets for touch vertices and push edges).
+    n_touch, n_push, n_look : candidate counts (random subsets for touch vertices and push edges; ``n_push=None``:
+        every edge of the projected hull, no draw).
     """
 
     def __init__(
@@ -305,7 +306,7 @@ class Planner:
         validity: Callable[[PlannerState, Action], bool] | None = None,
         seed: int = 0,
         n_touch: int = 10,
-        n_push: int = 10,
+        n_push: int | None = 10,
         n_look: int = 4,
     ) -> None:
         unknown = set(models) - set(ACTION_KINDS)
@@ -323,7 +324,8 @@ class Planner:
         self.looked_point = None if looked_point is None else np.asarray(looked_point, dtype=float)
         self.validity = validity
         self.seed = int(seed)
-        self.n_touch, self.n_push, self.n_look = int(n_touch), int(n_push), int(n_look)
+        self.n_touch, self.n_look = int(n_touch), int(n_look)
+        self.n_push = None if n_push is None else int(n_push)
         self.faces = cand.stable_faces(part)
         self._roll_duplicates = cand.roll_duplicate_grasps(part.grasps)
         self._down = cand.vertex_down_directions(part)

@@ -7,11 +7,12 @@ with world axes at the part's centre of mass (yaw about the vertical through the
 
 Sequences. The planned sequence comes from the planner (``method="planner"``: uniform-cost search over
 grasp/place/push, depth 3, goal = released in the start orientation with score < 1e-3) or is built the paper's
-way (``method="paper"``: default grasp → place on the original face → the best push). The control is the same
-grasp and place without the push. Both are planned open loop from the prior mean and executed closed loop in the
-Drake station; because the control is exactly the first two actions of the planned sequence, one simulation per
-start pose yields both arms (the state after the place *is* the control's outcome — identical to running it
-separately, the simulation being deterministic).
+way (``method="paper"``: default grasp → place on the original face → the best push over every edge of the
+projected hull — no random subset, so the sequence does not hinge on which edges a seeded draw happens to offer).
+The control is the same grasp and place without the push. Both are planned open loop from the prior mean and
+executed closed loop in the Drake station; because the control is exactly the first two actions of the planned
+sequence, one simulation per start pose yields both arms (the state after the place *is* the control's outcome —
+identical to running it separately, the simulation being deterministic).
 
 Success (paper): both bottom screw holes within 2 mm of the position the sequence's final belief predicts.
 """
@@ -75,8 +76,10 @@ class PlannedSequence:
         return [a.kind for a in self.actions]
 
 
-def extrinsic_planner(part, seed: int = 0, n_push: int = 10, *, min_tipping_angle: float | None = None) -> Planner:
-    """A planner with the real grasp/place/push models, the Table I table-collision check, ``n_push`` push edges.
+def extrinsic_planner(part, seed: int = 0, n_push: int | None = 10, *,
+                      min_tipping_angle: float | None = None) -> Planner:
+    """A planner with the real grasp/place/push models, the Table I table-collision check, ``n_push`` push edges
+    (None: every edge).
 
     ``min_tipping_angle`` [rad]: if given, places whose predicted rest (held belief mean) topples at a smaller tilt
     (`uamp_drake.systems.actions.resting_tipping_angle`) are invalid too — a narrow rest falls when the pads open.
@@ -105,13 +108,14 @@ def _same_orientation_index(states: list[PlannerState], R_ref: np.ndarray) -> in
 
 
 def plan_sequence(part, prior: PoseBelief, *, method: str = "planner", seed: int = 0,
-                  n_push: int = 10) -> PlannedSequence:
+                  n_push: int | None = 10) -> PlannedSequence:
     """The planned grasp → place → push for ``prior`` (world belief of the released part); see the module doc.
 
-    ``n_push``: push candidates per state (a seeded random subset of the projected hull's edges).
+    ``n_push``: push candidates per state of the planner's search (a seeded random subset of the projected hull's
+    edges; None: every edge). The paper method always considers every edge.
     """
     t0 = time.perf_counter()
-    planner = extrinsic_planner(part, seed, n_push)
+    planner = extrinsic_planner(part, seed, n_push if method == "planner" else None)
     root = PlannerState(prior, np.eye(4), False)
     if method == "planner":
         goal = pose_goal(prior.mean, 0.1, 0.1, grasped=False)

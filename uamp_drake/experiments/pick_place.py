@@ -42,7 +42,7 @@ SET_XY = (0.45, -0.05)
 TARGET_OFFSET = np.array([0.0, 0.12, 0.0])
 OFFSET_XY, OFFSET_YAW = 0.010, np.radians(15.0)
 THRESHOLD = 1e-3
-N_PUSH = 1000
+N_PUSH = None
 """Push candidates per state: every edge of the projected hull (the default random 10 can miss the good ones)."""
 TOLERANCES = (1e-3, 3e-3)
 PAPER_RESULT = {"panel_motor": 106 / 120, "panel_bearing": 114 / 117, "bearing": 115 / 118, "shaft": 120 / 120}

@@ -39,7 +39,8 @@ def cylinder(axis: str, centre: Sequence[float], radius: float, start: float, st
 
     ``centre`` gives the two other coordinates in (x, y, z) order with the axis coordinate ignored.
     """
-    cyl = Manifold.cylinder(stop - start, radius, circular_segments=_segments(radius, segments))
+    # Positional segment count: manifold3d 3.x names it ``circular_segments``, 4.x ``quality``.
+    cyl = Manifold.cylinder(stop - start, radius, radius, _segments(radius, segments))
     cyl = cyl.rotate(_TO_AXIS[axis])
     offset = list(map(float, centre))
     offset["xyz".index(axis)] = start
@@ -84,7 +85,7 @@ def revolve_x(profile: Sequence[Sequence[float]], segments: int = SEGMENTS) -> M
                         - np.roll(section_pts[:, 0], -1) * section_pts[:, 1])
     if area < 0:
         section_pts = section_pts[::-1]
-    solid = Manifold.revolve(m3.CrossSection([section_pts]), circular_segments=segments)
+    solid = Manifold.revolve(m3.CrossSection([section_pts]), segments)  # positional: see cylinder()
     solid = solid.rotate((0.0, 90.0, 0.0))  # revolve axis z -> x (z -> x, x -> -z)
     return solid.rotate((180.0 / segments, 0.0, 0.0))  # vertices at odd half-segments: normals on the grid
 

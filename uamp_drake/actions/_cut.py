@@ -238,8 +238,17 @@ def cut(
         line = np.max(np.abs(planes[..., :3] @ view), axis=0) <= _PARALLEL_SIN
     return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
+        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant, _meeting_pairs(planes),
     ))  # fmt: skip
+
+
+def _meeting_pairs(planes: np.ndarray) -> np.ndarray:
+    """Per pair of planes (p < q, in order), whether they meet in a line for some particle: parallel planes (to
+    ``_PARALLEL_SIN``, e.g. the two sides of a slab) have no corners to look for."""
+    n = planes[..., :3]
+    p, q = np.triu_indices(planes.shape[1], k=1)
+    cross = np.cross(n[:, p], n[:, q])
+    return np.max(np.einsum("npk,npk->np", cross, cross), axis=0, initial=0.0) > _PARALLEL_SIN**2
 
 
 def _checked_view(view: np.ndarray | None) -> np.ndarray:
@@ -354,11 +363,11 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
 
 @numba.njit(cache=True)
 def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
-                view, line, tie, drop_redundant):
+                view, line, tie, drop_redundant, meeting):
     """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
-        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group, meeting
     )
     # The core's redundant points are the same for every particle: twins, and (with a tie) the points inside the
     # hull of the core's projection by more than 2·tie, which are inside every particle's projected hull.
@@ -463,13 +472,15 @@ def _find(root: np.ndarray, v: int) -> int:
 
 
 @numba.njit(cache=True)
-def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group):
+def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
+            meeting):
     """The candidates that can contribute for some particle, over a compact table of the vertices they use.
 
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
     plane the straddling edges ``(P, E', 2)`` and per pair of planes the straddling triangles ``(P(P-1)/2, F', 3)``
-    (local indices into ``xyz``, with their counts); per straddling edge, whether it is parallel to ``view`` (its
-    crossings can be twins) ``(P, E')``; per used vertex, its projection group (:func:`_projection_groups`) ``(L,)``.
+    (local indices into ``xyz``, with their counts; none for a pair of planes that never meets, ``meeting``); per
+    straddling edge, whether it is parallel to ``view`` (its crossings can be twins) ``(P, E')``; per used vertex,
+    its projection group (:func:`_projection_groups`) ``(L,)``.
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -543,7 +554,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
             for p in range(n_planes):
                 for q in range(p + 1, n_planes):
                     both = (3 << (3 * p)) | (3 << (3 * q))
-                    if (c & both) == both:
+                    if meeting[pair] and (c & both) == both:
                         if not count_only:
                             for k in range(3):
                                 n_local = _use(faces[f, k], local, used, n_local)

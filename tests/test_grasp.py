@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from uamp_drake import se3
-from uamp_drake.actions._geometry import PartGeometry, Tolerances, part_geometry
+from uamp_drake.actions._geometry import PartGeometry, Tolerances, balance_coins, part_geometry
 from uamp_drake.actions.grasp import BALANCED_FIRST, CANNOT_GRASP, grasp_poses, grasp_update
 from uamp_drake.actions.push import INVALID_TRANSFORM
 from uamp_drake.belief import PoseBelief
@@ -144,7 +144,8 @@ def test_balanced_grasp_of_an_asymmetric_part():
     assert lin.belief is None and lin.reasons == (BALANCED_FIRST,)
     # Particles: an unstable equilibrium, each goes one way or the other (both outcomes appear), none "fails".
     out, reasons, _ = grasp_poses(part_geometry(part), X_WG, belief.sample(40, np.random.default_rng(0)),
-                                  GripperModel(), Tolerances.for_size(part.size), split_rng=np.random.default_rng(1))
+                                  GripperModel(), Tolerances.for_size(part.size),
+                                  split_coins=balance_coins(40, np.random.default_rng(1)))
     assert BALANCED_FIRST not in set(reasons)
     placed = X_WG @ out
     yaw = np.round(np.arctan2(placed[:, 1, 0], placed[:, 0, 0]), 6)
@@ -179,9 +180,11 @@ PINNED_SCENES = {
 }
 #: Per-particle reason codes ("." ok, U unstable, T cannot grasp) and a weighted digest of the 40 poses X_GO, as
 #: computed by the numpy implementation before the numba kernels (σ = 8 mm in x, y and 0.8 rad in yaw, world).
+#: motor and bearing have balanced particles: their values are for the per-particle coins (``balance_coins``) that
+#: replaced per-batch draws; with particle-parity coins all four scenes are bit-identical before and after.
 PINNED = {
-    "motor": (".............U..........................", [-8.828823685574, 14.007800233448, 5.231455204197]),
-    "bearing": ("." * 40, [4.278099021128, -63.633681544387, 21.139097517837]),
+    "motor": (".............U..........................", [-9.423765201418, 15.557093569193, 5.853985935411]),
+    "bearing": ("." * 40, [3.408121549402, -64.080533651533, 21.855201163767]),
     "panel_bearing": ("..............T..........T......T....T..", [-18.835246448385, 14.931099870548, 14.843923082766]),
     "idler_pin": ("....T.........TT.................T..T...", [11.427491208946, 46.1809993512, -17.041659451777]),
 }
@@ -210,7 +213,7 @@ def test_kernel_outcomes_equal_the_numpy_implementation(name):
     geom = part_geometry(get_part(name))
     X_GO = world_particles(X_WO, X_WG, [8e-3, 8e-3, 0.0, 0.0, 0.0, 0.8])
     out, reasons, _ = grasp_poses(geom, X_WG, X_GO, GripperModel(), Tolerances.for_size(geom.size),
-                                  split_rng=np.random.default_rng(3))
+                                  split_coins=balance_coins(40, np.random.default_rng(3)))
     codes, digest = pose_digest(out, reasons)
     assert codes == PINNED[name][0]
     # Rounding-level differences only (ties within the 1e-9 rad angle tolerance may pick another point).

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from uamp_drake import se3
-from uamp_drake.actions._geometry import PartGeometry, Tolerances
+from uamp_drake.actions._geometry import PartGeometry, Tolerances, balance_coins
 from uamp_drake.actions.place import BALANCED_FIRST, BALANCED_SECOND, UNSTABLE, place_poses, place_update
 from uamp_drake.belief import PoseBelief
 
@@ -202,7 +202,7 @@ def test_balanced_on_an_edge_of_an_asymmetric_part_fails():
     # Particles: an unstable equilibrium, each falls one way or the other; none fails as "balanced".
     out, reasons = place_poses(geom.hull_vertices, geom.cog, X_WG, belief.sample(20, np.random.default_rng(0)),
                                tolerances=Tolerances.for_size(geom.size), geometry=geom,
-                               split_rng=np.random.default_rng(1))
+                               split_coins=balance_coins(20, np.random.default_rng(1)))
     assert BALANCED_SECOND not in set(reasons)
     assert len({tuple(np.round((X_WG @ o)[:3, 2], 6)) for o in out}) == 2
 

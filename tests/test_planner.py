@@ -243,6 +243,14 @@ def test_determinism_and_memoisation():
     assert p1.stats.evaluations == evaluations  # everything memoised
 
 
+
+def test_a_non_finite_state_cannot_be_digested():
+    X = np.eye(4)
+    X[0, 3] = np.nan
+    with pytest.raises(PlannerError, match="non-finite"):
+        _ = PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), X, False).key
+
+
 def test_uniform_cost_search_goal_depth_limit_and_cost():
     part = lplate_part()
     planner = Planner(part, fake_models(), looked_point=LOOK_AT, n_touch=3)

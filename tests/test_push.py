@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from uamp_drake import se3
-from uamp_drake.actions._geometry import PartGeometry, Tolerances
+from uamp_drake.actions._geometry import PartGeometry, Tolerances, balance_coins
 from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
 from uamp_drake.actions.push import BALANCED, COG_OUTSIDE, NOT_REACHED, push_poses, push_update
@@ -125,7 +125,8 @@ def test_balanced_push_of_an_asymmetric_part():
     assert lin.belief is None and lin.reasons == (BALANCED,)
     # Particles: an unstable equilibrium, each goes one way or the other (both outcomes appear), none "fails".
     out, reasons, _ = push_poses(part, X_WG, belief.sample(40, np.random.default_rng(0)), GripperModel(),
-                                 Tolerances.for_size(part.size), split_rng=np.random.default_rng(1))
+                                 Tolerances.for_size(part.size),
+                                 split_coins=balance_coins(40, np.random.default_rng(1)))
     assert BALANCED not in set(reasons)
     placed = X_WG @ out
     yaw = np.round(np.arctan2(placed[:, 1, 0], placed[:, 0, 0]), 6)
@@ -179,7 +180,7 @@ def test_kernel_outcomes_equal_the_numpy_implementation(name, sigma_xy, sigma_ya
     X_GO = se3.inverse(X_WG) @ se3.exp(xi) @ X_WO
     geom = part_geometry(get_part(name))
     out, reasons, contacts = push_poses(geom, X_WG, X_GO, GripperModel(), Tolerances.for_size(geom.size),
-                                        split_rng=np.random.default_rng(3))
+                                        split_coins=balance_coins(40, np.random.default_rng(3)))
     codes, digest = pose_digest(out, reasons)
     assert codes == PINNED[(name, sigma_xy, sigma_yaw)][0]
     np.testing.assert_allclose(digest, PINNED[(name, sigma_xy, sigma_yaw)][1], rtol=0, atol=1e-7)

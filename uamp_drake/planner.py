@@ -20,7 +20,9 @@ Random numbers: the planner owns a seed. Every action evaluation and every candi
 generator seeded by (seed, digest of the state[, digest of the action]), so a result depends only on *what* is
 evaluated, not on the order of the search. Identical evaluations are memoised (keyed by content digests, so equal
 states reached by different paths hit), and the three action sets of Table I see common random numbers: "all" is
-never worse than "extrinsic" or "static".
+never worse than "extrinsic" or "static". Digests are bit for bit, and OpenBLAS picks its kernels by CPU: the
+last-bit differences between kernels re-seed the draws, so another CPU can find another plan from the same input
+(docs/ARCHITECTURE.md, "Random numbers across CPUs"); on one machine results are reproducible.
 
 Cost cuts that keep the enumeration exhaustive: a grasp equal to an earlier one turned by π about the approach axis
 is not a separate candidate (the gripper is symmetric under that turn, so the outcome is the same); branches that
@@ -79,9 +81,16 @@ class PlannerError(ValueError):
 
 
 def _digest(*arrays: np.ndarray | bytes) -> bytes:
+    """Content digest of byte strings and finite float arrays (bit for bit)."""
     h = hashlib.blake2b(digest_size=16)
     for a in arrays:
-        h.update(a if isinstance(a, bytes) else np.ascontiguousarray(a, dtype=float).tobytes())
+        if isinstance(a, bytes):
+            h.update(a)
+            continue
+        a = np.ascontiguousarray(a, dtype=float)
+        if not np.all(np.isfinite(a)):
+            raise PlannerError("cannot digest non-finite planner content (NaN or inf in a belief or pose)")
+        h.update(a.tobytes())
     return h.digest()
 
 
@@ -656,16 +665,18 @@ def default_action_models(
 class ScreenedModel:
     """A particle action model (place, grasp or push) that the planner can evaluate with an early exit.
 
-    Calling it is the action's own ``*_update`` in particle mode: ``belief.sample(n_particles, rng)``, the batched
-    ``*_poses`` function, then the belief fit (failed particles dropped). :meth:`screened` evaluates the same
-    particles, the first ``screen`` of them first; particle outcomes are independent, so a valid result is
-    identical, and an action with a failing particle among the first ``screen`` is invalid either way (its result
-    then carries only the screened particles' failures). :meth:`Planner.apply` uses :meth:`screened`.
+    Calling it is the action's own ``*_update`` in particle mode: ``belief.sample(n_particles, rng)``, one balance
+    coin per particle (:func:`~uamp_drake.actions._geometry.balance_coins`), the batched ``*_poses`` function, then
+    the belief fit (failed particles dropped). :meth:`screened` evaluates the same particles with the same coins,
+    the first ``screen`` of them first; particle outcomes are independent, so a valid result is identical, and an
+    action with a failing particle among the first ``screen`` is invalid either way (its result then carries only
+    the screened particles' failures). :meth:`Planner.apply` uses :meth:`screened`.
 
-    ``poses(X_WG, X_GO (N,4,4)) -> (X_GO_new (N,4,4), reasons (N,))``; beliefs are gripper-frame in and out.
+    ``poses(X_WG, X_GO (N,4,4), coins (N,)) -> (X_GO_new (N,4,4), reasons (N,))``; beliefs are gripper-frame in
+    and out.
     """
 
-    poses: Callable[[np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
+    poses: Callable[[np.ndarray, np.ndarray, np.ndarray], tuple[np.ndarray, np.ndarray]]
     n_particles: int
     screen: int = SCREEN_PARTICLES
 
@@ -675,30 +686,32 @@ class ScreenedModel:
 
     def _particles(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator):
         from uamp_drake.actions._fit import validate_inputs
+        from uamp_drake.actions._geometry import balance_coins
 
         X_WG = validate_inputs(belief, X_WG, "particles", self.n_particles, rng)
-        return X_WG, belief.sample(self.n_particles, rng)
+        particles = belief.sample(self.n_particles, rng)
+        return X_WG, particles, balance_coins(self.n_particles, rng)
 
     def __call__(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator) -> ActionResult:
         from uamp_drake.actions._fit import fit_result
 
-        X_WG, particles = self._particles(belief, X_WG, rng)
-        out, reasons = self.poses(X_WG, particles)
+        X_WG, particles, coins = self._particles(belief, X_WG, rng)
+        out, reasons = self.poses(X_WG, particles, coins)
         return fit_result(out, reasons, belief.mean)
 
     def screened(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator) -> ActionResult:
         from uamp_drake.actions._fit import fit_result
 
-        X_WG, particles = self._particles(belief, X_WG, rng)
+        X_WG, particles, coins = self._particles(belief, X_WG, rng)
         k = min(self.screen, self.n_particles)
-        out_a, reasons_a = self.poses(X_WG, particles[:k])
+        out_a, reasons_a = self.poses(X_WG, particles[:k], coins[:k])
         reasons_a = np.asarray(reasons_a, dtype=object)
         failed_a = reasons_a != ""
         if failed_a.any():
             return ActionResult.from_failures(None, failed_a, reasons_a)
         if k == self.n_particles:
             return fit_result(out_a, reasons_a, belief.mean)
-        out_b, reasons_b = self.poses(X_WG, particles[k:])
+        out_b, reasons_b = self.poses(X_WG, particles[k:], coins[k:])
         return fit_result(np.concatenate([out_a, out_b]),
                           np.concatenate([reasons_a, np.asarray(reasons_b, dtype=object)]), belief.mean)
 
@@ -715,14 +728,14 @@ def screened_extrinsic_models(part, *, gripper, support_z: float = 0.0, n_partic
     geom = geo.part_geometry(part)
     tol = geo.Tolerances.for_size(geom.size)
 
-    def place(X: np.ndarray, P: np.ndarray):
+    def place(X: np.ndarray, P: np.ndarray, coins: np.ndarray):
         return place_mod.place_poses(geom.hull_vertices, geom.cog, X, P, support_z=support_z, tolerances=tol,
-                                     geometry=geom)[:2]
+                                     geometry=geom, split_coins=coins)[:2]
 
-    def grasp(X: np.ndarray, P: np.ndarray):
-        return grasp_mod.grasp_poses(geom, X, P, gripper, tol)[:2]
+    def grasp(X: np.ndarray, P: np.ndarray, coins: np.ndarray):
+        return grasp_mod.grasp_poses(geom, X, P, gripper, tol, split_coins=coins)[:2]
 
-    def push(X: np.ndarray, P: np.ndarray):
-        return push_mod.push_poses(geom, X, P, gripper, tol)[:2]
+    def push(X: np.ndarray, P: np.ndarray, coins: np.ndarray):
+        return push_mod.push_poses(geom, X, P, gripper, tol, split_coins=coins)[:2]
 
     return {k: ScreenedModel(f, n_particles, screen) for k, f in (("place", place), ("grasp", grasp), ("push", push))}

@@ -444,10 +444,19 @@ class ActionFailed(RuntimeError):
 # --- rotating-calipers contact chain (grasp, push) ---------------------------------------------------
 
 
+def balance_coins(n: int, rng: np.random.Generator) -> np.ndarray:
+    """Fair coins ``(n,)`` bool, one per particle: which way a balanced particle goes (True: the second way).
+
+    One coin per particle, drawn whether or not any particle is balanced, so that the outcome of a particle does
+    not depend on how a batch is split (the planner's screened models evaluate the first particles first).
+    """
+    return rng.random(n) < 0.5
+
+
 def resolve_balanced(
     geom: PartGeometry, G_W: np.ndarray, C: np.ndarray, bal: np.ndarray, code: np.ndarray, motion: np.ndarray,
     turn: np.ndarray, take_alt: np.ndarray, tol: Tolerances, on_balance: str,
-    split_rng: np.random.Generator | None, *, ok: int, balanced: int,
+    split_coins: np.ndarray | None, *, ok: int, balanced: int,
 ) -> np.ndarray:
     """Which balanced particles take the second turning sense (grasp's first rotation, push; §10.3).
 
@@ -458,7 +467,7 @@ def resolve_balanced(
     (an edge lies flat there). The rest: if both senses end in equivalent poses (:meth:`PartGeometry.equivalent`,
     a round or symmetric part) the smaller turn is taken; if one fails and the other does not, or they end
     differently, the outcome is undetermined: it fails (``"fail"``, a single pose) or goes either way (``"split"``:
-    a fair coin per row from ``split_rng``, drawn when some row is still open, else by particle parity).
+    the particle's coin in ``split_coins (N,)`` (:func:`balance_coins`), else by particle parity).
     """
     use_alt = take_alt.copy()
     open_ = ~use_alt
@@ -477,7 +486,7 @@ def resolve_balanced(
     if on_balance == "fail":
         code[bal[undetermined], 1] = balanced
         return use_alt | undetermined
-    coin = split_rng.random(len(bal)) < 0.5 if split_rng is not None else bal % 2 == 1
+    coin = split_coins[bal] if split_coins is not None else bal % 2 == 1
     return use_alt | (undetermined & coin)
 
 

@@ -487,13 +487,13 @@ def grasp_poses(
     *,
     legacy_x_closing: bool = False,
     on_balance: str = "split",
-    split_rng: np.random.Generator | None = None,
+    split_coins: np.ndarray | None = None,
 ):
     """Grasp a batch of object poses ``X_GO (N, 4, 4)``.
 
-    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: at random
-    with ``split_rng``, else by particle parity) or fails with "Balanced at the first rotation" (``"fail"``, the
-    linearised mode's single pose).
+    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: by its coin
+    in ``split_coins (N,)``, :func:`~uamp_drake.actions._geometry.balance_coins`, else by particle parity) or
+    fails with "Balanced at the first rotation" (``"fail"``, the linearised mode's single pose).
 
     Returns
     -------
@@ -542,7 +542,7 @@ def grasp_poses(
     if len(bal):
         flat_alt = (idx[bal, 1, _WALK_OK] == 1) & (val[bal, 1, _ANGLE] < tol.flat_angle)
         use_alt = geo.resolve_balanced(geom, G_W, C, bal, code, motion, val[bal, :, _ANGLE], flat_alt, tol,
-                                       on_balance, split_rng, ok=_OK, balanced=_BALANCED)
+                                       on_balance, split_coins, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
 
     reasons = _REASONS[code[rows, slot]]
@@ -614,5 +614,5 @@ def grasp_update(
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
     out, reasons, _ = grasp_poses(geom, X_WG, particles, gripper, tol, legacy_x_closing=legacy_x_closing,
-                                  split_rng=rng)
+                                  split_coins=geo.balance_coins(n_particles, rng))
     return fit_result(out, reasons, belief_GO.mean)

@@ -489,7 +489,7 @@ def place_poses(
     geometry: geo.PartGeometry | None = None,
     return_contacts: bool = False,
     on_balance: str = "split",
-    split_rng: np.random.Generator | None = None,
+    split_coins: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Place a batch of object poses (compiled kernel, one loop over the particles).
 
@@ -511,10 +511,11 @@ def place_poses(
     return_contacts : bool
         Also return the chosen contacts (internal, for the linearised mode).
     on_balance : {"split", "fail"}
-        A particle balanced on an edge whose two ways out differ falls one way or the other (``"split"``: at random
-        with ``split_rng``, else by particle parity) or fails with "Balanced at the second rotation" (``"fail"``,
-        the linearised mode's single pose).
-    split_rng : numpy.random.Generator, optional
+        A particle balanced on an edge whose two ways out differ falls one way or the other (``"split"``: by its
+        coin in ``split_coins``, else by particle parity) or fails with "Balanced at the second rotation"
+        (``"fail"``, the linearised mode's single pose).
+    split_coins : (N,) bool array, optional
+        One fair coin per particle (:func:`~uamp_drake.actions._geometry.balance_coins`).
 
     Returns
     -------
@@ -547,7 +548,7 @@ def place_poses(
         take_alt = same & flags[u, 3]
         code[u[same]] = _OK
         if on_balance == "split":
-            coin = split_rng.random(len(u)) < 0.5 if split_rng is not None else u % 2 == 1
+            coin = split_coins[u] if split_coins is not None else u % 2 == 1
             take_alt |= ~same & coin
             code[u[~same]] = np.where(np.where(coin, stable_a, stable_c), _OK, _UNSTABLE)[~same]
         t = u[take_alt]
@@ -630,7 +631,8 @@ def place_update(
         return linear_result(mean_out, jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
     placed, reasons = place_poses(
-        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom, split_rng=rng
+        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom,
+        split_coins=geo.balance_coins(n_particles, rng),
     )
     return fit_result(placed, reasons, belief_GO.mean)
 

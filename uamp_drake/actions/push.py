@@ -187,13 +187,13 @@ def push_poses(
     gripper: GripperModel,
     tol: geo.Tolerances,
     on_balance: str = "split",
-    split_rng: np.random.Generator | None = None,
+    split_coins: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, _PushContacts]:
     """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and contacts.
 
-    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: at random
-    with ``split_rng``, else by particle parity) or fails with "Balanced at the first rotation" (``"fail"``, the
-    linearised mode's single pose).
+    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: by its coin
+    in ``split_coins (N,)``, :func:`~uamp_drake.actions._geometry.balance_coins`, else by particle parity) or
+    fails with "Balanced at the first rotation" (``"fail"``, the linearised mode's single pose).
     """
     if on_balance not in ("split", "fail"):
         raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
@@ -242,7 +242,7 @@ def push_poses(
     if len(bal):
         flat_alt = (code[bal, 1] == _OK) & (val[bal, 1, 1] < tol.flat_angle)
         use_alt = geo.resolve_balanced(geom, G_W, C, bal, code, motion, val[bal, :, 1], flat_alt, tol, on_balance,
-                                       split_rng, ok=_OK, balanced=_BALANCED)
+                                       split_coins, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
     ok = reasons == ""
     reasons[ok] = _REASONS[code[rows, slot]][ok]
@@ -312,5 +312,6 @@ def push_update(
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles = belief_GO.sample(n_particles, rng)
-    out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol, split_rng=rng)
+    coins = geo.balance_coins(n_particles, rng)
+    out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol, split_coins=coins)
     return fit_result(out, reasons, belief_GO.mean)

@@ -238,17 +238,27 @@ def cut(
         line = np.max(np.abs(planes[..., :3] @ view), axis=0) <= _PARALLEL_SIN
     return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant, _meeting_pairs(planes),
+        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
     ))  # fmt: skip
 
 
+@numba.njit(cache=True)
 def _meeting_pairs(planes: np.ndarray) -> np.ndarray:
     """Per pair of planes (p < q, in order), whether they meet in a line for some particle: parallel planes (to
     ``_PARALLEL_SIN``, e.g. the two sides of a slab) have no corners to look for."""
-    n = planes[..., :3]
-    p, q = np.triu_indices(planes.shape[1], k=1)
-    cross = np.cross(n[:, p], n[:, q])
-    return np.max(np.einsum("npk,npk->np", cross, cross), axis=0, initial=0.0) > _PARALLEL_SIN**2
+    n_rows, n_planes = planes.shape[0], planes.shape[1]
+    meeting = np.zeros(n_planes * (n_planes - 1) // 2, dtype=np.bool_)
+    pair = 0
+    for p in range(n_planes):
+        for q in range(p + 1, n_planes):
+            for i in range(n_rows):
+                a, b = planes[i, p], planes[i, q]
+                cx, cy, cz = a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
+                if cx * cx + cy * cy + cz * cz > _PARALLEL_SIN**2:
+                    meeting[pair] = True
+                    break
+            pair += 1
+    return meeting
 
 
 def _checked_view(view: np.ndarray | None) -> np.ndarray:
@@ -363,11 +373,12 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
 
 @numba.njit(cache=True)
 def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
-                view, line, tie, drop_redundant, meeting):
+                view, line, tie, drop_redundant):
     """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
-        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group, meeting
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
+        _meeting_pairs(planes),
     )
     # The core's redundant points are the same for every particle: twins, and (with a tie) the points inside the
     # hull of the core's projection by more than 2·tie, which are inside every particle's projected hull.

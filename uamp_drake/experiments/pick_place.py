@@ -121,7 +121,7 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
     if method == "paper":
         from uamp_drake.experiments.bearing_plate import plan_sequence
 
-        seq = plan_sequence(part, prior, method="paper", seed=seed, n_push=N_PUSH)
+        seq = plan_sequence(part, prior, method="paper", seed=seed)  # every push edge, like N_PUSH
         actions, state = list(seq.actions), root
         states = []
         for a in actions:

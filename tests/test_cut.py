@@ -6,6 +6,7 @@ import trimesh
 from scipy.spatial import ConvexHull
 
 from uamp_drake import se3
+from uamp_drake.actions import _cut
 from uamp_drake.actions._cut import cut, edge_faces, mesh_edges, silhouette_candidates
 
 
@@ -81,7 +82,6 @@ def test_pruned_cut_gives_the_same_grasp_and_push_as_the_unpruned_path(name, mon
     """The core-hull reduction and the skipping of deep material (bounding-box pre-filter, per-plane triangle
     candidates) leave every grasp and push outcome unchanged: same reasons, poses within 1e-9, on random
     particles of a noisy belief (the unpruned reference keeps every vertex inside the region for every particle)."""
-    from uamp_drake.actions import _cut
     from uamp_drake.actions import _geometry as geo
     from uamp_drake.actions.grasp import grasp_poses
     from uamp_drake.actions.push import push_poses
@@ -93,14 +93,14 @@ def test_pruned_cut_gives_the_same_grasp_and_push_as_the_unpruned_path(name, mon
     part = get_part(name)
     geom = geo.part_geometry(part)
     tol = geo.Tolerances.for_size(geom.size)
-    pruned = _cut._core_hull
+    pruned = _cut._reduce_core
     for action, poses in (("grasp", grasp_poses), ("push", push_poses)):
         _, belief, X_WG, _ = scenes(part)[action]
         X_GO = PoseBelief(belief.mean, 4.0 * belief.cov + 1e-10 * np.eye(6), "G").sample(
             60, np.random.default_rng(1))
-        monkeypatch.setattr(_cut, "_core_hull", pruned)
+        monkeypatch.setattr(_cut, "_reduce_core", pruned)
         out, reasons, _ = poses(geom, X_WG, X_GO, GripperModel(), tol)
-        monkeypatch.setattr(_cut, "_core_hull", lambda v, core: (core, np.zeros(len(v), dtype=bool)))
+        monkeypatch.setattr(_cut, "_reduce_core", lambda v, core: (core, np.zeros(len(v), dtype=bool)))
         ref, ref_reasons, _ = poses(geom, X_WG, X_GO, GripperModel(), tol)
         assert list(reasons) == list(ref_reasons), action
         assert np.max(np.abs(out - ref)) <= 1e-9, action
@@ -178,14 +178,18 @@ def test_empty_cut_and_particles_with_different_counts():
 
 
 def test_all_vertices_inside():
-    # A region containing the whole part for every particle: the core is reduced to the hull vertices.
+    # A region containing the whole part for every particle: the core is reduced to a superset of the hull
+    # vertices (those strictly inside the polytope of its extreme points in 26 directions are dropped).
     mesh = _mesh()
     edges = mesh_edges(mesh.faces)
     far = np.tile([[[0.0, 0.0, 1.0, 1.0], [1.0, 0.0, 0.0, 1.0]]], (4, 1, 1))
     pts, mask = cut(mesh.vertices, edges, mesh.faces, far)[:2]
-    hull_idx = np.sort(ConvexHull(mesh.vertices).vertices)
+    hull_points = {tuple(p) for p in mesh.vertices[ConvexHull(mesh.vertices).vertices]}
     for i in range(4):
-        assert np.allclose(pts[i][mask[i]], mesh.vertices[hull_idx], atol=0.0)
+        kept = pts[i][mask[i]]
+        assert hull_points <= {tuple(p) for p in kept}
+        assert len(kept) < len(mesh.vertices)
+        assert abs(ConvexHull(kept).volume - ConvexHull(mesh.vertices).volume) < 1e-18
     # One particle with everything inside among particles that cut: its hull is the part's hull.
     _, planes = _planes(np.random.default_rng(3), 5)
     planes[1] = [[0.0, 0.0, 1.0, 1.0]] * 3
@@ -340,3 +344,21 @@ def test_inner_points_of_a_line_plane():
         assert gap[k] > 1e-9 or copy
     dropped = cut(box.vertices, edges, box.faces, planes, view=view, tie=1e-9, drop_redundant=True)
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])
+
+
+def test_core_reduction_keeps_every_hull_vertex_and_marks_only_interior_points():
+    # Random clouds (round, flat and elongated): the kept core contains every vertex of its hull; the vertices
+    # marked deep are strictly inside that hull; a flat core (no interior) marks nothing.
+    rng = np.random.default_rng(7)
+    for scale in ([1.0, 1.0, 1.0], [1.0, 1.0, 1e-3], [5.0, 0.2, 0.2], [1.0, 1.0, 0.0]):
+        v = rng.normal(size=(300, 3)) * scale * 0.01
+        core = np.arange(0, 300, 2)
+        kept, deep = _cut._reduce_core(v, core)
+        assert set(kept) <= set(core) and not deep[kept].any()
+        if scale[2] == 0.0:
+            assert not deep.any() and len(kept) == len(core)
+            continue
+        hull = ConvexHull(v[core])
+        assert set(core[hull.vertices]) <= set(kept)
+        assert len(kept) < len(core) and deep.any()
+        assert np.all(v[deep] @ hull.equations[:, :3].T + hull.equations[:, 3] < 0.0)

@@ -16,13 +16,14 @@ contain empty space of the hull, which a pad cannot push on.
 
 Cost control: the planes are fixed in the gripper frame and particles differ by small motions, so only edges and
 triangles that straddle a plane for *some* particle (by the per-vertex range of the signed distances over the
-particles) are examined, and vertices inside the region for *every* particle are replaced by their convex-hull
-vertices (exact: it does not change the hull of the union). Mesh vertices strictly inside the hull of that common
-core are inside the cut's hull for every particle; they, and the edges and triangles made only of them, are
-skipped (only the hull of the cut matters downstream, see the grasp and push models). The per-particle work is a
-compiled kernel (numba) over the particles and the remaining candidates; its output is gathered per particle
-(ragged rows padded to the longest) in a fixed order: core, vertices, edge crossings plane by plane, corners pair
-of planes by pair.
+particles) are examined. Of the vertices inside the region for *every* particle (the common core), those strictly
+inside the polytope spanned by its extreme points in 26 directions are not hull vertices and are dropped (exact:
+the hull of the union is unchanged; a compiled search, ~20× cheaper here than a full 3-D hull). Mesh vertices
+strictly inside that polytope are inside the cut's hull for every particle; they, and the edges and triangles made
+only of them, are skipped (only the hull of the cut matters downstream, see the grasp and push models). The
+per-particle work is a compiled kernel (numba) over the particles and the remaining candidates; its output is
+gathered per particle (ragged rows padded to the longest) in a fixed order: core, vertices, edge crossings plane by
+plane, corners pair of planes by pair.
 """
 
 from __future__ import annotations
@@ -39,37 +40,101 @@ _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
 _PARALLEL_SIN = 1e-12  # an edge within this angle [rad] of the view direction projects onto a point
 _EPS = np.finfo(np.float64).eps
 _LINE_ENDS_MAX = 32  # distinct places near the ends of a line compared for twins (beyond, none flagged)
-#: Smallest common core reduced to its hull vertices: below it scipy's ConvexHull (~3 µs a point, ~0.1 ms a call)
-#: costs more than the points it removes save downstream (measured on the bench scenes, ``uamp bench actions``).
+#: Smallest common core that is reduced (:func:`_reduce_core`); smaller ones are kept whole.
 _CORE_REDUCE_MIN = 100
+#: Unit directions whose extreme core points span the inner polytope of :func:`_reduce_core`: the 26 directions to
+#: the faces, edges and corners of a cube.
+_DIRECTIONS = np.array([d for d in np.ndindex(3, 3, 3) if d != (1, 1, 1)], dtype=float) - 1.0
+_DIRECTIONS /= np.linalg.norm(_DIRECTIONS, axis=1, keepdims=True)
 
 
-def _core_hull(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Reduce the vertices inside the region for every particle to their convex-hull vertices.
+def _reduce_core(vertices: np.ndarray, core: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Drop from the vertices inside the region for every particle (the core) those that cannot be vertices of
+    its convex hull, and find the mesh vertices that can never matter.
 
-    Cores of fewer than ``_CORE_REDUCE_MIN`` vertices are kept whole (exact too: a superset of the hull vertices).
-    Returns the kept core indices and a (V,) mask of the mesh vertices strictly inside that hull (by more than
-    1e-9 of the part size; none when the core is kept whole): such a vertex — and a crossing on an edge, or a
-    corner on a triangle, all of whose vertices are — is inside the cut's hull for every particle, so it can never
-    matter and is not evaluated.
+    The extreme core vertices in the 26 :data:`_DIRECTIONS` span a polytope inside conv(core)
+    (:func:`_inner_facets`). A vertex strictly inside it (by more than 1e-9 of the part size) is strictly inside
+    conv(core), so inside the cut's hull for every particle: it is flagged in the returned (V,) mask, and a
+    crossing on an edge, or a corner on a triangle, all of whose vertices are is skipped too. The kept core
+    indices are the others (a superset of the hull vertices: exact). Cores of fewer than ``_CORE_REDUCE_MIN``
+    vertices are kept whole.
     """
     deep = np.zeros(len(vertices), dtype=bool)
     if len(core) < _CORE_REDUCE_MIN:
         return core, deep
-    from scipy.spatial import ConvexHull, QhullError
-
-    try:
-        hull = ConvexHull(vertices[core])
-    except (QhullError, ValueError):
+    eq = _inner_facets(vertices[core], _DIRECTIONS)
+    if len(eq) == 0:
         return core, deep
-    _mark_deep(vertices, core, np.ascontiguousarray(hull.equations), 1e-9, deep)
-    return core[np.sort(hull.vertices)], deep
+    _mark_deep(vertices, core, eq, 1e-9, deep)
+    return core[~deep[core]], deep
+
+
+@numba.njit(cache=True)
+def _inner_facets(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """Facet planes ``(H, 4)`` (``n·x + d <= 0`` inside, ``n`` unit) of the convex hull of the extreme points of
+    ``points (M, 3)`` in ``directions (D, 3)``; none (0 rows) if those are coplanar or fewer than four.
+
+    Every plane through three non-collinear extreme points with all of them on one side (to rounding) is a facet
+    plane, and every facet has such a triple, so testing all triples (D <= 26: at most 2600) finds them all.
+    """
+    n_dir = directions.shape[0]
+    ext = np.empty(n_dir, dtype=np.int64)
+    k = 0
+    for d in range(n_dir):
+        best, arg = -np.inf, 0
+        for i in range(points.shape[0]):
+            v = directions[d, 0] * points[i, 0] + directions[d, 1] * points[i, 1] + directions[d, 2] * points[i, 2]
+            if v > best:
+                best, arg = v, i
+        fresh = True
+        for e in range(k):
+            fresh = fresh and ext[e] != arg
+        if fresh:
+            ext[k] = arg
+            k += 1
+    p = points[ext[:k]]
+    scale = 0.0
+    for i in range(k):
+        for c in range(3):
+            scale = max(scale, abs(p[i, c]))
+    slack = 64.0 * _EPS * max(scale, 1e-300)
+    out = np.empty((k * (k - 1) * (k - 2) // 6, 4))
+    h = 0
+    flat = True
+    for a in range(k):
+        for b in range(a + 1, k):
+            for c in range(b + 1, k):
+                ux, uy, uz = p[b, 0] - p[a, 0], p[b, 1] - p[a, 1], p[b, 2] - p[a, 2]
+                vx, vy, vz = p[c, 0] - p[a, 0], p[c, 1] - p[a, 1], p[c, 2] - p[a, 2]
+                nx, ny, nz = uy * vz - uz * vy, uz * vx - ux * vz, ux * vy - uy * vx
+                norm = np.sqrt(nx * nx + ny * ny + nz * nz)
+                if not norm > 1e-12 * scale * scale:  # (nearly) collinear
+                    continue
+                nx, ny, nz = nx / norm, ny / norm, nz / norm
+                off = -(nx * p[a, 0] + ny * p[a, 1] + nz * p[a, 2])
+                lo, hi = 0.0, 0.0
+                for i in range(k):
+                    s = nx * p[i, 0] + ny * p[i, 1] + nz * p[i, 2] + off
+                    lo, hi = min(lo, s), max(hi, s)
+                if hi <= slack and lo >= -slack:
+                    continue  # all on the plane
+                flat = False
+                if hi <= slack:
+                    out[h, 0], out[h, 1], out[h, 2], out[h, 3] = nx, ny, nz, off
+                    h += 1
+                elif lo >= -slack:
+                    out[h, 0], out[h, 1], out[h, 2], out[h, 3] = -nx, -ny, -nz, -off
+                    h += 1
+    if flat:
+        return out[:0]
+    return out[:h].copy()
 
 
 @numba.njit(cache=True)
 def _mark_deep(vertices: np.ndarray, core: np.ndarray, eq: np.ndarray, rel_margin: float, deep: np.ndarray) -> None:
     """Set ``deep[v]`` for the vertices strictly inside the bounding box of ``vertices[core]`` and below every
-    facet ``eq (H, 4)`` of their hull (``n·x + d <= 0`` inside) by more than ``rel_margin`` times the part size."""
+    facet ``eq (H, 4)`` of a polytope inside their hull (``n·x + d <= 0`` inside) by more than ``rel_margin``
+    times the part size."""
     lo, hi = np.full(3, np.inf), np.full(3, -np.inf)
     for c in core:
         for k in range(3):
@@ -231,7 +296,7 @@ def cut(
         return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
     dmin, dmax = _distance_ranges(vertices, planes)
     always = np.all(dmin >= 0.0, axis=0)
-    core, deep = _core_hull(vertices, np.flatnonzero(always & vertex_keep))
+    core, deep = _reduce_core(vertices, np.flatnonzero(always & vertex_keep))
     # Planes parallel to the view for every particle: their candidates project onto a line.
     line = np.zeros(planes.shape[1], dtype=bool)
     if view.any() and tie > 0.0:

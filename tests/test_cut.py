@@ -362,3 +362,18 @@ def test_core_reduction_keeps_every_hull_vertex_and_marks_only_interior_points()
         assert set(core[hull.vertices]) <= set(kept)
         assert len(kept) < len(core) and deep.any()
         assert np.all(v[deep] @ hull.equations[:, :3].T + hull.equations[:, 3] < 0.0)
+
+
+def test_transform_batch_matches_the_matrix_product_and_names_bad_shapes():
+    # The compiled per-row transform of the cut points equals p @ Rᵀ + t to rounding, for every row.
+    from uamp_drake.actions import _geometry as geo
+
+    rng = np.random.default_rng(4)
+    X = np.stack([se3.make_pose(se3.so3_exp(rng.normal(size=3)), rng.normal(size=3)) for _ in range(7)])
+    p = rng.normal(size=(7, 11, 3))
+    out = geo.transform_batch(X, p)
+    ref = np.einsum("nij,nkj->nki", X[:, :3, :3], p) + X[:, None, :3, 3]
+    assert out.shape == (7, 11, 3) and out.flags.c_contiguous
+    assert np.max(np.abs(out - ref)) < 1e-14
+    with pytest.raises(ValueError, match="p \\(N, K, 3\\)"):
+        geo.transform_batch(X, p[:3])

@@ -142,6 +142,32 @@ def transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
+    """Per row, ``X[n] (4, 4)`` applied to the points ``p[n] (K, 3)`` -> ``(N, K, 3)`` (real; C-contiguous).
+
+    A compiled loop with the products summed in a fixed order (x, y, z, then the translation), so the result does
+    not depend on the BLAS kernels of the CPU (``np.matmul`` may fuse multiply-adds); several times faster than
+    :func:`transform_points` on the cut batches of grasp and push."""
+    X = np.ascontiguousarray(X, dtype=np.float64)
+    p = np.ascontiguousarray(p, dtype=np.float64)
+    if X.ndim != 3 or X.shape[1:] != (4, 4) or p.ndim != 3 or p.shape[2] != 3 or len(p) != len(X):
+        raise ValueError(f"need X (N, 4, 4) and p (N, K, 3), got {X.shape} and {p.shape}")
+    out = np.empty(p.shape)
+    _transform_rows(X, p, out)
+    return out
+
+
+@numba.njit(**_JIT)
+def _transform_rows(X, p, out) -> None:
+    """:func:`transform_batch` into ``out``."""
+    for n in range(p.shape[0]):
+        r = X[n]
+        for k in range(p.shape[1]):
+            x, y, z = p[n, k, 0], p[n, k, 1], p[n, k, 2]
+            for i in range(3):
+                out[n, k, i] = r[i, 0] * x + r[i, 1] * y + r[i, 2] * z + r[i, 3]
+
+
 def common_row(X: np.ndarray, i: int, tol: float = 1e-14) -> np.ndarray | None:
     """Row ``i`` of the rotations of the poses ``X (N, 4, 4)`` (e.g. a world axis in the object frames) if it is
     the same for all of them (to ``tol``), else None."""

@@ -513,7 +513,7 @@ def grasp_poses(
     if legacy_x_closing:
         pts = np.broadcast_to(geom.hull_vertices, (n,) + geom.hull_vertices.shape)
         mask = np.ones(pts.shape[:2], dtype=bool)
-        u = np.ascontiguousarray(geo.transform_points(C, pts))
+        u = geo.transform_batch(C, pts)
         hull_mask = mask
     else:
         vertices, edges, faces = geom.cut_mesh
@@ -521,7 +521,7 @@ def grasp_poses(
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
         pts, mask, redundant = cut(vertices, edges, faces, region_planes(X_GO, bounds),
                                    view=geo.common_row(C, 2), tie=tol.tie)
-        u = np.ascontiguousarray(geo.transform_points(C, pts))
+        u = geo.transform_batch(C, pts)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
     hidx, hn = hull_2d(u, hull_mask, tol.tie)

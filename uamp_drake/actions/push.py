@@ -218,7 +218,7 @@ def push_poses(
     # Only the projection's hull matters: points that change none of its vertices are left out.
     pts, mask, _ = cut(vertices, edges, faces, planes, outline, view=geo.common_row(C, 2), tie=tol.tie,
                        drop_redundant=True)
-    u = np.ascontiguousarray(geo.transform_points(C, pts))
+    u = geo.transform_batch(C, pts)
     center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
     for i in np.flatnonzero(bad):

@@ -33,6 +33,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from uamp_drake.actions._geometry import append_distinct
 from uamp_drake.actions._hull import _hull_rows
 
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
@@ -86,12 +87,7 @@ def _inner_facets(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
             v = directions[d, 0] * points[i, 0] + directions[d, 1] * points[i, 1] + directions[d, 2] * points[i, 2]
             if v > best:
                 best, arg = v, i
-        fresh = True
-        for e in range(k):
-            fresh = fresh and ext[e] != arg
-        if fresh:
-            ext[k] = arg
-            k += 1
+        k = append_distinct(ext, k, arg)
     p = points[ext[:k]]
     scale = 0.0
     for i in range(k):

@@ -142,6 +142,16 @@ def transform_points(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(**_JIT)
+def append_distinct(values: np.ndarray, count: int, value: int) -> int:
+    """Append ``value`` to ``values[:count]`` unless it is there already; returns the new count."""
+    for e in range(count):
+        if values[e] == value:
+            return count
+    values[count] = value
+    return count + 1
+
+
 def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     """Per row, ``X[n] (4, 4)`` applied to the points ``p[n] (K, 3)`` -> ``(N, K, 3)`` (real; C-contiguous).
 

@@ -350,12 +350,7 @@ def _stable(w, g, motion, i1, contact, angle_tol, tie, s) -> bool:
     extreme = s.extreme
     k = 0
     for c in (lo_x, hi_x, lo_y, hi_y):  # distinct ones
-        fresh = True
-        for e in range(k):
-            fresh = fresh and extreme[e] != c
-        if fresh:
-            extreme[k] = c
-            k += 1
+        k = geo.append_distinct(extreme, k, c)
     if k >= 2 and _max_angular_gap(rel, extreme, k, s.y) < np.pi - angle_tol:
         return True
     for c in range(m):

@@ -665,8 +665,8 @@ def default_action_models(
 class ScreenedModel:
     """A particle action model (place, grasp or push) that the planner can evaluate with an early exit.
 
-    Calling it is the action's own ``*_update`` in particle mode: ``belief.sample(n_particles, rng)``, one balance
-    coin per particle (:func:`~uamp_drake.actions._geometry.balance_coins`), the batched ``*_poses`` function, then
+    Calling it is the action's own ``*_update`` in particle mode: the particles and their balance coins
+    (:func:`~uamp_drake.actions._fit.sample_particles`), the batched ``*_poses`` function, then
     the belief fit (failed particles dropped). :meth:`screened` evaluates the same particles with the same coins,
     the first ``screen`` of them first; particle outcomes are independent, so a valid result is identical, and an
     action with a failing particle among the first ``screen`` is invalid either way (its result then carries only
@@ -685,12 +685,10 @@ class ScreenedModel:
             raise PlannerError(f"screen and n_particles must be >= 1, got {self.screen}, {self.n_particles}")
 
     def _particles(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator):
-        from uamp_drake.actions._fit import validate_inputs
-        from uamp_drake.actions._geometry import balance_coins
+        from uamp_drake.actions._fit import sample_particles, validate_inputs
 
         X_WG = validate_inputs(belief, X_WG, "particles", self.n_particles, rng)
-        particles = belief.sample(self.n_particles, rng)
-        return X_WG, particles, balance_coins(self.n_particles, rng)
+        return (X_WG, *sample_particles(belief, self.n_particles, rng))
 
     def __call__(self, belief: PoseBelief, X_WG: np.ndarray, rng: np.random.Generator) -> ActionResult:
         from uamp_drake.actions._fit import fit_result

@@ -96,7 +96,6 @@ def _inner_facets(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
     slack = 64.0 * _EPS * max(scale, 1e-300)
     out = np.empty((k * (k - 1) * (k - 2) // 6, 4))
     h = 0
-    flat = True
     for a in range(k):
         for b in range(a + 1, k):
             for c in range(b + 1, k):
@@ -113,16 +112,13 @@ def _inner_facets(points: np.ndarray, directions: np.ndarray) -> np.ndarray:
                     s = nx * p[i, 0] + ny * p[i, 1] + nz * p[i, 2] + off
                     lo, hi = min(lo, s), max(hi, s)
                 if hi <= slack and lo >= -slack:
-                    continue  # all on the plane
-                flat = False
+                    continue  # all on the plane: a flat set has no facet
                 if hi <= slack:
                     out[h, 0], out[h, 1], out[h, 2], out[h, 3] = nx, ny, nz, off
                     h += 1
                 elif lo >= -slack:
                     out[h, 0], out[h, 1], out[h, 2], out[h, 3] = -nx, -ny, -nz, -off
                     h += 1
-    if flat:
-        return out[:0]
     return out[:h].copy()
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from uamp_drake.actions._geometry import balance_coins
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.belief import BeliefError, MeanNotFoundError, PoseBelief, fit_belief, validate_pose
 from uamp_drake.se3 import _IN3, _JIT, _OUT2, _det3
@@ -35,6 +36,16 @@ def validate_inputs(
         if int(n_particles) != n_particles or n_particles < 2:
             raise ValueError(f"n_particles must be an integer >= 2, got {n_particles}")
     return validate_pose(X_WG, "X_WG")
+
+
+def sample_particles(
+    belief_GO: PoseBelief, n_particles: int, rng: np.random.Generator
+) -> tuple[np.ndarray, np.ndarray]:
+    """The particles of a particle-mode update: ``X_GO (N, 4, 4)`` drawn from the belief, then one balance coin per
+    particle (:func:`~uamp_drake.actions._geometry.balance_coins`), always in this order, so the ``*_update``
+    functions and the planner's screened models see the same particles and coins."""
+    particles = belief_GO.sample(n_particles, rng)
+    return particles, balance_coins(n_particles, rng)
 
 
 def chordal_mean(poses: np.ndarray) -> np.ndarray:

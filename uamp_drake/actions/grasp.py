@@ -65,7 +65,7 @@ import numpy as np
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut
-from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
+from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import _hull_rows, hull_2d
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
@@ -612,7 +612,7 @@ def grasp_update(
                        float(G_W[0, 3]), motion)
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
-    particles = belief_GO.sample(n_particles, rng)
+    particles, coins = sample_particles(belief_GO, n_particles, rng)
     out, reasons, _ = grasp_poses(geom, X_WG, particles, gripper, tol, legacy_x_closing=legacy_x_closing,
-                                  split_coins=geo.balance_coins(n_particles, rng))
+                                  split_coins=coins)
     return fit_result(out, reasons, belief_GO.mean)

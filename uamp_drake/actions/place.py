@@ -49,7 +49,7 @@ import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
-from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
+from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
 from uamp_drake.se3 import _IN1, _IN2, _IN3, _JIT
@@ -624,10 +624,9 @@ def place_update(
             return linear_result(None, None, reason)
         jac = geo.lie_jacobian(apply(geo.lie_perturbations(belief_GO.mean)), mean_out)
         return linear_result(mean_out, jac @ belief_GO.cov @ jac.T, "")
-    particles = belief_GO.sample(n_particles, rng)
+    particles, coins = sample_particles(belief_GO, n_particles, rng)
     placed, reasons = place_poses(
-        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom,
-        split_coins=geo.balance_coins(n_particles, rng),
+        vertices, geom.cog, X_WG, particles, support_z=support_z, tolerances=tol, geometry=geom, split_coins=coins
     )
     return fit_result(placed, reasons, belief_GO.mean)
 

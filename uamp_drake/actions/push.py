@@ -38,7 +38,7 @@ import numpy as np
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut, silhouette_candidates
-from uamp_drake.actions._fit import fit_result, linear_result, validate_inputs
+from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import hull_2d
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
@@ -311,7 +311,6 @@ def push_update(
         )
         jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
-    particles = belief_GO.sample(n_particles, rng)
-    coins = geo.balance_coins(n_particles, rng)
+    particles, coins = sample_particles(belief_GO, n_particles, rng)
     out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol, split_coins=coins)
     return fit_result(out, reasons, belief_GO.mean)

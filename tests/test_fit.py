@@ -125,6 +125,19 @@ def test_fit_result_without_two_good_particles_has_no_belief(failing):
     assert result.failed.sum() == len(failing)
 
 
+def test_fit_result_is_the_checked_fit_from_the_chordal_mean():
+    """The compiled fast path is fit_belief started at the chordal mean, bit for bit."""
+    poses = _spread(10)
+    result = fit_result(poses, _reasons(10), X0)
+    expected = fit_belief(poses, initial_mean=chordal_mean(poses), frame="G")
+    assert np.array_equal(result.belief.mean, expected.mean) and np.array_equal(result.belief.cov, expected.cov)
+
+
+def _chordal_start_does_not_converge(monkeypatch):
+    """Make the fast path report no convergence, so fit_result takes the checked path through fit_belief."""
+    monkeypatch.setattr(_fit, "_fit_from_chordal", lambda poses: (np.eye(4), np.zeros((6, 6)), 4))
+
+
 def test_fit_result_falls_back_to_the_initial_mean(monkeypatch):
     starts = []
 
@@ -134,6 +147,7 @@ def test_fit_result_falls_back_to_the_initial_mean(monkeypatch):
             raise MeanNotFoundError(20, 1.0)
         return fit_belief(poses, weights, initial_mean=initial_mean, frame=frame)
 
+    _chordal_start_does_not_converge(monkeypatch)
     monkeypatch.setattr(_fit, "fit_belief", chordal_start_fails)
     poses = _spread(8)
     result = fit_result(poses, _reasons(8), X0)
@@ -145,10 +159,26 @@ def test_fit_result_reports_a_failed_fit(monkeypatch):
     def never_converges(poses, weights=None, *, initial_mean=None, frame="W"):
         raise MeanNotFoundError(20, 0.5)
 
+    _chordal_start_does_not_converge(monkeypatch)
     monkeypatch.setattr(_fit, "fit_belief", never_converges)
     result = fit_result(_spread(8), _reasons(8, [3]), X0)
     assert result.belief is None and result.failed.tolist() == [i == 3 for i in range(8)]
     assert result.reasons == (UNSTABLE, str(MeanNotFoundError(20, 0.5)))
+
+
+def test_fit_result_of_reflected_particles_names_the_problem():
+    """Particles that are not rigid transforms fail the fast path's rotation check and the checked fit."""
+    poses = _spread(6)
+    poses[:, :3, 0] *= -1.0  # reflections
+    result = fit_result(poses, _reasons(6), X0)
+    assert result.belief is None and len(result.reasons) == 1
+
+
+def test_fit_result_rejects_non_finite_particles():
+    poses = _spread(6)
+    poses[2, 0, 3] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        fit_result(poses, _reasons(6), X0)
 
 
 # --- linear_result -----------------------------------------------------------------------------------------------

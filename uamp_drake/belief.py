@@ -49,6 +49,7 @@ SCORE_PRESETS: dict[str, np.ndarray] = {
 
 _PSD_TOL = 1e-9  # relative to the largest eigenvalue; smaller negative eigenvalues are clipped to zero
 _WEIGHT_EPS = 1e-9
+_NEWTON_MAX_ITERATIONS, _NEWTON_TOL = 20, 1e-9  #: defaults of fit_belief's Newton iteration
 
 
 class BeliefError(ValueError):
@@ -262,8 +263,8 @@ def fit_belief(
     *,
     initial_mean: np.ndarray | None = None,
     frame: str = "W",
-    max_iterations: int = 20,
-    tol: float = 1e-9,
+    max_iterations: int = _NEWTON_MAX_ITERATIONS,
+    tol: float = _NEWTON_TOL,
 ) -> PoseBelief:
     """Fit a Gaussian belief to weighted particle poses (paper eq. 2–4).
 

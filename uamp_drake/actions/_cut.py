@@ -280,10 +280,39 @@ def cut(
     """
     vertices, edges, faces, planes = _checked_mesh(vertices, edges, faces, planes)
     vertex_keep, edge_keep, parallel = _checked_outline(outline, len(vertices), len(edges), planes.shape[1])
-    view = _checked_view(view)
     tie = float(tie)
     if not np.isfinite(tie) or tie < 0.0:
         raise ValueError(f"tie must be a finite length >= 0, got {tie}")
+    # cut_checked checks the view
+    return cut_checked(vertices, edges, faces, planes, (vertex_keep, edge_keep, parallel), view, tie, drop_redundant)
+
+
+def checked_mesh(vertices: np.ndarray, edges: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
+    """The mesh arrays of :func:`cut` checked once, in the form :func:`cut_checked` takes (read-only,
+    contiguous float64 / int64), or a ValueError naming the bad input."""
+    return _checked_mesh(vertices, edges, faces, np.zeros((0, 0, 4)))[:3]
+
+
+def cut_checked(
+    vertices: np.ndarray,
+    edges: np.ndarray,
+    faces: np.ndarray,
+    planes: np.ndarray,
+    outline: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    view: np.ndarray | None,
+    tie: float,
+    drop_redundant: bool,
+) -> Cut:
+    """:func:`cut` without its input checks, for the actions' per-particle calls: the mesh as returned by
+    :func:`checked_mesh` (:attr:`~uamp_drake.actions._geometry.PartGeometry.cut_mesh`), finite ``planes (N, P,
+    4)`` with unit normals (P <= 21), ``outline`` masks of the right shapes, ``view`` a nonzero (3,) direction
+    (normalised here) or None, ``tie`` >= 0."""
+    planes = _read_only(np.ascontiguousarray(planes, dtype=np.float64))
+    if outline is None:
+        vertex_keep, edge_keep, parallel = _checked_outline(None, len(vertices), len(edges), planes.shape[1])
+    else:
+        vertex_keep, edge_keep, parallel = (_read_only(np.ascontiguousarray(m)) for m in outline)
+    view = _checked_view(view)
     if len(planes) == 0:
         return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
     dmin, dmax = _distance_ranges(vertices, planes)

@@ -7,7 +7,16 @@ import numpy as np
 
 from uamp_drake.actions._geometry import balance_coins
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.belief import BeliefError, MeanNotFoundError, PoseBelief, fit_belief, validate_pose
+from uamp_drake.belief import (
+    _NEWTON_MAX_ITERATIONS,
+    _NEWTON_TOL,
+    BeliefError,
+    MeanNotFoundError,
+    PoseBelief,
+    _newton_fit,
+    fit_belief,
+    validate_pose,
+)
 from uamp_drake.se3 import _IN3, _JIT, _OUT2, _det3
 
 MODES = ("particles", "linear")
@@ -88,22 +97,44 @@ def fit_result(poses_GO: np.ndarray, reasons: np.ndarray, initial_mean: np.ndarr
     The Newton iteration of the Lie mean starts at the chordal mean of the particles rather than at the belief
     mean before the action (the reference's start, ``initial_mean``, used if the chordal start does not
     converge): it is the same fixed point, reached in fewer iterations (a place moves the part by centimetres).
+    The common case (finite particles, converged from the chordal start) is one compiled call,
+    :func:`_fit_from_chordal`, with the arithmetic of :func:`~uamp_drake.belief.fit_belief`; anything else takes
+    the checked path through ``fit_belief``.
     """
     reasons = np.asarray(reasons, dtype=object)
-    failed = reasons != ""
-    ok = ~failed
+    failed = reasons.astype(bool)
     belief = None
-    if ok.sum() >= 2:
-        kept = poses_GO if not failed.any() else poses_GO[ok]
+    if len(failed) - np.count_nonzero(failed) >= 2:
+        kept = np.ascontiguousarray(poses_GO if not failed.any() else poses_GO[~failed], dtype=float)
+        mean, cov, status = _fit_from_chordal(kept)
         try:
-            try:
-                belief = fit_belief(kept, initial_mean=chordal_mean(kept), frame="G")
-            except MeanNotFoundError:
-                belief = fit_belief(kept, initial_mean=initial_mean, frame="G")
+            if status == 0:
+                belief = PoseBelief._trusted(mean, cov, "G")
+            else:
+                try:
+                    belief = fit_belief(kept, initial_mean=chordal_mean(kept), frame="G")
+                except MeanNotFoundError:
+                    belief = fit_belief(kept, initial_mean=initial_mean, frame="G")
         except BeliefError as err:
             result = ActionResult.from_failures(None, failed, reasons)
             return ActionResult(None, failed, result.reasons + (str(err),))
     return ActionResult.from_failures(belief, failed, reasons)
+
+
+@numba.njit(numba.types.Tuple((_OUT2, _OUT2, numba.int64))(_IN3), **_JIT)
+def _fit_from_chordal(poses: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Equal-weight Lie mean and covariance of ``poses (N, 4, 4)`` (N >= 2) by the Newton kernel of
+    :func:`~uamp_drake.belief.fit_belief` started at the chordal mean; ``(mean, cov, status)``, status 0 when it
+    converged to a rotation, else nonzero (also for non-finite poses): the caller then takes the checked path."""
+    n = poses.shape[0]
+    for k in range(n):
+        for i in range(4):
+            for j in range(4):
+                if not np.isfinite(poses[k, i, j]):
+                    return np.eye(4), np.zeros((6, 6)), -1
+    w = np.full(n, 1.0 / n)
+    mean, cov, _, _, status = _newton_fit(poses, w, _chordal_mean(poses), _NEWTON_MAX_ITERATIONS, _NEWTON_TOL)
+    return mean, cov, status
 
 
 def linear_result(mean: np.ndarray | None, cov: np.ndarray | None, reason: str) -> ActionResult:

@@ -167,6 +167,59 @@ def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+def in_frame(G_W: np.ndarray, X_GO: np.ndarray) -> np.ndarray:
+    """``G_W @ X_GO[n]`` for every row of ``X_GO (N, 4, 4)`` -> ``(N, 4, 4)`` C-contiguous (compiled, products
+    summed in a fixed order like :func:`transform_batch`)."""
+    out = np.empty(X_GO.shape)
+    _in_frame_rows(np.ascontiguousarray(G_W, dtype=np.float64), np.ascontiguousarray(X_GO, dtype=np.float64), out)
+    return out
+
+
+@numba.njit(**_JIT)
+def _in_frame_rows(G, X, out) -> None:
+    """:func:`in_frame` into ``out``."""
+    for n in range(X.shape[0]):
+        for i in range(4):
+            for j in range(4):
+                out[n, i, j] = G[i, 0] * X[n, 0, j] + G[i, 1] * X[n, 1, j] + G[i, 2] * X[n, 2, j] + G[i, 3] * X[n, 3, j]
+
+
+def moved_rows(G_W: np.ndarray, motion: np.ndarray, slot: np.ndarray, C: np.ndarray, X_GO: np.ndarray,
+               failed: np.ndarray) -> np.ndarray:
+    """Per row, the pose ``G_W⁻¹ · motion[n, slot[n]] · C[n]`` back in the gripper frame, or ``X_GO[n]`` where
+    ``failed[n]`` (compiled; ``motion (N, S, 4, 4)`` world motions in the frame ``G_W``, ``C (N, 4, 4)`` the poses
+    in it)."""
+    out = np.empty(C.shape)
+    _moved_rows(np.ascontiguousarray(G_W, dtype=np.float64), motion, np.ascontiguousarray(slot, dtype=np.int64), C,
+                X_GO, np.ascontiguousarray(failed, dtype=np.bool_), out)
+    return out
+
+
+@numba.njit(**_JIT)
+def _moved_rows(G, motion, slot, C, X, failed, out) -> None:
+    """:func:`moved_rows` into ``out``."""
+    G_inv = np.zeros((4, 4))
+    for i in range(3):  # [Rᵀ, −Rᵀ t]
+        for j in range(3):
+            G_inv[i, j] = G[j, i]
+        G_inv[i, 3] = -(G[0, i] * G[0, 3] + G[1, i] * G[1, 3] + G[2, i] * G[2, 3])
+    G_inv[3, 3] = 1.0
+    tmp = np.empty((4, 4))
+    for n in range(C.shape[0]):
+        if failed[n]:
+            out[n] = X[n]
+            continue
+        m = motion[n, slot[n]]
+        for i in range(4):
+            for j in range(4):
+                tmp[i, j] = (G_inv[i, 0] * m[0, j] + G_inv[i, 1] * m[1, j] + G_inv[i, 2] * m[2, j]
+                             + G_inv[i, 3] * m[3, j])
+        for i in range(4):
+            for j in range(4):
+                out[n, i, j] = (tmp[i, 0] * C[n, 0, j] + tmp[i, 1] * C[n, 1, j] + tmp[i, 2] * C[n, 2, j]
+                                + tmp[i, 3] * C[n, 3, j])
+
+
 @numba.njit(**_JIT)
 def _transform_rows(X, p, out) -> None:
     """:func:`transform_batch` into ``out``."""
@@ -419,17 +472,16 @@ class PartGeometry:
 
     @cached_property
     def cut_mesh(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """``(vertices, edges, faces)`` cut by the grasp/push regions (the hull when there are no faces)."""
-        if self.faces is not None:
-            from uamp_drake.actions._cut import mesh_edges
+        """``(vertices, edges, faces)`` cut by the grasp/push regions (the hull when there are no faces), checked
+        once in the form :func:`._cut.cut_checked` takes."""
+        from uamp_drake.actions._cut import checked_mesh, mesh_edges
 
-            return self.vertices, mesh_edges(self.faces), self.faces
+        if self.faces is not None:
+            return checked_mesh(self.vertices, mesh_edges(self.faces), self.faces)
         from scipy.spatial import ConvexHull
 
-        from uamp_drake.actions._cut import mesh_edges
-
         hull = ConvexHull(self.hull_vertices)
-        return self.hull_vertices, mesh_edges(hull.simplices), hull.simplices
+        return checked_mesh(self.hull_vertices, mesh_edges(hull.simplices), hull.simplices)
 
 
     @cached_property

@@ -64,7 +64,7 @@ import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
-from uamp_drake.actions._cut import cut
+from uamp_drake.actions._cut import cut_checked
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import _hull_rows, hull_2d
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
@@ -509,7 +509,7 @@ def grasp_poses(
     if G_W is None:
         reasons[:] = INVALID_TRANSFORM
         return X_GO.copy(), reasons, None
-    C = np.ascontiguousarray(G_W @ X_GO)
+    C = geo.in_frame(G_W, X_GO)
     if legacy_x_closing:
         pts = np.broadcast_to(geom.hull_vertices, (n,) + geom.hull_vertices.shape)
         mask = np.ones(pts.shape[:2], dtype=bool)
@@ -519,8 +519,8 @@ def grasp_poses(
         vertices, edges, faces = geom.cut_mesh
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
-        pts, mask, redundant = cut(vertices, edges, faces, region_planes(X_GO, bounds),
-                                   view=geo.common_row(C, 2), tie=tol.tie)
+        pts, mask, redundant = cut_checked(vertices, edges, faces, region_planes(X_GO, bounds), None,
+                                           geo.common_row(C, 2), tol.tie, False)
         u = geo.transform_batch(C, pts)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
@@ -547,9 +547,7 @@ def grasp_poses(
 
     reasons = _REASONS[code[rows, slot]]
     ix, vl = idx[rows, slot], val[rows, slot]
-    out = geo.inverse(G_W) @ motion[rows, slot] @ C
-    failed = reasons != ""
-    out[failed] = X_GO[failed]
+    out = geo.moved_rows(G_W, motion, slot, C, X_GO, reasons != "")
     return out, reasons, FixedContacts(pts, ix, vl, low1, geom.hull_vertices, G_W)
 
 

@@ -31,13 +31,14 @@ rotation").
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
 import numpy as np
 
 from uamp_drake.actions import _geometry as geo
-from uamp_drake.actions._cut import cut, silhouette_candidates
+from uamp_drake.actions._cut import cut_checked, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import hull_2d
 from uamp_drake.actions.result import ActionResult
@@ -57,27 +58,30 @@ def cannot_push(center_y: float) -> str:
 
 def horizontal_frame(X_WG: np.ndarray, axis: int) -> np.ndarray | None:
     """``Q X_WG`` with Q = Rz(−heading) so that gripper axis ``axis`` points along +x; None if not horizontal."""
-    d = X_WG[:3, axis]
-    if abs(d[2]) > 1e-3:
+    dx, dy, dz = float(X_WG[0, axis]), float(X_WG[1, axis]), float(X_WG[2, axis])
+    if abs(dz) > 1e-3:
         return None
-    Q = np.eye(4)
-    Q[:3, :3] = geo.rot_z(np.asarray(-np.arctan2(d[1], d[0])))
-    return Q @ X_WG
+    heading = math.atan2(dy, dx)
+    c, s = math.cos(heading), math.sin(heading)
+    out = np.array(X_WG, dtype=float)  # the z and homogeneous rows are unchanged
+    out[0] = c * X_WG[0] + s * X_WG[1]
+    out[1] = c * X_WG[1] - s * X_WG[0]
+    return out
 
 
 def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
     """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi`` (per bound, the
     upper plane first; infinite bounds give none)."""
-    sides = []
+    axes, signs, limits = [], [], []
     for axis, lo, hi in bounds:
-        if np.isfinite(hi):
-            sides.append((axis, -1.0, hi))
-        if np.isfinite(lo):
-            sides.append((axis, 1.0, lo))
-    planes = np.empty((len(X_GO), len(sides), 4))
-    for k, (axis, sign, bound) in enumerate(sides):
-        planes[:, k, :3] = X_GO[:, axis, :3] if sign > 0 else -X_GO[:, axis, :3]
-        planes[:, k, 3] = X_GO[:, axis, 3] - bound if sign > 0 else bound - X_GO[:, axis, 3]
+        for sign, limit in ((-1.0, hi), (1.0, lo)):
+            if np.isfinite(limit):
+                axes.append(axis)
+                signs.append(sign)
+                limits.append(limit)
+    sign = np.array(signs)[:, None]
+    planes = X_GO[:, axes, :] * sign  # rows of X_GO: the object frame's view of the gripper axes (negated: upper)
+    planes[..., 3] -= sign[:, 0] * np.array(limits)
     return planes
 
 
@@ -208,7 +212,7 @@ def push_poses(
     vertices, edges, faces = geom.cut_mesh
     bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
     planes = region_planes(X_GO, bounds)
-    C = np.ascontiguousarray(G_W @ X_GO)
+    C = geo.in_frame(G_W, X_GO)
     view_O = C[:, 2, :3]  # world vertical in the object frame
     outline = None
     if geom.edge_faces is not None:  # only the projection on the table matters: skip what projects inside
@@ -216,8 +220,7 @@ def push_poses(
         vertical = np.abs(np.einsum("npk,nk->np", planes[..., :3], view_O)) < 1e-9
         outline = (keep_v, keep_e, vertical.all(axis=0))
     # Only the projection's hull matters: points that change none of its vertices are left out.
-    pts, mask, _ = cut(vertices, edges, faces, planes, outline, view=geo.common_row(C, 2), tie=tol.tie,
-                       drop_redundant=True)
+    pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True)
     u = geo.transform_batch(C, pts)
     center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
@@ -249,10 +252,7 @@ def push_poses(
 
     t1, t2 = t[rows, slot, 0], t[rows, slot, 1]
     contacts = _PushContacts(pts[rows, t1], pts[rows, t2], val[rows, slot, 0])
-    out = geo.inverse(G_W) @ motion[rows, slot] @ C
-    failed = reasons != ""
-    out[failed] = X_GO[failed]
-    return out, reasons, contacts
+    return geo.moved_rows(G_W, motion, slot, C, X_GO, reasons != ""), reasons, contacts
 
 
 def push_update(

@@ -377,3 +377,23 @@ def test_transform_batch_matches_the_matrix_product_and_names_bad_shapes():
     assert np.max(np.abs(out - ref)) < 1e-14
     with pytest.raises(ValueError, match="p \\(N, K, 3\\)"):
         geo.transform_batch(X, p[:3])
+
+
+def test_frame_change_and_final_composition_match_the_matrix_products():
+    # in_frame is G @ X per row; moved_rows is G⁻¹ · motion[slot] · C per row, or the given pose where failed.
+    from uamp_drake.actions import _geometry as geo
+
+    rng = np.random.default_rng(5)
+
+    def poses(n):
+        return np.stack([se3.make_pose(se3.so3_exp(rng.normal(size=3)), rng.normal(size=3)) for _ in range(n)])
+
+    G, X_GO, motion = poses(1)[0], poses(6), poses(12).reshape(6, 2, 4, 4)
+    C = geo.in_frame(G, X_GO)
+    assert C.flags.c_contiguous and np.max(np.abs(C - G @ X_GO)) < 1e-14
+    slot = np.array([0, 1, 1, 0, 1, 0])
+    failed = np.array([False, False, True, False, False, True])
+    out = geo.moved_rows(G, motion, slot, C, X_GO, failed)
+    ref = np.linalg.inv(G) @ motion[np.arange(6), slot] @ C
+    assert np.max(np.abs(out[~failed] - ref[~failed])) < 1e-13
+    assert np.array_equal(out[failed], X_GO[failed])

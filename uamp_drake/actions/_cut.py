@@ -179,13 +179,28 @@ def silhouette_candidates(
 
     Returns (vertex_keep (V,), edge_keep (E,)) bool masks.
     """
-    d = view_O / np.linalg.norm(view_O, axis=1, keepdims=True)
-    mean = d.mean(axis=0)
-    mean /= np.linalg.norm(mean)
-    spread = float(np.sqrt(max(0.0, 1.0 - np.min(d @ mean) ** 2)))  # sin of the largest deviation
+    mean, spread = _view_spread(np.ascontiguousarray(view_O, dtype=np.float64))
     return _silhouette(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(edges, dtype=np.int64),
                        np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(adjacency, dtype=np.int64),
                        mean, spread)
+
+
+@numba.njit(cache=True)
+def _view_spread(view: np.ndarray) -> tuple[np.ndarray, float]:
+    """Unit mean of the directions ``view (N, 3)`` (normalised) and the sine of the largest deviation from it."""
+    n = view.shape[0]
+    d = np.empty((n, 3))
+    mean = np.zeros(3)
+    for i in range(n):
+        norm = np.sqrt(view[i, 0] ** 2 + view[i, 1] ** 2 + view[i, 2] ** 2)
+        for j in range(3):
+            d[i, j] = view[i, j] / norm
+            mean[j] += d[i, j]
+    mean /= np.sqrt(mean[0] ** 2 + mean[1] ** 2 + mean[2] ** 2)
+    cos_min = np.inf
+    for i in range(n):
+        cos_min = min(cos_min, d[i, 0] * mean[0] + d[i, 1] * mean[1] + d[i, 2] * mean[2])
+    return mean, np.sqrt(max(0.0, 1.0 - cos_min**2))
 
 
 @numba.njit(cache=True)
@@ -316,16 +331,42 @@ def cut_checked(
     if len(planes) == 0:
         return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
     dmin, dmax = _distance_ranges(vertices, planes)
-    always = np.all(dmin >= 0.0, axis=0)
+    always = _always_inside(dmin)
     core, deep = _reduce_core(vertices, np.flatnonzero(always & vertex_keep))
     # Planes parallel to the view for every particle: their candidates project onto a line.
-    line = np.zeros(planes.shape[1], dtype=bool)
-    if view.any() and tie > 0.0:
-        line = np.max(np.abs(planes[..., :3] @ view), axis=0) <= _PARALLEL_SIN
+    line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=bool)
     return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
         vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
     ))  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _always_inside(dmin: np.ndarray) -> np.ndarray:
+    """``(V,)`` whether each vertex is inside every plane for every particle (``dmin (P, V)`` >= 0)."""
+    out = np.ones(dmin.shape[1], dtype=np.bool_)
+    for p in range(dmin.shape[0]):
+        for v in range(dmin.shape[1]):
+            out[v] = out[v] and dmin[p, v] >= 0.0
+    return out
+
+
+@numba.njit(cache=True)
+def _line_planes(planes: np.ndarray, view: np.ndarray) -> np.ndarray:
+    """``(P,)`` whether each plane is parallel to the unit ``view`` (to ``_PARALLEL_SIN``) for every particle, so
+    that its candidates project onto a line; all False without a view (zeros)."""
+    out = np.zeros(planes.shape[1], dtype=np.bool_)
+    if view[0] == 0.0 and view[1] == 0.0 and view[2] == 0.0:
+        return out
+    for p in range(planes.shape[1]):
+        out[p] = True
+        for i in range(planes.shape[0]):
+            if not abs(planes[i, p, 0] * view[0] + planes[i, p, 1] * view[1] + planes[i, p, 2] * view[2]) <= (
+                _PARALLEL_SIN
+            ):
+                out[p] = False
+                break
+    return out
 
 
 @numba.njit(cache=True)

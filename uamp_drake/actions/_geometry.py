@@ -234,10 +234,19 @@ def _transform_rows(X, p, out) -> None:
 def common_row(X: np.ndarray, i: int, tol: float = 1e-14) -> np.ndarray | None:
     """Row ``i`` of the rotations of the poses ``X (N, 4, 4)`` (e.g. a world axis in the object frames) if it is
     the same for all of them (to ``tol``), else None."""
-    row = X[:, i, :3]
-    if len(row) == 0 or np.max(np.abs(row - row[0])) > tol:
+    if len(X) == 0 or not _same_row(np.ascontiguousarray(X, dtype=np.float64), int(i), float(tol)):
         return None
-    return row[0].copy()
+    return X[0, i, :3].astype(np.float64)
+
+
+@numba.njit(**_JIT)
+def _same_row(X, i, tol) -> bool:
+    """Whether row ``i`` of every rotation of ``X (N, 4, 4)`` is within ``tol`` of the first one's."""
+    for n in range(1, X.shape[0]):
+        for j in range(3):
+            if not abs(X[n, i, j] - X[0, i, j]) <= tol:
+                return False
+    return True
 
 
 def inverse(X: np.ndarray) -> np.ndarray:

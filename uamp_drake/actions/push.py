@@ -97,6 +97,18 @@ class _PushContacts:
 
 
 @numba.njit(**_JIT)
+def _vertical_planes(planes: np.ndarray, C: np.ndarray) -> np.ndarray:
+    """``(P,)`` whether each plane of ``planes (N, P, 4)`` is vertical (normal ⟂ the world vertical, row 2 of the
+    poses ``C (N, 4, 4)`` in the world frame W', to 1e-9) for every particle."""
+    out = np.ones(planes.shape[1], dtype=np.bool_)
+    for i in range(planes.shape[0]):
+        for p in range(planes.shape[1]):
+            dot = planes[i, p, 0] * C[i, 2, 0] + planes[i, p, 1] * C[i, 2, 1] + planes[i, p, 2] * C[i, 2, 2]
+            out[p] = out[p] and abs(dot) < 1e-9
+    return out
+
+
+@numba.njit(**_JIT)
 def _push_motion(u1, u2, c2, fd, x_face, out) -> None:
     """Motion ``out (4, 4)`` (rotated world frame W') of the pushed part for fixed contacts: the edge ``u1 → u2``
     turns flat on the face x = ``x_face``, the CoG ``c2`` keeps its coordinate along the face (one row;
@@ -217,17 +229,17 @@ def push_poses(
     outline = None
     if geom.edge_faces is not None:  # only the projection on the table matters: skip what projects inside
         keep_v, keep_e = silhouette_candidates(vertices, edges, faces, geom.edge_faces, view_O)
-        vertical = np.abs(np.einsum("npk,nk->np", planes[..., :3], view_O)) < 1e-9
-        outline = (keep_v, keep_e, vertical.all(axis=0))
+        outline = (keep_v, keep_e, _vertical_planes(planes, C))
     # Only the projection's hull matters: points that change none of its vertices are left out.
     pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True)
     u = geo.transform_batch(C, pts)
-    center_y = X_GO[:, 1, :3] @ geom.cog + X_GO[:, 1, 3]
+    cog = np.broadcast_to(geom.cog, (n, 1, 3))
+    center_y = geo.transform_batch(X_GO, cog)[:, 0, 1]
     bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
     for i in np.flatnonzero(bad):
         reasons[i] = cannot_push(float(center_y[i]))
 
-    c2 = C[:, :3, :3] @ geom.cog + C[:, :3, 3]
+    c2 = geo.transform_batch(C, cog)[:, 0]
     hidx, hn = hull_2d(u, mask, tol.tie)
     x_face = G_W[0, 3] + gripper.half_width
     code = np.empty((n, 2), dtype=np.int64)

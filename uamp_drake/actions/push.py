@@ -72,17 +72,24 @@ def horizontal_frame(X_WG: np.ndarray, axis: int) -> np.ndarray | None:
 def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
     """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi`` (per bound, the
     upper plane first; infinite bounds give none)."""
-    axes, signs, limits = [], [], []
-    for axis, lo, hi in bounds:
-        for sign, limit in ((-1.0, hi), (1.0, lo)):
-            if np.isfinite(limit):
-                axes.append(axis)
-                signs.append(sign)
-                limits.append(limit)
-    sign = np.array(signs)[:, None]
-    planes = X_GO[:, axes, :] * sign  # rows of X_GO: the object frame's view of the gripper axes (negated: upper)
-    planes[..., 3] -= sign[:, 0] * np.array(limits)
+    sides = [(axis, sign, limit) for axis, lo, hi in bounds for sign, limit in ((-1.0, hi), (1.0, lo))
+             if np.isfinite(limit)]
+    planes = np.empty((len(X_GO), len(sides), 4))
+    _region_planes(np.ascontiguousarray(X_GO, dtype=np.float64), np.array(sides, dtype=np.float64).reshape(-1, 3),
+                   planes)
     return planes
+
+
+@numba.njit(**_JIT)
+def _region_planes(X_GO, sides, out) -> None:
+    """:func:`region_planes` into ``out``: per side (axis, sign, limit), ``sign · (row axis of X_GO) − sign ·
+    limit`` in the last column (the object frame's view of the gripper axis; upper bounds negated)."""
+    for n in range(X_GO.shape[0]):
+        for k in range(sides.shape[0]):
+            axis, sign, limit = int(sides[k, 0]), sides[k, 1], sides[k, 2]
+            for j in range(3):
+                out[n, k, j] = X_GO[n, axis, j] * sign
+            out[n, k, 3] = X_GO[n, axis, 3] * sign - sign * limit
 
 
 _OK, _COG_OUTSIDE, _NOT_REACHED, _BALANCED = 0, 1, 2, 3

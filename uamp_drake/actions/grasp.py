@@ -270,38 +270,46 @@ def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, xy, vals, c
     A candidate's angle is ``atan2(|d_x|, sense·q)`` in [0, π] for its offset ``d`` from the pad edge. Angles in
     the closed upper half-plane are ordered by cross products, so the smallest is found without trigonometry and
     ``atan2`` is evaluated only for the candidates within ~1e3·``angle_tol`` of it (a superset of those within
-    ``angle_tol``, whatever the rounding): the result is that of evaluating every candidate.
+    ``angle_tol``, whatever the rounding): the result is that of evaluating every candidate. The near candidates
+    are kept in one pass (``xy``, ``cands``: scratch): when a smaller angle turns up, the kept ones are tested
+    against it again, in order; a candidate dropped earlier is farther from the smaller angle still.
     """
     m = ur.shape[0]
-    bx, by, have = 0.0, 0.0, False
+    bx, by, have, k = 0.0, 0.0, False, 0
+    scale = min(1.0, max((1e3 * angle_tol) ** 2, 1e-20))
+    window = 0.0
     for j in range(m):
+        if not mask[j]:
+            continue
         for o in range(2):
-            c = 2 * j + o
-            xy[c, 1] = -1.0  # no candidate
-            if not mask[j]:
-                continue
             origin, sense = (p1, -side) if o == 0 else (p3, side)
             d0, d1, d2 = ur[j, 0] - origin[0], ur[j, 1] - origin[1], ur[j, 2] - origin[2]
             q = flip * (a2[2] * d1 - a2[1] * d2)
             if abs(d0) < tie and abs(q) < tie:  # on the axis: never reaches a pad
                 continue
             x, y = sense * q, abs(d0)
-            xy[c, 0], xy[c, 1] = x, y
-            if not have or bx * y - by * x < 0.0:  # a smaller angle
+            if not have or bx * y - by * x < 0.0:  # a smaller angle: keep the candidates still near it
                 bx, by, have = x, y, True
+                window = scale * (bx * bx + by * by)
+                kept = 0
+                for i in range(k):
+                    cr = bx * xy[i, 1] - by * xy[i, 0]
+                    if cr <= 0.0 or cr * cr <= window * (xy[i, 0] ** 2 + xy[i, 1] ** 2):
+                        xy[kept, 0], xy[kept, 1], cands[kept] = xy[i, 0], xy[i, 1], cands[i]
+                        kept += 1
+                k = kept
+            else:
+                cr = bx * y - by * x
+                if not (cr <= 0.0 or cr * cr <= window * (x * x + y * y)):
+                    continue
+            xy[k, 0], xy[k, 1], cands[k] = x, y, 2 * j + o
+            k += 1
     if not have:
         return np.inf, 0
-    window = min(1.0, max((1e3 * angle_tol) ** 2, 1e-20)) * (bx * bx + by * by)
-    vmin, k = np.inf, 0
-    for c in range(2 * m):
-        x, y = xy[c, 0], xy[c, 1]
-        if y < 0.0:
-            continue
-        cr = bx * y - by * x
-        if cr <= 0.0 or cr * cr <= window * (x * x + y * y):
-            vals[k], cands[k] = math.atan2(y, x), c
-            vmin = min(vmin, vals[k])
-            k += 1
+    vmin = np.inf
+    for i in range(k):
+        vals[i] = math.atan2(xy[i, 1], xy[i, 0])
+        vmin = min(vmin, vals[i])
     i = 0
     while not vals[i] <= vmin + angle_tol:
         i += 1

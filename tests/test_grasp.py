@@ -318,3 +318,35 @@ def test_walk_over_the_first_events_decides_as_the_whole_walk():
                 decided_early += 1
                 assert head == whole
     assert decided_early > 50
+
+
+@pytest.mark.parametrize("seed", range(6))
+def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
+    # The one-pass candidate selection of phase 4 gives the smallest atan2 angle over all (point, pad) candidates
+    # and the first candidate within angle_tol of it, also with many exact ties (points on a coarse grid).
+    from uamp_drake.actions.grasp import _first_reached
+
+    rng = np.random.default_rng(seed)
+    m = 40
+    ur = np.round(rng.uniform(-1.0, 1.0, size=(m, 3)) * 4.0) / 4.0 * 0.01
+    mask = rng.random(m) < 0.9
+    p1, p3 = ur[0].copy(), ur[1].copy()
+    a2 = rng.normal(size=3)
+    a2 /= np.linalg.norm(a2)
+    tie, angle_tol = 1e-9, 1e-9
+    for side in (-1.0, 1.0):
+        for flip in (-1.0, 1.0):
+            vals, cands = [], []
+            for j in np.flatnonzero(mask):
+                for o, (origin, sense) in enumerate(((p1, -side), (p3, side))):
+                    d = ur[j] - origin
+                    q = flip * (a2[2] * d[1] - a2[1] * d[2])
+                    if abs(d[0]) < tie and abs(q) < tie:
+                        continue
+                    vals.append(np.arctan2(abs(d[0]), sense * q))
+                    cands.append(2 * j + o)
+            vmin = min(vals)
+            expected = cands[next(i for i, v in enumerate(vals) if v <= vmin + angle_tol)]
+            scratch = (np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
+            got = _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, *scratch)
+            assert got[0] == vmin and got[1] == expected

@@ -334,7 +334,9 @@ def test_stability_test_is_strictly_inside():
             g[:2] = xy[a] + rng.choice([0.0, 0.5, 1.0]) * (xy[b] - xy[a])
         w = np.c_[xy, np.zeros(m)]
         w = np.vstack([w, np.c_[rng.normal(size=(5, 2)) * 0.01, rng.uniform(0.001, 0.03, 5)]])  # off the support
-        got = _stable(w, g, motion, 0, tol.contact, tol.angle, tol.tie, _Scratch(len(w)))
+        scratch = _Scratch(len(w))
+        scratch.load(np.eye(4), *np.ascontiguousarray(w.T))
+        got = _stable(g, motion, 0, tol.contact, tol.angle, tol.tie, scratch)
         want = strictly_inside(g[None, :2], xy[None], np.ones((1, m), bool), tol.angle, tol.tie)[0]
         assert got == want
 

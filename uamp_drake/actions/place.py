@@ -224,30 +224,35 @@ def _refine_min_angle(pseudo, pmin, y, x, sign, tol, cand_index, cand_angle) -> 
 
 
 @numba.njit(**_JIT)
-def _phase2(w, g, i1, tie, angle_tol, contact, balance, s):
+def _phase2(g, i1, tie, angle_tol, contact, balance, s):
     """Second contact i₂: the first vertex to land turning about the horizontal axis ⊥ (i₁ − CoG).
 
-    ``w (K, 3)`` world vertices, ``g`` world CoG, ``i1`` the lowest vertex; fills ``s.d`` with the offsets
-    ``w − w[i₁]``. Returns (i₂, turn angle, skip phase 2, code): phase 2 is skipped when the CoG is above i₁ and a
-    vertex is already level with it, or the CoG is exactly above i₁ (then balanced, code 1, if none is level).
+    ``s.wx, s.wy, s.wz (K,)`` are the world vertices, ``g`` the world CoG, ``i1`` the lowest vertex; fills
+    ``s.dx, s.dy, s.dz`` with the offsets ``w − w[i₁]``. Returns (i₂, turn angle, skip phase 2, code): phase 2 is
+    skipped when the CoG is above i₁ and a vertex is already level with it, or the CoG is exactly above i₁ (then
+    balanced, code 1, if none is level). The per-vertex loop is element-wise over separate coordinate arrays (the
+    compiler vectorises it); the selection is a second, scalar loop.
     """
-    d, y, x, pseudo = s.d, s.y, s.x, s.pseudo
-    r0, r1 = w[i1, 0] - g[0], w[i1, 1] - g[1]
+    wx, wy, wz, dx, dy, dz = s.wx, s.wy, s.wz, s.dx, s.dy, s.dz
+    y, x, pseudo = s.y, s.x, s.pseudo
+    r0, r1 = wx[i1] - g[0], wy[i1] - g[1]
     r_h = np.sqrt(r1 * r1 + r0 * r0)
     ax, ay = _tilt_axis(r0, r1, False)
-    i_level, level, pmin = 0, np.inf, np.inf
-    for j in range(w.shape[0]):
-        d0, d1, d2 = w[j, 0] - w[i1, 0], w[j, 1] - w[i1, 1], w[j, 2] - w[i1, 2]
-        d[j, 0], d[j, 1], d[j, 2] = d0, d1, d2
+    w0, w1, w2, tie2 = wx[i1], wy[i1], wz[i1], tie * tie
+    for j in range(wx.shape[0]):
+        d0, d1, d2 = wx[j] - w0, wy[j] - w1, wz[j] - w2
+        dx[j], dy[j], dz[j] = d0, d1, d2
         y[j] = abs(d2)
         x[j] = _toward(ax, ay, d0, d1)
-        if j == i1 or d0 * d0 + d1 * d1 + d2 * d2 < tie * tie:  # i₁ itself or coincident with it
-            pseudo[j] = np.inf
-            continue
-        if y[j] < level:
-            i_level, level = j, y[j]
-        pseudo[j], _ = _pseudo_angles(y[j], x[j])
-        pmin = min(pmin, pseudo[j])
+        p_pos, _ = _pseudo_angles(y[j], x[j])
+        pseudo[j] = np.inf if d0 * d0 + d1 * d1 + d2 * d2 < tie2 else p_pos  # inf: i₁ or coincident with it
+    pseudo[i1] = np.inf
+    i_level, level, pmin = 0, np.inf, np.inf
+    for j in range(wx.shape[0]):
+        if pseudo[j] < np.inf:
+            if y[j] < level:
+                i_level, level = j, y[j]
+            pmin = min(pmin, pseudo[j])
     has_level = level < contact
     if (r_h < contact and has_level) or r_h < balance:
         return i_level, 0.0, True, _OK if has_level else _BALANCED_FIRST
@@ -256,31 +261,41 @@ def _phase2(w, g, i1, tie, angle_tol, contact, balance, s):
 
 
 @numba.njit(**_JIT)
-def _phase3(g, w1, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance, s):
+def _phase3(g, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance, s):
     """Third contact i₃ turning about the line i₁–i₂ (after the phase-2 rotation ``rot1``), and its sense.
 
-    ``s.d`` holds the offsets from i₁ (rotated in place). Towards the CoG; with the CoG (nearly) above the line, a
-    sense in which a face already lies on the support; exactly above it with no such face, sense +1 and code 2
-    (undecided: the caller compares both ways out). Returns (i₃, i₃ of the other sense, sense, code).
+    ``s.dx, s.dy, s.dz`` hold the offsets from i₁ (rotated here, element-wise). Towards the CoG; with the CoG
+    (nearly) above the line, a sense in which a face already lies on the support; exactly above it with no such
+    face, sense +1 and code 2 (undecided: the caller compares both ways out). Returns (i₃, i₃ of the other sense,
+    sense, code).
     """
-    d, y, x, pseudo, pseudo_neg = s.d, s.y, s.x, s.pseudo, s.pseudo_neg
-    e0, e1, e2 = _rotate(rot1, d[i2, 0], d[i2, 1], d[i2, 2])
+    dx, dy, dz, y, x, pseudo, pseudo_neg = s.dx, s.dy, s.dz, s.y, s.x, s.pseudo, s.pseudo_neg
+    e0, e1, e2 = _rotate(rot1, dx[i2], dy[i2], dz[i2])
     n = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
     n = n if n > 0.0 else 1.0
     a0, a1, a2 = e0 / n, e1 / n, e2 / n
-    u0, u1, _ = _rotate(rot1, g[0] - w1[0], g[1] - w1[1], g[2] - w1[2])
+    u0, u1, _ = _rotate(rot1, g[0] - s.wx[i1], g[1] - s.wy[i1], g[2] - s.wz[i1])
     direction = u0 * a1 - u1 * a0
-    min_pos, min_neg = np.inf, np.inf
-    for j in range(d.shape[0]):
-        d0, d1, d2 = _rotate(rot1, d[j, 0], d[j, 1], d[j, 2])
+    r00, r01, r02 = rot1[0, 0], rot1[0, 1], rot1[0, 2]
+    r10, r11, r12 = rot1[1, 0], rot1[1, 1], rot1[1, 2]
+    r20, r21, r22 = rot1[2, 0], rot1[2, 1], rot1[2, 2]
+    tie2 = tie * tie
+    for j in range(dx.shape[0]):
+        v0, v1, v2 = dx[j], dy[j], dz[j]
+        d0 = r00 * v0 + r01 * v1 + r02 * v2
+        d1 = r10 * v0 + r11 * v1 + r12 * v2
+        d2 = r20 * v0 + r21 * v1 + r22 * v2
         y[j] = abs(d2)
         x[j] = _toward(a0, a1, d0, d1)
         along = d0 * a0 + d1 * a1 + d2 * a2
         p0, p1, p2 = d0 - along * a0, d1 - along * a1, d2 - along * a2
-        if j == i1 or j == i2 or p0 * p0 + p1 * p1 + p2 * p2 < tie * tie:  # on the line i₁–i₂
-            pseudo[j], pseudo_neg[j] = np.inf, np.inf
-            continue
-        pseudo[j], pseudo_neg[j] = _pseudo_angles(y[j], x[j])
+        p_pos, p_neg = _pseudo_angles(y[j], x[j])
+        on_line = p0 * p0 + p1 * p1 + p2 * p2 < tie2  # excluded (inf), like i₁ and i₂
+        pseudo[j] = np.inf if on_line else p_pos
+        pseudo_neg[j] = np.inf if on_line else p_neg
+    pseudo[i1], pseudo_neg[i1], pseudo[i2], pseudo_neg[i2] = np.inf, np.inf, np.inf, np.inf
+    min_pos, min_neg = np.inf, np.inf
+    for j in range(dx.shape[0]):
         min_pos, min_neg = min(min_pos, pseudo[j]), min(min_neg, pseudo_neg[j])
     i_pos, _, min_pos = _refine_min_angle(pseudo, min_pos, y, x, 1.0, angle_tol, s.cand_index, s.cand_angle)
     i_neg, _, min_neg = _refine_min_angle(pseudo_neg, min_neg, y, x, -1.0, angle_tol, s.cand_index, s.cand_angle)
@@ -317,25 +332,28 @@ def _max_angular_gap(rel, members, m, angles) -> float:
 
 
 @numba.njit(**_JIT)
-def _stable(w, g, motion, i1, contact, angle_tol, tie, s) -> bool:
+def _stable(g, motion, i1, contact, angle_tol, tie, s) -> bool:
     """Phase 4: is the placed CoG strictly inside the hull of the vertices on the support?
 
-    Vertices within ``contact`` of the lowest contact's height are on the support; the CoG is strictly inside
-    their hull iff there are at least three, none within ``tie`` of it, and their largest angular gap around it is
-    below π − ``angle_tol``. The gap of the extreme points
-    in ±x, ±y is decided first: adding points only splits gaps (also in floating point: the angles are the same
-    numbers), so if it is already small enough so is the full set's.
+    ``s.wx, s.wy, s.wz`` are the world vertices before the placing ``motion``. Vertices within ``contact`` of the
+    lowest contact's height are on the support; the CoG is strictly inside their hull iff there are at least three,
+    none within ``tie`` of it, and their largest angular gap around it is below π − ``angle_tol``. The gap of the
+    extreme points in ±x, ±y is decided first: adding points only splits gaps (also in floating point: the angles
+    are the same numbers), so if it is already small enough so is the full set's.
     """
-    rel, members = s.d, s.cand_index  # scratch: contact offsets from the CoG, their indices
+    wx, wy, wz, z_all = s.wx, s.wy, s.wz, s.z
+    rel, members = s.rel, s.cand_index  # scratch: contact offsets from the CoG, their indices
     gx, gy, _ = _rotate(motion, g[0], g[1], g[2])
     gx, gy = gx + motion[0, 3], gy + motion[1, 3]
-    z0 = motion[2, 0] * w[i1, 0] + motion[2, 1] * w[i1, 1] + motion[2, 2] * w[i1, 2] + motion[2, 3]
+    m20, m21, m22, m23 = motion[2, 0], motion[2, 1], motion[2, 2], motion[2, 3]
+    for j in range(wx.shape[0]):
+        z_all[j] = m20 * wx[j] + m21 * wy[j] + m22 * wz[j] + m23
+    z0 = z_all[i1]
     m = 0
     lo_x, hi_x, lo_y, hi_y = 0, 0, 0, 0
-    for j in range(w.shape[0]):
-        z = motion[2, 0] * w[j, 0] + motion[2, 1] * w[j, 1] + motion[2, 2] * w[j, 2] + motion[2, 3]
-        if z <= z0 + contact:
-            px, py, _ = _rotate(motion, w[j, 0], w[j, 1], w[j, 2])
+    for j in range(wx.shape[0]):
+        if z_all[j] <= z0 + contact:
+            px, py, _ = _rotate(motion, wx[j], wy[j], wz[j])
             rx, ry = px + motion[0, 3] - gx, py + motion[1, 3] - gy
             if rx * rx + ry * ry < tie * tie:
                 return False
@@ -365,19 +383,42 @@ def _so3_angle(R) -> float:
 
 
 @numba.experimental.jitclass(
-    [("d", numba.float64[:, ::1]), ("y", numba.float64[::1]), ("x", numba.float64[::1]),
-     ("pseudo", numba.float64[::1]), ("pseudo_neg", numba.float64[::1]), ("cand_index", numba.int64[::1]),
-     ("cand_angle", numba.float64[::1]), ("extreme", numba.int64[::1])]
+    [("wx", numba.float64[::1]), ("wy", numba.float64[::1]), ("wz", numba.float64[::1]),
+     ("dx", numba.float64[::1]), ("dy", numba.float64[::1]), ("dz", numba.float64[::1]),
+     ("z", numba.float64[::1]), ("rel", numba.float64[:, ::1]), ("y", numba.float64[::1]),
+     ("x", numba.float64[::1]), ("pseudo", numba.float64[::1]), ("pseudo_neg", numba.float64[::1]),
+     ("cand_index", numba.int64[::1]), ("cand_angle", numba.float64[::1]), ("extreme", numba.int64[::1])]
 )
 class _Scratch:
-    """Per-vertex work arrays of one particle (reused by every particle of a batch)."""
+    """Per-vertex work arrays of one particle (reused by every particle of a batch): world vertices ``wx, wy, wz``
+    and offsets ``dx, dy, dz`` as separate coordinate arrays (so the per-vertex loops vectorise), placed heights
+    ``z``, contact offsets ``rel (K, 2)``, angles and candidates."""
 
     def __init__(self, k: int):
-        self.d = np.empty((k, 3))
+        self.wx, self.wy, self.wz = np.empty(k), np.empty(k), np.empty(k)
+        self.dx, self.dy, self.dz = np.empty(k), np.empty(k), np.empty(k)
+        self.z, self.rel = np.empty(k), np.empty((k, 2))
         self.y, self.x = np.empty(k), np.empty(k)
         self.pseudo, self.pseudo_neg = np.empty(k), np.empty(k)
         self.cand_index, self.cand_angle = np.empty(k, dtype=np.int64), np.empty(k)
         self.extreme = np.empty(4, dtype=np.int64)
+
+    def load(self, C: np.ndarray, vx: np.ndarray, vy: np.ndarray, vz: np.ndarray) -> None:
+        """World vertices ``C (4, 4)`` applied to the object-frame vertices ``vx, vy, vz`` (element-wise; the
+        arithmetic of :func:`_transform_into`)."""
+        wx, wy, wz = self.wx, self.wy, self.wz
+        c00, c01, c02, c03 = C[0, 0], C[0, 1], C[0, 2], C[0, 3]
+        c10, c11, c12, c13 = C[1, 0], C[1, 1], C[1, 2], C[1, 3]
+        c20, c21, c22, c23 = C[2, 0], C[2, 1], C[2, 2], C[2, 3]
+        for j in range(vx.shape[0]):
+            p0, p1, p2 = vx[j], vy[j], vz[j]
+            wx[j] = c00 * p0 + c01 * p1 + c02 * p2 + c03
+            wy[j] = c10 * p0 + c11 * p1 + c12 * p2 + c13
+            wz[j] = c20 * p0 + c21 * p1 + c22 * p2 + c23
+
+    def world(self, j: int) -> tuple[float, float, float]:
+        """World position of vertex ``j``."""
+        return self.wx[j], self.wy[j], self.wz[j]
 
 
 _F1, _F3 = numba.float64[::1], numba.float64[:, :, ::1]
@@ -399,7 +440,8 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
     tie, angle_tol, contact, flat_angle, balance = tol[0], tol[1], tol[2], tol[3], tol[4]
     k = vertices.shape[0]
     s = _Scratch(k)
-    w, g = np.empty((k, 3)), np.empty(3)
+    vx, vy, vz = vertices[:, 0].copy(), vertices[:, 1].copy(), vertices[:, 2].copy()
+    g = np.empty(3)
     C, motion, tmp, G_inv = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.zeros((4, 4))
     rot1, rot2, rot3 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
     for i in range(3):  # G⁻¹ = [Rᵀ, −Rᵀ t]
@@ -407,21 +449,22 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
             G_inv[i, j] = X_WG[j, i]
         G_inv[i, 3] = -(X_WG[0, i] * X_WG[0, 3] + X_WG[1, i] * X_WG[1, 3] + X_WG[2, i] * X_WG[2, 3])
     G_inv[3, 3] = 1.0
+    wz = s.wz
     for n in range(X_GO.shape[0]):
         _mm4_into(X_WG, X_GO[n], C)
+        s.load(C, vx, vy, vz)
         i1, zmin = 0, np.inf
         for j in range(k):
-            _transform_into(C, vertices[j], w[j])
-            zmin = min(zmin, w[j, 2])
-        while w[i1, 2] > zmin + tie:  # the first vertex within tie of the lowest
+            zmin = min(zmin, wz[j])
+        while wz[i1] > zmin + tie:  # the first vertex within tie of the lowest
             i1 += 1
         _transform_into(C, cog, g)
-        i2, theta1, skip, c = _phase2(w, g, i1, tie, angle_tol, contact, balance, s)
-        ax, ay = _tilt_axis(w[i1, 0] - g[0], w[i1, 1] - g[1], skip)
+        i2, theta1, skip, c = _phase2(g, i1, tie, angle_tol, contact, balance, s)
+        ax, ay = _tilt_axis(s.wx[i1] - g[0], s.wy[i1] - g[1], skip)
         _axis_angle_into(ax, ay, 0.0, theta1, rot1)
-        i3, i3_alt, sense, c = _phase3(g, w[i1], i1, i2, rot1, c, tie, angle_tol, contact, flat_angle, balance, s)
-        _motion_into(w[i1], w[i2], w[i3], g, sense, skip, support_z, rot2, rot3, motion)
-        stable = _stable(w, g, motion, i1, contact, angle_tol, tie, s)
+        i3, i3_alt, sense, c = _phase3(g, i1, i2, rot1, c, tie, angle_tol, contact, flat_angle, balance, s)
+        _motion_into(s.world(i1), s.world(i2), s.world(i3), g, sense, skip, support_z, rot2, rot3, motion)
+        stable = _stable(g, motion, i1, contact, angle_tol, tie, s)
         if c == _OK and not stable:
             c = _UNSTABLE
         _mm4_into(G_inv, motion, tmp)
@@ -431,8 +474,8 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
         flags[n, 0], flags[n, 1], flags[n, 2], flags[n, 3] = skip, stable, False, False
         if c == _UNDECIDED:
             turn = _so3_angle(motion)
-            _motion_into(w[i1], w[i2], w[i3_alt], g, -sense, skip, support_z, rot2, rot3, motion)
-            flags[n, 2] = _stable(w, g, motion, i1, contact, angle_tol, tie, s)
+            _motion_into(s.world(i1), s.world(i2), s.world(i3_alt), g, -sense, skip, support_z, rot2, rot3, motion)
+            flags[n, 2] = _stable(g, motion, i1, contact, angle_tol, tie, s)
             flags[n, 3] = _so3_angle(motion) < turn - angle_tol
             _mm4_into(G_inv, motion, tmp)
             _mm4_into(tmp, C, out_alt[n])

@@ -347,6 +347,7 @@ def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
                     cands.append(2 * j + o)
             vmin = min(vals)
             expected = cands[next(i for i, v in enumerate(vals) if v <= vmin + angle_tol)]
-            scratch = (np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
-            got = _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, *scratch)
+            scratch = (np.empty((4, m)), np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
+            got = _first_reached(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, flip, tie, angle_tol,
+                                 *scratch)
             assert got[0] == vmin and got[1] == expected

@@ -262,32 +262,39 @@ def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nx
 
 
 @numba.njit(**_JIT)
-def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, xy, vals, cands):
-    """Phase 4 for one sense of the turn (about ``flip·a2``): the smallest angle at which a point of ``ur (M, 3)``
-    reaches a pad, and the first candidate (index 2·point + pad: 0 the t1 pad about ``p1``, 1 the other about
-    ``p3``) within ``angle_tol`` of it; ``(inf, 0)`` without candidates.
+def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, pads, xy, vals, cands):
+    """Phase 4 for one sense of the turn (about ``flip·a2``): the smallest angle at which a point of ``ur (3, M)``
+    (coordinate rows) reaches a pad, and the first candidate (index 2·point + pad: 0 the t1 pad about ``p1``, 1 the
+    other about ``p3``) within ``angle_tol`` of it; ``(inf, 0)`` without candidates.
 
-    A candidate's angle is ``atan2(|d_x|, sense·q)`` in [0, π] for its offset ``d`` from the pad edge. Angles in
-    the closed upper half-plane are ordered by cross products, so the smallest is found without trigonometry and
-    ``atan2`` is evaluated only for the candidates within ~1e3·``angle_tol`` of it (a superset of those within
-    ``angle_tol``, whatever the rounding): the result is that of evaluating every candidate. The near candidates
-    are kept in one pass (``xy``, ``cands``: scratch): when a smaller angle turns up, the kept ones are tested
-    against it again, in order; a candidate dropped earlier is farther from the smaller angle still.
+    A candidate's angle is ``atan2(|d_x|, sense·q)`` in [0, π] for its offset ``d`` from the pad edge; the
+    (sense·q, |d_x|) of every point and pad are computed element-wise first (``pads (4, M)``: scratch, y = -1 for
+    no candidate; the compiler vectorises the loop). Angles in the closed upper half-plane are ordered by cross
+    products, so the smallest is found without trigonometry and ``atan2`` is evaluated only for the candidates
+    within ~1e3·``angle_tol`` of it (a superset of those within ``angle_tol``, whatever the rounding): the result
+    is that of evaluating every candidate. The near candidates are kept in one pass (``xy``, ``cands``: scratch):
+    when a smaller angle turns up, the kept ones are tested against it again, in order; a candidate dropped
+    earlier is farther from the smaller angle still.
     """
-    m = ur.shape[0]
+    m = ur.shape[1]
+    ux, uy, uz = ur[0], ur[1], ur[2]
+    for o in range(2):
+        (ox, oy, oz), sense = (p1, -side) if o == 0 else (p3, side)
+        px, py = pads[2 * o], pads[2 * o + 1]
+        for j in range(m):
+            d0, d1, d2 = ux[j] - ox, uy[j] - oy, uz[j] - oz
+            q = flip * (a2[2] * d1 - a2[1] * d2)
+            off_axis = (abs(d0) >= tie) | (abs(q) >= tie)  # a point on the axis never reaches a pad
+            px[j] = sense * q
+            py[j] = abs(d0) if mask[j] & off_axis else -1.0
     bx, by, have, k = 0.0, 0.0, False, 0
     scale = min(1.0, max((1e3 * angle_tol) ** 2, 1e-20))
     window = 0.0
     for j in range(m):
-        if not mask[j]:
-            continue
         for o in range(2):
-            origin, sense = (p1, -side) if o == 0 else (p3, side)
-            d0, d1, d2 = ur[j, 0] - origin[0], ur[j, 1] - origin[1], ur[j, 2] - origin[2]
-            q = flip * (a2[2] * d1 - a2[1] * d2)
-            if abs(d0) < tie and abs(q) < tie:  # on the axis: never reaches a pad
+            x, y = pads[2 * o, j], pads[2 * o + 1, j]
+            if y < 0.0:
                 continue
-            x, y = sense * q, abs(d0)
             if not have or bx * y - by * x < 0.0:  # a smaller angle: keep the candidates still near it
                 bx, by, have = x, y, True
                 window = scale * (bx * bx + by * by)
@@ -317,31 +324,33 @@ def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, xy, vals, c
 
 
 @numba.njit(**_JIT)
-def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, xy, vals, cands):
-    """Phase 4 on the rotated points ``ur (M, 3)`` of one row: sign σ₂ of the turn about the pad edge ``a2``
-    through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the t1 pad
-    (:func:`_first_reached`)."""
+def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, pads, xy, vals, cands):
+    """Phase 4 on the rotated points ``ur (3, M)`` (coordinate rows) of one row: sign σ₂ of the turn about the pad
+    edge ``a2`` through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the
+    t1 pad (:func:`_first_reached`)."""
     s2v = -side * ((p3[1] - p1[1]) * a2[2] - (p3[2] - p1[2]) * a2[1])
     sigma2 = 1.0 if s2v > 0.0 else -1.0
     if abs(s2v) < balance:
         # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
         # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
         # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
-        v_pos, best_pos = _first_reached(ur, mask, p1, p3, a2, side, 1.0, tie, angle_tol, xy, vals, cands)
-        v_neg, best_neg = _first_reached(ur, mask, p1, p3, a2, side, -1.0, tie, angle_tol, xy, vals, cands)
+        v_pos, best_pos = _first_reached(ur, mask, p1, p3, a2, side, 1.0, tie, angle_tol, pads, xy, vals, cands)
+        v_neg, best_neg = _first_reached(ur, mask, p1, p3, a2, side, -1.0, tie, angle_tol, pads, xy, vals, cands)
         flat_pos, flat_neg = v_pos < flat, v_neg < flat
         sigma2 = 1.0 if flat_pos or not flat_neg else -1.0
         v, best = (v_pos, best_pos) if sigma2 > 0.0 else (v_neg, best_neg)
         none = not np.isfinite(v) or not (flat_pos or flat_neg)
     else:
-        v, best = _first_reached(ur, mask, p1, p3, a2, side, sigma2, tie, angle_tol, xy, vals, cands)
+        v, best = _first_reached(ur, mask, p1, p3, a2, side, sigma2, tie, angle_tol, pads, xy,
+                                 vals, cands)
         none = not np.isfinite(v)
     return sigma2, -1 if none else best // 2, best % 2 == 0
 
 
 @numba.njit(**_JIT)
-def _pads_intersect(uf, u, out, mask, on_t1_left, x1, x3, accept, angle_tol, tie, pad) -> bool:
-    """Phase 5 of one row (points ``u (M, 3)`` moved by ``out (4, 4)``, their final x in ``uf[:, 0]``): whether
+def _pads_intersect(fx, u, out, mask, on_t1_left, x1, x3, accept, angle_tol, tie, pad) -> bool:
+    """Phase 5 of one row (points ``u (3, M)``, coordinate rows, moved by ``out (4, 4)``; their final x ``fx
+    (M,)``): whether
     the convex hulls of the points on the two pads (within ``accept`` of the pad planes through the contacts,
     x = ``x1`` on the t1 pad and ``x3`` opposite) intersect in the pad plane (final y, z), by
     :func:`._geometry.hulls_intersect` (``pad (2, M, 2)`` is scratch). When
@@ -349,12 +358,12 @@ def _pads_intersect(uf, u, out, mask, on_t1_left, x1, x3, accept, angle_tol, tie
     points of its projection first (the test only depends on those)."""
     xl, xr = (x1, x3) if on_t1_left else (x3, x1)
     counts = np.zeros(2, dtype=np.int64)
-    for j in range(uf.shape[0]):
+    for j in range(fx.shape[0]):
         if mask[j]:
-            on_l, on_r = uf[j, 0] <= xl + accept, uf[j, 0] >= xr - accept
+            on_l, on_r = fx[j] <= xl + accept, fx[j] >= xr - accept
             if on_l or on_r:
-                y = out[1, 0] * u[j, 0] + out[1, 1] * u[j, 1] + out[1, 2] * u[j, 2] + out[1, 3]
-                z = out[2, 0] * u[j, 0] + out[2, 1] * u[j, 1] + out[2, 2] * u[j, 2] + out[2, 3]
+                y = out[1, 0] * u[0, j] + out[1, 1] * u[1, j] + out[1, 2] * u[2, j] + out[1, 3]
+                z = out[2, 0] * u[0, j] + out[2, 1] * u[1, j] + out[2, 2] * u[2, j] + out[2, 3]
                 for s in range(2):
                     if on_l if s == 0 else on_r:
                         pad[s, counts[s], 0], pad[s, counts[s], 1] = y, z
@@ -392,9 +401,12 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
     posL, nxtL = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     posR, nxtR = np.empty(m, dtype=np.int64), np.empty(m, dtype=np.int64)
     aL, aR = np.empty(m), np.empty(m)
-    sup = np.empty((k_hull, 3))
-    ur = np.empty((m, 3))
+    # Coordinate rows (so that the per-point loops vectorise): the row's points, turned, finally moved x; the
+    # part's hull vertices (object frame, then W').
+    ut, ur, fx = np.empty((3, m)), np.empty((3, m)), np.empty(m)
+    hull_t, sup = np.ascontiguousarray(hull_O.T), np.empty((3, k_hull))
     xy, vals, cands = np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64)
+    pads = np.empty((4, m))
     pad = np.empty((2, m, 2))
     a2 = np.empty(3)
     c_w = np.empty(3)
@@ -408,12 +420,17 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
         if not xmin <= xmax or xmax - xmin > max_opening:  # nothing between the pads, or wider than the opening
             code[r, :] = _CANNOT
             continue
+        for j in range(m):
+            ut[0, j], ut[1, j], ut[2, j] = u[r, j, 0], u[r, j, 1], u[r, j, 2]
         R, t = C[r, :3, :3], C[r, :3, 3]
+        for i in range(3):
+            r0, r1, r2, ti = R[i, 0], R[i, 1], R[i, 2], t[i]
+            hx, hy, hz, sup_i = hull_t[0], hull_t[1], hull_t[2], sup[i]
+            for k in range(k_hull):
+                sup_i[k] = r0 * hx[k] + r1 * hy[k] + r2 * hz[k] + ti
         low1[r] = 0
         for k in range(k_hull):
-            for i in range(3):
-                sup[k, i] = R[i, 0] * hull_O[k, 0] + R[i, 1] * hull_O[k, 1] + R[i, 2] * hull_O[k, 2] + t[i]
-            if sup[k, 2] < sup[low1[r], 2]:
+            if sup[2, k] < sup[2, low1[r]]:
                 low1[r] = k
         for i in range(3):
             c_w[i] = R[i, 0] * cog_O[0] + R[i, 1] * cog_O[1] + R[i, 2] * cog_O[2] + t[i]
@@ -450,35 +467,37 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
             if ok:
                 t1, t2, t3 = hidx[r, h1], hidx[r, h2], hidx[r, h3]
                 c, s = np.cos(fd * angle), np.sin(fd * angle)
+                u0, u1, u2 = ut[0], ut[1], ut[2]
+                r0, r1, r2 = ur[0], ur[1], ur[2]
                 for j in range(m):
-                    if mask[r, j]:
-                        ur[j, 0] = c * u[r, j, 0] - s * u[r, j, 1]
-                        ur[j, 1] = s * u[r, j, 0] + c * u[r, j, 1]
-                        ur[j, 2] = u[r, j, 2]
-                e0, e1, e2 = ur[t2, 0] - ur[t1, 0], ur[t2, 1] - ur[t1, 1], ur[t2, 2] - ur[t1, 2]
+                    r0[j] = c * u0[j] - s * u1[j]
+                    r1[j] = s * u0[j] + c * u1[j]
+                    r2[j] = u2[j]
+                e0, e1, e2 = r0[t2] - r0[t1], r1[t2] - r1[t1], r2[t2] - r2[t1]
                 norm = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
                 norm = norm if norm > 0.0 else 1.0
                 a2[0], a2[1], a2[2] = e0 / norm, e1 / norm, e2 / norm
-                sigma2, t4, same = _phase4(ur, mask[r], ur[t1], ur[t3], a2, side, tie, angle_tol, flat, balance,
-                                           xy, vals, cands)
+                sigma2, t4, same = _phase4(ur, mask[r], (r0[t1], r1[t1], r2[t1]), (r0[t3], r1[t3], r2[t3]), a2, side,
+                                           tie, angle_tol, flat, balance, pads, xy, vals, cands)
                 _grasp_rotation(u[r, t1], u[r, t2], u[r, t3], u[r, max(t4, 0)], side, fd, sigma2, same, t4 >= 0,
                                 out[:3, :3])
                 low = 0  # the rotation does not depend on the height term: the lowest hull point after it
                 z_low = np.inf
+                o0, o1, o2 = out[2, 0], out[2, 1], out[2, 2]
                 for k in range(k_hull):
-                    z = out[2, 0] * sup[k, 0] + out[2, 1] * sup[k, 1] + out[2, 2] * sup[k, 2]
+                    z = o0 * sup[0, k] + o1 * sup[1, k] + o2 * sup[2, k]
                     if z < z_low:
                         low, z_low = k, z
-                _grasp_translation(u[r, t1], u[r, t3], c_w, sup[low1[r], 2], sup[low], x_center, out)
+                _grasp_translation(u[r, t1], u[r, t3], c_w, sup[2, low1[r]], (sup[0, low], sup[1, low], sup[2, low]),
+                                   x_center, out)
                 ix[_T1], ix[_T2], ix[_T3], ix[_T4], ix[_SAME], ix[_LOW] = t1, t2, t3, t4, same, low
                 vl[_SIGMA2] = sigma2
                 # Phase 5: the hulls of the points on the two pads must intersect (final x of every point; y, z
                 # only of those on a pad).
+                o0, o1, o2, o3 = out[0, 0], out[0, 1], out[0, 2], out[0, 3]
                 for j in range(m):
-                    if mask[r, j]:
-                        ur[j, 0] = out[0, 0] * u[r, j, 0] + out[0, 1] * u[r, j, 1] + out[0, 2] * u[r, j, 2] + out[0, 3]
-                if _pads_intersect(ur, u[r], out, mask[r], side < 0.0, ur[t1, 0], ur[t3, 0], accept, angle_tol, tie,
-                                   pad):
+                    fx[j] = o0 * u0[j] + o1 * u1[j] + o2 * u2[j] + o3
+                if _pads_intersect(fx, ut, out, mask[r], side < 0.0, fx[t1], fx[t3], accept, angle_tol, tie, pad):
                     code[r, slot] = _OK
             if slot == 1 or not balanced or (ok and angle < flat):
                 break

@@ -43,6 +43,7 @@ Fixes of the reference's weaknesses (ALGORITHMS.md §10.3–10.4)
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numba
@@ -511,7 +512,8 @@ def _as_array(a: np.ndarray, shape: tuple, name: str) -> np.ndarray:
         arr.size == 0
     ):
         raise ValueError(f"{name} must have shape {tuple('N' if s == -1 else s for s in shape)}, got {arr.shape}")
-    if not np.all(np.isfinite(arr)):
+    # A finite sum means finite entries (NaN and inf propagate); only an overflowing sum needs the full test.
+    if not math.isfinite(arr.sum()) and not np.all(np.isfinite(arr)):
         raise ValueError(f"{name} must be finite")
     return arr
 
@@ -577,8 +579,9 @@ def place_poses(
     # CoG exactly above the contact line (code 2): both senses were evaluated; if both are stable and end in
     # equivalent poses (a round part lying on its side rolls by half a facet either way), the choice is immaterial
     # and the smaller turn is kept; otherwise it is an unstable equilibrium ("split": either way; "fail").
-    u = np.flatnonzero(code == _UNDECIDED)
-    if len(u):
+    undecided = code == _UNDECIDED
+    if undecided.any():
+        u = np.flatnonzero(undecided)
         if geometry is None:
             geometry = geo.PartGeometry.from_arrays(vertices, cog, hull_vertices=vertices)
         stable_c, stable_a = flags[u, 1], flags[u, 2]

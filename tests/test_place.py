@@ -293,29 +293,37 @@ def test_phase2_skipped_with_a_face_level_under_the_cog():
 
 
 def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
+    # _refine_min_angle against evaluating every angle: the same index and angle (bit for bit), and the same
+    # flat decision, with exact ties (a face landing at once), near-ties around tol, and flat thresholds at the
+    # minimum itself.
     from uamp_drake.actions.place import _pseudo_angles, _refine_min_angle
 
     rng = np.random.default_rng(0)
     tol = 1e-9
-    for trial in range(300):
+    for trial in range(600):
         k = int(rng.integers(1, 40))
         base = rng.uniform(0.0, np.pi)
         # angles clustered within a few tol of each other (ties), some far, some exactly 0 or pi, some excluded
-        ang = np.where(rng.random(k) < 0.6, base + rng.integers(-3, 4, k) * 0.7 * tol, rng.uniform(0, np.pi, k))
+        steps = rng.integers(-3, 4, k) * (0.0 if trial % 3 == 0 else 0.7 * tol)  # every third trial: exact ties
+        ang = np.where(rng.random(k) < 0.6, base + steps, rng.uniform(0, np.pi, k))
         ang[rng.random(k) < 0.05] = 0.0
-        r = rng.uniform(1e-3, 1.0, k)
+        r = rng.uniform(1e-3, 1.0, k) if trial % 3 else np.ones(k)
         y, x = np.abs(r * np.sin(ang)), r * np.cos(ang)
         excluded = rng.random(k) < 0.2
         for sign in (1.0, -1.0):
             pseudo = np.array([np.inf if e else _pseudo_angles(a, sign * b)[0] for a, b, e in zip(y, x, excluded,
                                                                                                    strict=True)])
-            got = _refine_min_angle(pseudo, pseudo.min(), y, x, sign, tol, np.empty(k, dtype=np.int64),
-                                    np.empty(k))
             theta = np.where(excluded, np.inf, np.arctan2(y, sign * x))
+            if np.isinf(theta.min()):
+                continue
             want = int(robust_argmin(theta, tol))
-            # compiled and numpy atan2 may differ in the last bit; ties are 0.3 tol apart from the tol boundary
-            assert got[0] == want, (trial, sign)
-            assert got[2] == pytest.approx(theta.min(), abs=1e-15) and got[1] == pytest.approx(theta[want], abs=1e-15)
+            for flat in (-np.inf, 1e-4, theta.min(), np.nextafter(theta.min(), np.inf), theta.min() + 5e-14):
+                got = _refine_min_angle(pseudo, pseudo.min(), y, x, sign, tol, flat, np.empty(k, dtype=np.int64),
+                                        np.empty(k))
+                # compiled and numpy atan2 may differ in the last bit; ties are 0.3 tol apart from the tol boundary
+                assert got[0] == want, (trial, sign)
+                assert got[1] == pytest.approx(theta[want], abs=1e-15)
+                assert got[2] == bool(theta.min() < flat) or abs(theta.min() - flat) < 1e-15, (trial, sign, flat)
 
 
 def test_stability_test_is_strictly_inside():

@@ -322,8 +322,9 @@ def test_walk_over_the_first_events_decides_as_the_whole_walk():
 
 @pytest.mark.parametrize("seed", range(6))
 def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
-    # The one-pass candidate selection of phase 4 gives the smallest atan2 angle over all (point, pad) candidates
-    # and the first candidate within angle_tol of it, also with many exact ties (points on a coarse grid).
+    # The one-pass candidate selection of phase 4 gives the first candidate within angle_tol of the smallest atan2
+    # angle over all (point, pad) candidates and whether that angle is below flat, also with many exact ties
+    # (points on a coarse grid) and flat thresholds at the smallest angle itself.
     from uamp_drake.actions.grasp import _first_reached
 
     rng = np.random.default_rng(seed)
@@ -348,6 +349,8 @@ def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
             vmin = min(vals)
             expected = cands[next(i for i, v in enumerate(vals) if v <= vmin + angle_tol)]
             scratch = (np.empty((4, m)), np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
-            got = _first_reached(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, flip, tie, angle_tol,
-                                 *scratch)
-            assert got[0] == vmin and got[1] == expected
+            for flat in (-np.inf, 1e-4, vmin, np.nextafter(vmin, np.inf), vmin + 5e-14):
+                got = _first_reached(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, flip, tie,
+                                     angle_tol, flat, *scratch)
+                assert got[0] and got[2] == expected
+                assert got[1] == (vmin < flat) or abs(vmin - flat) < 1e-15

@@ -28,6 +28,9 @@ import numpy as np
 from uamp_drake.se3 import _JIT
 
 COMPLEX_STEP = 1e-30
+#: Bound [rad] on the rounding of computed angles (``atan2``, pseudo-angles, sines of small offsets; ~1e-15) in the
+#: shortcuts of the robust argmins (place phases 2-3, grasp phase 4).
+ANGLE_SLACK = 1e-13
 
 
 @dataclass(frozen=True)

@@ -262,10 +262,11 @@ def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nx
 
 
 @numba.njit(**_JIT)
-def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, pads, xy, vals, cands):
-    """Phase 4 for one sense of the turn (about ``flip·a2``): the smallest angle at which a point of ``ur (3, M)``
-    (coordinate rows) reaches a pad, and the first candidate (index 2·point + pad: 0 the t1 pad about ``p1``, 1 the
-    other about ``p3``) within ``angle_tol`` of it; ``(inf, 0)`` without candidates.
+def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, flat, pads, xy, vals, cands):
+    """Phase 4 for one sense of the turn (about ``flip·a2``): whether a point of ``ur (3, M)`` (coordinate rows)
+    reaches a pad, whether the smallest such angle is below ``flat``, and the first candidate (index 2·point + pad:
+    0 the t1 pad about ``p1``, 1 the other about ``p3``) within ``angle_tol`` of it; ``(False, False, 0)`` without
+    candidates.
 
     A candidate's angle is ``atan2(|d_x|, sense·q)`` in [0, π] for its offset ``d`` from the pad edge; the
     (sense·q, |d_x|) of every point and pad are computed element-wise first (``pads (4, M)``: scratch, y = -1 for
@@ -274,7 +275,9 @@ def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, pads, xy, v
     within ~1e3·``angle_tol`` of it (a superset of those within ``angle_tol``, whatever the rounding): the result
     is that of evaluating every candidate. The near candidates are kept in one pass (``xy``, ``cands``: scratch):
     when a smaller angle turns up, the kept ones are tested against it again, in order; a candidate dropped
-    earlier is farther from the smaller angle still.
+    earlier is farther from the smaller angle still. The angles are needed only where the sines of the
+    candidates' offsets from the smallest (cross products) leave the rule or ``flat`` undecided (as in
+    :func:`.place._refine_min_angle`): usually two ``atan2`` instead of one per near candidate.
     """
     m = ur.shape[1]
     ux, uy, uz = ur[0], ur[1], ur[2]
@@ -312,7 +315,20 @@ def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, pads, xy, v
             xy[k, 0], xy[k, 1], cands[k] = x, y, 2 * j + o
             k += 1
     if not have:
-        return np.inf, 0
+        return False, False, 0
+    # θ_b (the smallest angle by cross products) is within rounding (geo.ANGLE_SLACK) above the smallest atan2;
+    # a candidate with dot > 0 is asin(sine) >= sine above θ_b, so the sine bounds decide it unless near angle_tol.
+    theta_b = math.atan2(by, bx)
+    if not (flat - geo.ANGLE_SLACK <= theta_b < flat + geo.ANGLE_SLACK):
+        norm_b = math.sqrt(bx * bx + by * by)
+        for i in range(k):
+            x, y = xy[i, 0], xy[i, 1]
+            dot = bx * x + by * y
+            sine = (bx * y - by * x) / (norm_b * math.sqrt(x * x + y * y))
+            if dot > 0.0 and sine + 2.0 * geo.ANGLE_SLACK <= angle_tol:  # surely within angle_tol: the first wins
+                return True, theta_b < flat, cands[i]
+            if dot > 0.0 and not sine > angle_tol + geo.ANGLE_SLACK:  # undecided without its angle
+                break
     vmin = np.inf
     for i in range(k):
         vals[i] = math.atan2(xy[i, 1], xy[i, 0])
@@ -320,7 +336,7 @@ def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, pads, xy, v
     i = 0
     while not vals[i] <= vmin + angle_tol:
         i += 1
-    return vmin, cands[i]
+    return True, vmin < flat, cands[i]
 
 
 @numba.njit(**_JIT)
@@ -334,16 +350,17 @@ def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, pads, xy,
         # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
         # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
         # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
-        v_pos, best_pos = _first_reached(ur, mask, p1, p3, a2, side, 1.0, tie, angle_tol, pads, xy, vals, cands)
-        v_neg, best_neg = _first_reached(ur, mask, p1, p3, a2, side, -1.0, tie, angle_tol, pads, xy, vals, cands)
-        flat_pos, flat_neg = v_pos < flat, v_neg < flat
+        found_pos, flat_pos, best_pos = _first_reached(ur, mask, p1, p3, a2, side, 1.0, tie, angle_tol, flat, pads,
+                                                       xy, vals, cands)
+        found_neg, flat_neg, best_neg = _first_reached(ur, mask, p1, p3, a2, side, -1.0, tie, angle_tol, flat, pads,
+                                                       xy, vals, cands)
         sigma2 = 1.0 if flat_pos or not flat_neg else -1.0
-        v, best = (v_pos, best_pos) if sigma2 > 0.0 else (v_neg, best_neg)
-        none = not np.isfinite(v) or not (flat_pos or flat_neg)
+        found, best = (found_pos, best_pos) if sigma2 > 0.0 else (found_neg, best_neg)
+        none = not found or not (flat_pos or flat_neg)
     else:
-        v, best = _first_reached(ur, mask, p1, p3, a2, side, sigma2, tie, angle_tol, pads, xy,
-                                 vals, cands)
-        none = not np.isfinite(v)
+        found, _, best = _first_reached(ur, mask, p1, p3, a2, side, sigma2, tie, angle_tol, -np.inf, pads, xy, vals,
+                                        cands)
+        none = not found
     return sigma2, -1 if none else best // 2, best % 2 == 0
 
 

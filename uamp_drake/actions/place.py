@@ -65,8 +65,6 @@ _ON_BALANCE = ("split", "fail")
 
 #: Slack [rad] of the pseudo-angle pre-selection in :func:`_refine_min_angle` (covers its rounding, ~1e-15).
 _PSEUDO_SLACK = 1e-12
-#: Bound [rad] on the rounding of pseudo-angles and ``atan2`` (~1e-15) in :func:`_refine_min_angle`'s shortcut.
-_ANGLE_SLACK = 1e-13
 
 
 @dataclass(frozen=True)
@@ -210,10 +208,11 @@ def _refine_min_angle(pseudo, pmin, y, x, sign, tol, flat, cand_index, cand_angl
     An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``_PSEUDO_SLACK``) of
     the smallest one ``pmin``; only those are candidates. As the pseudo-angle grows with the angle at a slope in
     [1/2, 1], a candidate ``Δp`` above ``pmin`` is ``Δp`` to ``2·Δp`` above the angle θ_b of the smallest
-    pseudo-angle, which is itself at most ``_ANGLE_SLACK`` (rounding) above the minimum. So ``atan2`` is evaluated
-    for θ_b and the chosen vertex only when every candidate before the chosen one is surely out (``Δp > tol`` + slack)
-    and the chosen one surely in (``2·Δp`` + slack <= ``tol``), and θ_b decides ``flat`` surely; otherwise every
-    candidate's angle is evaluated, as the rule reads. Either way the result is that rule's (tests/test_place.py).
+    pseudo-angle, which is itself at most ``geo.ANGLE_SLACK`` (rounding) above the minimum. So ``atan2`` is
+    evaluated for θ_b and the chosen vertex only when every candidate before the chosen one is surely out (``Δp >
+    tol`` + slack) and the chosen one surely in (``2·Δp`` + slack <= ``tol``), and θ_b decides ``flat`` surely;
+    otherwise every candidate's angle is evaluated, as the rule reads. Either way the result is that rule's
+    (tests/test_place.py).
     Exact ties (a face landing at once: tens of candidates) then cost two ``atan2``.
     """
     if pmin == np.inf:
@@ -227,13 +226,13 @@ def _refine_min_angle(pseudo, pmin, y, x, sign, tol, flat, cand_index, cand_angl
                 b = m
             m += 1
     theta_b = np.arctan2(y[cand_index[b]], sign * x[cand_index[b]])
-    if not (flat - _ANGLE_SLACK <= theta_b < flat + _ANGLE_SLACK):  # θ_b − slack <= minimum <= θ_b decides flat
+    if not (flat - geo.ANGLE_SLACK <= theta_b < flat + geo.ANGLE_SLACK):  # θ_b − slack <= minimum <= θ_b decides flat
         for c in range(m):
             dp = pseudo[cand_index[c]] - pmin
-            if 2.0 * dp + 2.0 * _ANGLE_SLACK <= tol:  # surely within tol of the minimum: the first such wins
+            if 2.0 * dp + 2.0 * geo.ANGLE_SLACK <= tol:  # surely within tol of the minimum: the first such wins
                 j = cand_index[c]
                 return j, theta_b if c == b else np.arctan2(y[j], sign * x[j]), theta_b < flat
-            if not dp > tol + _ANGLE_SLACK:  # undecided without its angle
+            if not dp > tol + geo.ANGLE_SLACK:  # undecided without its angle
                 break
     amin = np.inf
     for c in range(m):

@@ -109,13 +109,6 @@ def atan2(y, x):
     return atan2_cs(y, x)
 
 
-def rot_z(angle: np.ndarray) -> np.ndarray:
-    """Complex-safe rotation about z, ``(..., 3, 3)``."""
-    c, s = np.cos(angle), np.sin(angle)
-    zero, one = np.zeros_like(c), np.ones_like(c)
-    return np.stack([c, -s, zero, s, c, zero, zero, zero, one], axis=-1).reshape(c.shape + (3, 3))
-
-
 def skew(v: np.ndarray) -> np.ndarray:
     """Complex-safe skew matrix ``(..., 3, 3)``."""
     z = np.zeros_like(v[..., 0])

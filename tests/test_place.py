@@ -343,7 +343,7 @@ def test_stability_test_is_strictly_inside():
         w = np.c_[xy, np.zeros(m)]
         w = np.vstack([w, np.c_[rng.normal(size=(5, 2)) * 0.01, rng.uniform(0.001, 0.03, 5)]])  # off the support
         scratch = _Scratch(len(w))
-        scratch.load(np.eye(4), *np.ascontiguousarray(w.T))
+        scratch.w[:] = w.T
         got = _stable(g, motion, 0, tol.contact, tol.angle, tol.tie, scratch)
         want = strictly_inside(g[None, :2], xy[None], np.ones((1, m), bool), tol.angle, tol.tie)[0]
         assert got == want

@@ -6,9 +6,10 @@ arrays so that the linearised modes can differentiate the outcome maps by the **
 (no subtractive cancellation), which is why we use them instead of finite differences (ALGORITHMS.md §3.4).
 Branch decisions (signs, comparisons) are always taken on the real part. The compiled (numba) helpers work on one
 particle's arrays and are called from the grasp and push kernels: :func:`atan2_cs` (complex-safe scalar
-``atan2``, also the ufunc :func:`atan2`), :func:`hulls_intersect` and :func:`caliper_row`. Numba caches a kernel
+``atan2``, also the ufunc :func:`atan2`), :func:`hulls_intersect`, :func:`caliper_row`, :func:`mm4_into` and
+:func:`transform_coordinate_rows` (also used by the place kernel). Numba caches a kernel
 per file and does not notice edits to helpers it compiles in from other files: after changing one of these,
-delete the ``__pycache__/*.nbi``/``*.nbc`` caches of ``grasp`` and ``push`` too.
+delete the ``__pycache__/*.nbi``/``*.nbc`` caches of ``grasp``, ``push`` and ``place`` too.
 
 Tolerances (ALGORITHMS.md §10.3 fix): the reference compares float32-mesh coordinates with an absolute 1e-9 m,
 which fails on CAD faces that are coplanar only to 1e-7…1e-6 m, and uses an absolute 1 mm acceptance slack that is
@@ -25,7 +26,7 @@ from functools import cached_property
 import numba
 import numpy as np
 
-from uamp_drake.se3 import _JIT
+from uamp_drake.se3 import _JIT, _inverse_into
 
 COMPLEX_STEP = 1e-30
 #: Bound [rad] on the rounding of computed angles (``atan2``, pseudo-angles, sines of small offsets; ~1e-15) in the
@@ -163,6 +164,18 @@ def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     return out
 
 
+@numba.njit(**_JIT)
+def transform_coordinate_rows(X: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    """``out[:, k] = X[:3, :3] p[:, k] + X[:3, 3]`` for points stored as coordinate rows ``p (3, K)`` into ``out
+    (3, K)`` (compiled; one element-wise loop per output coordinate, which the compiler vectorises; summed x, y, z,
+    then the translation, like :func:`transform_batch`)."""
+    for i in range(3):
+        r0, r1, r2, ti = X[i, 0], X[i, 1], X[i, 2], X[i, 3]
+        px, py, pz, o = p[0], p[1], p[2], out[i]
+        for k in range(p.shape[1]):
+            o[k] = r0 * px[k] + r1 * py[k] + r2 * pz[k] + ti
+
+
 def in_frame(G_W: np.ndarray, X_GO: np.ndarray) -> np.ndarray:
     """``G_W @ X_GO[n]`` for every row of ``X_GO (N, 4, 4)`` -> ``(N, 4, 4)`` C-contiguous (compiled, products
     summed in a fixed order like :func:`transform_batch`)."""
@@ -175,9 +188,16 @@ def in_frame(G_W: np.ndarray, X_GO: np.ndarray) -> np.ndarray:
 def _in_frame_rows(G, X, out) -> None:
     """:func:`in_frame` into ``out``."""
     for n in range(X.shape[0]):
-        for i in range(4):
-            for j in range(4):
-                out[n, i, j] = G[i, 0] * X[n, 0, j] + G[i, 1] * X[n, 1, j] + G[i, 2] * X[n, 2, j] + G[i, 3] * X[n, 3, j]
+        mm4_into(G, X[n], out[n])
+
+
+@numba.njit(**_JIT)
+def mm4_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
+    """``out = a @ b`` for 4x4 arrays, summed in a fixed order (``out`` must not alias ``a`` or ``b``; real or
+    complex)."""
+    for i in range(4):
+        for j in range(4):
+            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j] + a[i, 3] * b[3, j]
 
 
 def moved_rows(G_W: np.ndarray, motion: np.ndarray, slot: np.ndarray, C: np.ndarray, X_GO: np.ndarray,
@@ -194,26 +214,14 @@ def moved_rows(G_W: np.ndarray, motion: np.ndarray, slot: np.ndarray, C: np.ndar
 @numba.njit(**_JIT)
 def _moved_rows(G, motion, slot, C, X, failed, out) -> None:
     """:func:`moved_rows` into ``out``."""
-    G_inv = np.zeros((4, 4))
-    for i in range(3):  # [Rᵀ, −Rᵀ t]
-        for j in range(3):
-            G_inv[i, j] = G[j, i]
-        G_inv[i, 3] = -(G[0, i] * G[0, 3] + G[1, i] * G[1, 3] + G[2, i] * G[2, 3])
-    G_inv[3, 3] = 1.0
-    tmp = np.empty((4, 4))
+    G_inv, tmp = np.empty((4, 4)), np.empty((4, 4))
+    _inverse_into(G, G_inv)
     for n in range(C.shape[0]):
         if failed[n]:
             out[n] = X[n]
             continue
-        m = motion[n, slot[n]]
-        for i in range(4):
-            for j in range(4):
-                tmp[i, j] = (G_inv[i, 0] * m[0, j] + G_inv[i, 1] * m[1, j] + G_inv[i, 2] * m[2, j]
-                             + G_inv[i, 3] * m[3, j])
-        for i in range(4):
-            for j in range(4):
-                out[n, i, j] = (tmp[i, 0] * C[n, 0, j] + tmp[i, 1] * C[n, 1, j] + tmp[i, 2] * C[n, 2, j]
-                                + tmp[i, 3] * C[n, 3, j])
+        mm4_into(G_inv, motion[n, slot[n]], tmp)
+        mm4_into(tmp, C[n], out[n])
 
 
 @numba.njit(**_JIT)

@@ -440,11 +440,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
         for j in range(m):
             ut[0, j], ut[1, j], ut[2, j] = u[r, j, 0], u[r, j, 1], u[r, j, 2]
         R, t = C[r, :3, :3], C[r, :3, 3]
-        for i in range(3):
-            r0, r1, r2, ti = R[i, 0], R[i, 1], R[i, 2], t[i]
-            hx, hy, hz, sup_i = hull_t[0], hull_t[1], hull_t[2], sup[i]
-            for k in range(k_hull):
-                sup_i[k] = r0 * hx[k] + r1 * hy[k] + r2 * hz[k] + ti
+        geo.transform_coordinate_rows(C[r], hull_t, sup)
         low1[r] = 0
         for k in range(k_hull):
             if sup[2, k] < sup[2, low1[r]]:

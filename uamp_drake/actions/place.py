@@ -53,7 +53,7 @@ from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
-from uamp_drake.se3 import _IN1, _IN2, _IN3, _JIT
+from uamp_drake.se3 import _IN1, _IN2, _IN3, _JIT, _inverse_into
 
 BALANCED_FIRST = "Balanced at the first rotation"
 BALANCED_SECOND = "Balanced at the second rotation"
@@ -144,14 +144,6 @@ def _transform_into(X: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
     """``out (3,) = X[:3, :3] p + X[:3, 3]`` for a homogeneous transform ``X``."""
     for i in range(3):
         out[i] = X[i, 0] * p[0] + X[i, 1] * p[1] + X[i, 2] * p[2] + X[i, 3]
-
-
-@numba.njit(**_JIT)
-def _mm4_into(a: np.ndarray, b: np.ndarray, out: np.ndarray) -> None:
-    """``out = a @ b`` for 4x4 arrays (``out`` must not alias ``a`` or ``b``)."""
-    for i in range(4):
-        for j in range(4):
-            out[i, j] = a[i, 0] * b[0, j] + a[i, 1] * b[1, j] + a[i, 2] * b[2, j] + a[i, 3] * b[3, j]
 
 
 @numba.njit(**_JIT)
@@ -406,38 +398,26 @@ def _so3_angle(R) -> float:
 
 
 @numba.experimental.jitclass(
-    [("wx", numba.float64[::1]), ("wy", numba.float64[::1]), ("wz", numba.float64[::1]),
+    [("w", numba.float64[:, ::1]), ("wx", numba.float64[::1]), ("wy", numba.float64[::1]), ("wz", numba.float64[::1]),
      ("dx", numba.float64[::1]), ("dy", numba.float64[::1]), ("dz", numba.float64[::1]),
      ("z", numba.float64[::1]), ("rel", numba.float64[:, ::1]), ("y", numba.float64[::1]),
      ("x", numba.float64[::1]), ("pseudo", numba.float64[::1]), ("pseudo_neg", numba.float64[::1]),
      ("cand_index", numba.int64[::1]), ("cand_angle", numba.float64[::1]), ("extreme", numba.int64[::1])]
 )
 class _Scratch:
-    """Per-vertex work arrays of one particle (reused by every particle of a batch): world vertices ``wx, wy, wz``
-    and offsets ``dx, dy, dz`` as separate coordinate arrays (so the per-vertex loops vectorise), placed heights
-    ``z``, contact offsets ``rel (K, 2)``, angles and candidates."""
+    """Per-vertex work arrays of one particle (reused by every particle of a batch): world vertices as coordinate
+    rows ``w (3, K)`` (``wx, wy, wz`` are its rows) and offsets ``dx, dy, dz`` as separate arrays (so the per-vertex
+    loops vectorise), placed heights ``z``, contact offsets ``rel (K, 2)``, angles and candidates."""
 
     def __init__(self, k: int):
-        self.wx, self.wy, self.wz = np.empty(k), np.empty(k), np.empty(k)
+        self.w = np.empty((3, k))
+        self.wx, self.wy, self.wz = self.w[0], self.w[1], self.w[2]
         self.dx, self.dy, self.dz = np.empty(k), np.empty(k), np.empty(k)
         self.z, self.rel = np.empty(k), np.empty((k, 2))
         self.y, self.x = np.empty(k), np.empty(k)
         self.pseudo, self.pseudo_neg = np.empty(k), np.empty(k)
         self.cand_index, self.cand_angle = np.empty(k, dtype=np.int64), np.empty(k)
         self.extreme = np.empty(4, dtype=np.int64)
-
-    def load(self, C: np.ndarray, vx: np.ndarray, vy: np.ndarray, vz: np.ndarray) -> None:
-        """World vertices ``C (4, 4)`` applied to the object-frame vertices ``vx, vy, vz`` (element-wise; the
-        arithmetic of :func:`_transform_into`)."""
-        wx, wy, wz = self.wx, self.wy, self.wz
-        c00, c01, c02, c03 = C[0, 0], C[0, 1], C[0, 2], C[0, 3]
-        c10, c11, c12, c13 = C[1, 0], C[1, 1], C[1, 2], C[1, 3]
-        c20, c21, c22, c23 = C[2, 0], C[2, 1], C[2, 2], C[2, 3]
-        for j in range(vx.shape[0]):
-            p0, p1, p2 = vx[j], vy[j], vz[j]
-            wx[j] = c00 * p0 + c01 * p1 + c02 * p2 + c03
-            wy[j] = c10 * p0 + c11 * p1 + c12 * p2 + c13
-            wz[j] = c20 * p0 + c21 * p1 + c22 * p2 + c23
 
     def world(self, j: int) -> tuple[float, float, float]:
         """World position of vertex ``j``."""
@@ -463,19 +443,15 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
     tie, angle_tol, contact, flat_angle, balance = tol[0], tol[1], tol[2], tol[3], tol[4]
     k = vertices.shape[0]
     s = _Scratch(k)
-    vx, vy, vz = vertices[:, 0].copy(), vertices[:, 1].copy(), vertices[:, 2].copy()
+    vertices_t = np.ascontiguousarray(vertices.T)  # coordinate rows
     g = np.empty(3)
     C, motion, tmp, G_inv = np.empty((4, 4)), np.empty((4, 4)), np.empty((4, 4)), np.zeros((4, 4))
     rot1, rot2, rot3 = np.empty((3, 3)), np.empty((3, 3)), np.empty((3, 3))
-    for i in range(3):  # G⁻¹ = [Rᵀ, −Rᵀ t]
-        for j in range(3):
-            G_inv[i, j] = X_WG[j, i]
-        G_inv[i, 3] = -(X_WG[0, i] * X_WG[0, 3] + X_WG[1, i] * X_WG[1, 3] + X_WG[2, i] * X_WG[2, 3])
-    G_inv[3, 3] = 1.0
+    _inverse_into(X_WG, G_inv)
     wz = s.wz
     for n in range(X_GO.shape[0]):
-        _mm4_into(X_WG, X_GO[n], C)
-        s.load(C, vx, vy, vz)
+        geo.mm4_into(X_WG, X_GO[n], C)
+        geo.transform_coordinate_rows(C, vertices_t, s.w)
         i1, zmin = 0, np.inf
         for j in range(k):
             zmin = min(zmin, wz[j])
@@ -490,8 +466,8 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
         stable = _stable(g, motion, i1, contact, angle_tol, tie, s)
         if c == _OK and not stable:
             c = _UNSTABLE
-        _mm4_into(G_inv, motion, tmp)
-        _mm4_into(tmp, C, out[n])
+        geo.mm4_into(G_inv, motion, tmp)
+        geo.mm4_into(tmp, C, out[n])
         index[n, 0], index[n, 1], index[n, 2], index[n, 3] = i1, i2, i3, i3_alt
         flip[n], code[n] = sense, c
         flags[n, 0], flags[n, 1], flags[n, 2], flags[n, 3] = skip, stable, False, False
@@ -500,8 +476,8 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
             _motion_into(s.world(i1), s.world(i2), s.world(i3_alt), g, -sense, skip, support_z, rot2, rot3, motion)
             flags[n, 2] = _stable(g, motion, i1, contact, angle_tol, tie, s)
             flags[n, 3] = _so3_angle(motion) < turn - angle_tol
-            _mm4_into(G_inv, motion, tmp)
-            _mm4_into(tmp, C, out_alt[n])
+            geo.mm4_into(G_inv, motion, tmp)
+            geo.mm4_into(tmp, C, out_alt[n])
 
 
 _C3 = numba.complex128[:, :, ::1]
@@ -515,13 +491,13 @@ def _fixed_contact_batch(X_WG, G_inv, X_GO, fixed, cog, sense, skip, support_z, 
     rot1, rot2 = np.empty((3, 3), np.complex128), np.empty((3, 3), np.complex128)
     p, g = np.empty((3, 3), np.complex128), np.empty(3, np.complex128)
     for m in range(X_GO.shape[0]):
-        _mm4_into(X_WG, X_GO[m], C)
+        geo.mm4_into(X_WG, X_GO[m], C)
         for i in range(3):
             _transform_into(C, fixed[i], p[i])
         _transform_into(C, cog, g)
         _motion_into(p[0], p[1], p[2], g, sense, skip, support_z, rot1, rot2, motion)
-        _mm4_into(G_inv, motion, tmp)
-        _mm4_into(tmp, C, out[m])
+        geo.mm4_into(G_inv, motion, tmp)
+        geo.mm4_into(tmp, C, out[m])
 
 
 # --- public API ------------------------------------------------------------------------------------------------

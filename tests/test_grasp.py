@@ -1,5 +1,7 @@
 """Grasp: behaviour of the flat-pad grasp model (paper §III-C-2), particle and linear modes."""
 
+import itertools
+
 import numpy as np
 import pytest
 import trimesh
@@ -324,8 +326,9 @@ def test_walk_over_the_first_events_decides_as_the_whole_walk():
 def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
     # The one-pass candidate selection of phase 4 gives the first candidate within angle_tol of the smallest atan2
     # angle over all (point, pad) candidates and whether that angle is below flat, also with many exact ties
-    # (points on a coarse grid) and flat thresholds at the smallest angle itself.
-    from uamp_drake.actions.grasp import _first_reached
+    # (points on a coarse grid), flat thresholds at the smallest angle itself, and angle tolerances from rounding
+    # level to ones where asin(sine) and sine differ (the sine shortcut's bound).
+    from uamp_drake.actions.grasp import _first_reached, _pad_offsets
 
     rng = np.random.default_rng(seed)
     m = 40
@@ -334,23 +337,23 @@ def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
     p1, p3 = ur[0].copy(), ur[1].copy()
     a2 = rng.normal(size=3)
     a2 /= np.linalg.norm(a2)
-    tie, angle_tol = 1e-9, 1e-9
-    for side in (-1.0, 1.0):
-        for flip in (-1.0, 1.0):
-            vals, cands = [], []
-            for j in np.flatnonzero(mask):
-                for o, (origin, sense) in enumerate(((p1, -side), (p3, side))):
-                    d = ur[j] - origin
-                    q = flip * (a2[2] * d[1] - a2[1] * d[2])
-                    if abs(d[0]) < tie and abs(q) < tie:
-                        continue
-                    vals.append(np.arctan2(abs(d[0]), sense * q))
-                    cands.append(2 * j + o)
-            vmin = min(vals)
-            expected = cands[next(i for i, v in enumerate(vals) if v <= vmin + angle_tol)]
-            scratch = (np.empty((4, m)), np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
-            for flat in (-np.inf, 1e-4, vmin, np.nextafter(vmin, np.inf), vmin + 5e-14):
-                got = _first_reached(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, flip, tie,
-                                     angle_tol, flat, *scratch)
-                assert got[0] and got[2] == expected
-                assert got[1] == (vmin < flat) or abs(vmin - flat) < 1e-15
+    tie = 1e-9
+    for angle_tol, side, flip in itertools.product((1e-9, 1e-3, 0.3, 2.0), (-1.0, 1.0), (-1.0, 1.0)):
+        vals, cands = [], []
+        for j in np.flatnonzero(mask):
+            for o, (origin, sense) in enumerate(((p1, -side), (p3, side))):
+                d = ur[j] - origin
+                q = flip * (a2[2] * d[1] - a2[1] * d[2])
+                if abs(d[0]) < tie and abs(q) < tie:
+                    continue
+                vals.append(np.arctan2(abs(d[0]), sense * q))
+                cands.append(2 * j + o)
+        vmin = min(vals)
+        expected = cands[next(i for i, v in enumerate(vals) if v <= vmin + angle_tol)]
+        pads = np.empty((8, m))
+        _pad_offsets(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, tie, pads)
+        scratch = (np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
+        for flat in (-np.inf, 1e-4, vmin, np.nextafter(vmin, np.inf), vmin + 5e-14):
+            got = _first_reached(pads, flip, angle_tol, flat, *scratch)
+            assert got[0] and got[2] == expected
+            assert got[1] == (vmin < flat) or abs(vmin - flat) < 1e-15

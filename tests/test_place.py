@@ -296,7 +296,8 @@ def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
     # _refine_min_angle against evaluating every angle: the same index and angle (bit for bit), and the same
     # flat decision, with exact ties (a face landing at once), near-ties around tol, and flat thresholds at the
     # minimum itself.
-    from uamp_drake.actions.place import _pseudo_angles, _refine_min_angle
+    from uamp_drake.actions._geometry import pseudo_angles
+    from uamp_drake.actions.place import _refine_min_angle
 
     rng = np.random.default_rng(0)
     tol = 1e-9
@@ -311,7 +312,7 @@ def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
         y, x = np.abs(r * np.sin(ang)), r * np.cos(ang)
         excluded = rng.random(k) < 0.2
         for sign in (1.0, -1.0):
-            pseudo = np.array([np.inf if e else _pseudo_angles(a, sign * b)[0] for a, b, e in zip(y, x, excluded,
+            pseudo = np.array([np.inf if e else pseudo_angles(a, sign * b)[0] for a, b, e in zip(y, x, excluded,
                                                                                                    strict=True)])
             theta = np.where(excluded, np.inf, np.arctan2(y, sign * x))
             if np.isinf(theta.min()):

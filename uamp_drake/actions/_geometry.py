@@ -32,6 +32,8 @@ COMPLEX_STEP = 1e-30
 #: Bound [rad] on the rounding of computed angles (``atan2``, pseudo-angles, sines of small offsets; ~1e-15) in the
 #: shortcuts of the robust argmins (place phases 2-3, grasp phase 4).
 ANGLE_SLACK = 1e-13
+#: Slack [rad] of the pseudo-angle pre-selections (:func:`pseudo_angles`; covers their rounding, ~1e-15).
+PSEUDO_SLACK = 1e-12
 
 
 @dataclass(frozen=True)
@@ -102,6 +104,15 @@ def atan2_cs(y, x):
     yr, xr = y.real, x.real
     r2 = xr * xr + yr * yr
     return math.atan2(yr, xr) + (xr * y - yr * x) / (r2 if r2 > 0.0 else 1.0)
+
+
+@numba.njit(**_JIT)
+def pseudo_angles(y: float, x: float) -> tuple[float, float]:
+    """``1 ∓ x / (|x| + y)`` for ``y ≥ 0``: increasing in ``atan2(y, ±x)`` ∈ [0, π], with slope in [1/2, 1]
+    (compiled; no trigonometry, so the robust argmins of place and grasp pre-select by it)."""
+    s = abs(x) + y
+    q = x / s if s > 0.0 else np.copysign(1.0, x)  # atan2(0, +0) = 0, atan2(0, −0) = π
+    return 1.0 - q, 1.0 + q
 
 
 @numba.vectorize(["float64(float64, float64)", "complex128(complex128, complex128)"], cache=True)

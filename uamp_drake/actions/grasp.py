@@ -262,72 +262,78 @@ def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nx
 
 
 @numba.njit(**_JIT)
-def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, flat, pads, xy, vals, cands):
-    """Phase 4 for one sense of the turn (about ``flip·a2``): whether a point of ``ur (3, M)`` (coordinate rows)
-    reaches a pad, whether the smallest such angle is below ``flat``, and the first candidate (index 2·point + pad:
-    0 the t1 pad about ``p1``, 1 the other about ``p3``) within ``angle_tol`` of it; ``(False, False, 0)`` without
-    candidates.
+def _pad_offsets(ur, mask, p1, p3, a2, side, tie, pads) -> None:
+    """Phase 4's table of candidates for both senses of the turn, from the points ``ur (3, M)`` (coordinate rows).
 
-    A candidate's angle is ``atan2(|d_x|, sense·q)`` in [0, π] for its offset ``d`` from the pad edge; the
-    (sense·q, |d_x|) of every point and pad are computed element-wise first (``pads (4, M)``: scratch, y = -1 for
-    no candidate; the compiler vectorises the loop). Angles in the closed upper half-plane are ordered by cross
-    products, so the smallest is found without trigonometry and ``atan2`` is evaluated only for the candidates
-    within ~1e3·``angle_tol`` of it (a superset of those within ``angle_tol``, whatever the rounding): the result
-    is that of evaluating every candidate. The near candidates are kept in one pass (``xy``, ``cands``: scratch):
-    when a smaller angle turns up, the kept ones are tested against it again, in order; a candidate dropped
-    earlier is farther from the smaller angle still. The angles are needed only where the sines of the
-    candidates' offsets from the smallest (cross products) leave the rule or ``flat`` undecided (as in
-    :func:`.place._refine_min_angle`): usually two ``atan2`` instead of one per near candidate.
+    A candidate is a point and a pad: 0 the t1 pad about ``p1``, 1 the other about ``p3``. Turning about ``±a2``,
+    it reaches the pad at the angle ``atan2(|d_x|, ±sense·q)`` in [0, π] for its offset ``d`` from the pad edge.
+    Per pad ``o``: ``pads[4o] = sense·q``, ``pads[4o + 1] = |d_x|`` and the pseudo-angles
+    (:func:`._geometry.pseudo_angles`, increasing in the angle with a slope in [1/2, 1]) of the turns about +a2
+    (``pads[4o + 2]``) and −a2 (``pads[4o + 3]``); ∞ for no candidate (a masked point, or one on the axis, which
+    never reaches a pad). ``pads (8, M)``; the loop is element-wise (the compiler vectorises it).
     """
     m = ur.shape[1]
     ux, uy, uz = ur[0], ur[1], ur[2]
     for o in range(2):
         (ox, oy, oz), sense = (p1, -side) if o == 0 else (p3, side)
-        px, py = pads[2 * o], pads[2 * o + 1]
+        px, py, pos, neg = pads[4 * o], pads[4 * o + 1], pads[4 * o + 2], pads[4 * o + 3]
         for j in range(m):
             d0, d1, d2 = ux[j] - ox, uy[j] - oy, uz[j] - oz
-            q = flip * (a2[2] * d1 - a2[1] * d2)
-            off_axis = (abs(d0) >= tie) | (abs(q) >= tie)  # a point on the axis never reaches a pad
+            q = a2[2] * d1 - a2[1] * d2
+            use = mask[j] & ((abs(d0) >= tie) | (abs(q) >= tie))
             px[j] = sense * q
-            py[j] = abs(d0) if mask[j] & off_axis else -1.0
-    bx, by, have, k = 0.0, 0.0, False, 0
-    scale = min(1.0, max((1e3 * angle_tol) ** 2, 1e-20))
-    window = 0.0
+            py[j] = abs(d0)
+            p_pos, p_neg = geo.pseudo_angles(py[j], px[j])
+            pos[j] = p_pos if use else np.inf
+            neg[j] = p_neg if use else np.inf
+
+
+@numba.njit(**_JIT)
+def _first_reached(pads, flip, angle_tol, flat, xy, vals, cands):
+    """Phase 4 for one sense of the turn (about ``flip·a2``) over the table ``pads`` of :func:`_pad_offsets`:
+    whether a candidate reaches a pad, whether the smallest angle is below ``flat``, and the first candidate
+    (index 2·point + pad) within ``angle_tol`` of it; ``(False, False, 0)`` without candidates.
+
+    A candidate within ``angle_tol`` of the smallest angle has a pseudo-angle within ``angle_tol`` (plus rounding,
+    ``geo.PSEUDO_SLACK``) of the smallest one; only those are kept (``xy``, ``cands``: scratch), in index order.
+    The angle θ_b of the smallest pseudo-angle is within rounding (``geo.ANGLE_SLACK``) above the smallest angle.
+    The angles of the kept ones are needed only where the sines of their offsets from θ_b leave the rule or
+    ``flat`` undecided (as in :func:`.place._refine_min_angle`): usually one ``atan2`` instead of one per kept
+    candidate. The result is that of evaluating every candidate's ``atan2``.
+    """
+    m = pads.shape[1]
+    r = 2 if flip > 0.0 else 3
+    pp0, pp1 = pads[r], pads[4 + r]
+    pmin = np.inf
     for j in range(m):
-        for o in range(2):
-            x, y = pads[2 * o, j], pads[2 * o + 1, j]
-            if y < 0.0:
-                continue
-            if not have or bx * y - by * x < 0.0:  # a smaller angle: keep the candidates still near it
-                bx, by, have = x, y, True
-                window = scale * (bx * bx + by * by)
-                kept = 0
-                for i in range(k):
-                    cr = bx * xy[i, 1] - by * xy[i, 0]
-                    if cr <= 0.0 or cr * cr <= window * (xy[i, 0] ** 2 + xy[i, 1] ** 2):
-                        xy[kept, 0], xy[kept, 1], cands[kept] = xy[i, 0], xy[i, 1], cands[i]
-                        kept += 1
-                k = kept
-            else:
-                cr = bx * y - by * x
-                if not (cr <= 0.0 or cr * cr <= window * (x * x + y * y)):
-                    continue
-            xy[k, 0], xy[k, 1], cands[k] = x, y, 2 * j + o
-            k += 1
-    if not have:
+        pmin = min(pmin, min(pp0[j], pp1[j]))
+    if pmin == np.inf:
         return False, False, 0
-    # θ_b (the smallest angle by cross products) is within rounding (geo.ANGLE_SLACK) above the smallest atan2;
-    # a candidate with dot > 0 is asin(sine) >= sine above θ_b, so the sine bounds decide it unless near angle_tol.
+    bound = pmin + angle_tol + geo.PSEUDO_SLACK
+    k, b = 0, -1
+    for j in range(m):
+        if pp0[j] <= bound or pp1[j] <= bound:
+            for o in range(2):
+                if pads[4 * o + r, j] <= bound:
+                    xy[k, 0], xy[k, 1], cands[k] = flip * pads[4 * o, j], pads[4 * o + 1, j], 2 * j + o
+                    if b < 0 and pads[4 * o + r, j] == pmin:
+                        b = k
+                    k += 1
+    bx, by = xy[b, 0], xy[b, 1]
     theta_b = math.atan2(by, bx)
-    if not (flat - geo.ANGLE_SLACK <= theta_b < flat + geo.ANGLE_SLACK):
+    within = angle_tol - 2.0 * geo.ANGLE_SLACK
+    if within > 0.0 and not (flat - geo.ANGLE_SLACK <= theta_b < flat + geo.ANGLE_SLACK):
+        # A candidate with dot > 0 is asin(sine) >= sine above θ_b: surely within angle_tol of the smallest angle
+        # when sine <= sin(angle_tol − 2·slack), surely not when sine > angle_tol + slack.
+        sin_within = math.sin(min(within, 0.5 * math.pi))
         norm_b = math.sqrt(bx * bx + by * by)
         for i in range(k):
             x, y = xy[i, 0], xy[i, 1]
             dot = bx * x + by * y
             sine = (bx * y - by * x) / (norm_b * math.sqrt(x * x + y * y))
-            if dot > 0.0 and sine + 2.0 * geo.ANGLE_SLACK <= angle_tol:  # surely within angle_tol: the first wins
+            if dot > 0.0 and sine <= sin_within:  # surely within angle_tol: the first wins
                 return True, theta_b < flat, cands[i]
-            if dot > 0.0 and not sine > angle_tol + geo.ANGLE_SLACK:  # undecided without its angle
+            if not (dot > 0.0 and sine > angle_tol + geo.ANGLE_SLACK):  # undecided without its angle
                 break
     vmin = np.inf
     for i in range(k):
@@ -343,23 +349,21 @@ def _first_reached(ur, mask, p1, p3, a2, side, flip, tie, angle_tol, flat, pads,
 def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, pads, xy, vals, cands):
     """Phase 4 on the rotated points ``ur (3, M)`` (coordinate rows) of one row: sign σ₂ of the turn about the pad
     edge ``a2`` through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the
-    t1 pad (:func:`_first_reached`)."""
+    t1 pad (:func:`_first_reached`; ``pads (8, M)`` and the rest are scratch)."""
     s2v = -side * ((p3[1] - p1[1]) * a2[2] - (p3[2] - p1[2]) * a2[1])
     sigma2 = 1.0 if s2v > 0.0 else -1.0
+    _pad_offsets(ur, mask, p1, p3, a2, side, tie, pads)
     if abs(s2v) < balance:
         # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
         # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
         # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
-        found_pos, flat_pos, best_pos = _first_reached(ur, mask, p1, p3, a2, side, 1.0, tie, angle_tol, flat, pads,
-                                                       xy, vals, cands)
-        found_neg, flat_neg, best_neg = _first_reached(ur, mask, p1, p3, a2, side, -1.0, tie, angle_tol, flat, pads,
-                                                       xy, vals, cands)
+        found_pos, flat_pos, best_pos = _first_reached(pads, 1.0, angle_tol, flat, xy, vals, cands)
+        found_neg, flat_neg, best_neg = _first_reached(pads, -1.0, angle_tol, flat, xy, vals, cands)
         sigma2 = 1.0 if flat_pos or not flat_neg else -1.0
         found, best = (found_pos, best_pos) if sigma2 > 0.0 else (found_neg, best_neg)
         none = not found or not (flat_pos or flat_neg)
     else:
-        found, _, best = _first_reached(ur, mask, p1, p3, a2, side, sigma2, tie, angle_tol, -np.inf, pads, xy, vals,
-                                        cands)
+        found, _, best = _first_reached(pads, sigma2, angle_tol, -np.inf, xy, vals, cands)
         none = not found
     return sigma2, -1 if none else best // 2, best % 2 == 0
 
@@ -423,7 +427,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
     ut, ur, fx = np.empty((3, m)), np.empty((3, m)), np.empty(m)
     hull_t, sup = np.ascontiguousarray(hull_O.T), np.empty((3, k_hull))
     xy, vals, cands = np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64)
-    pads = np.empty((4, m))
+    pads = np.empty((8, m))
     pad = np.empty((2, m, 2))
     a2 = np.empty(3)
     c_w = np.empty(3)

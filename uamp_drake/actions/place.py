@@ -63,9 +63,6 @@ _REASONS = np.array(["", BALANCED_FIRST, BALANCED_SECOND, UNSTABLE], dtype=objec
 _OK, _BALANCED_FIRST, _UNDECIDED, _UNSTABLE = 0, 1, 2, 3  # per-particle codes (index into _REASONS)
 _ON_BALANCE = ("split", "fail")
 
-#: Slack [rad] of the pseudo-angle pre-selection in :func:`_refine_min_angle` (covers its rounding, ~1e-15).
-_PSEUDO_SLACK = 1e-12
-
 
 @dataclass(frozen=True)
 class _Contacts:
@@ -183,21 +180,13 @@ def _motion_into(w1, w2, w3, g, flip, skip, support_z, rot1, rot2, out) -> None:
 
 
 @numba.njit(**_JIT)
-def _pseudo_angles(y, x) -> tuple[float, float]:
-    """``1 ∓ x / (|x| + y)`` for ``y ≥ 0``: increasing in ``atan2(y, ±x)`` ∈ [0, π], with slope in [1/2, 1]."""
-    s = abs(x) + y
-    q = x / s if s > 0.0 else np.copysign(1.0, x)  # atan2(0, +0) = 0, atan2(0, −0) = π
-    return 1.0 - q, 1.0 + q
-
-
-@numba.njit(**_JIT)
 def _refine_min_angle(pseudo, pmin, y, x, sign, tol, flat, cand_index, cand_angle) -> tuple[int, float, bool]:
     """Robust argmin of ``atan2(y_k, sign·x_k)`` given the pseudo-angles ``pseudo`` (∞ for excluded vertices).
 
     The reference's rule: the first ``k`` within ``tol`` of the minimum (ties go to the earliest vertex). Returns
     (that index, its angle, whether the minimum is below ``flat``); (0, ∞, False) when every vertex is excluded.
 
-    An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``_PSEUDO_SLACK``) of
+    An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``geo.PSEUDO_SLACK``) of
     the smallest one ``pmin``; only those are candidates. As the pseudo-angle grows with the angle at a slope in
     [1/2, 1], a candidate ``Δp`` above ``pmin`` is ``Δp`` to ``2·Δp`` above the angle θ_b of the smallest
     pseudo-angle, which is itself at most ``geo.ANGLE_SLACK`` (rounding) above the minimum. So ``atan2`` is
@@ -209,7 +198,7 @@ def _refine_min_angle(pseudo, pmin, y, x, sign, tol, flat, cand_index, cand_angl
     """
     if pmin == np.inf:
         return 0, np.inf, False
-    bound = pmin + tol + _PSEUDO_SLACK
+    bound = pmin + tol + geo.PSEUDO_SLACK
     m, b = 0, -1
     for j in range(pseudo.shape[0]):
         if pseudo[j] <= bound:
@@ -258,7 +247,7 @@ def _phase2(g, i1, tie, angle_tol, contact, balance, s):
         dx[j], dy[j], dz[j] = d0, d1, d2
         y[j] = abs(d2)
         x[j] = _toward(ax, ay, d0, d1)
-        p_pos, _ = _pseudo_angles(y[j], x[j])
+        p_pos, _ = geo.pseudo_angles(y[j], x[j])
         pseudo[j] = np.inf if d0 * d0 + d1 * d1 + d2 * d2 < tie2 else p_pos  # inf: i₁ or coincident with it
     pseudo[i1] = np.inf
     i_level, level, pmin = 0, np.inf, np.inf
@@ -303,7 +292,7 @@ def _phase3(g, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance,
         x[j] = _toward(a0, a1, d0, d1)
         along = d0 * a0 + d1 * a1 + d2 * a2
         p0, p1, p2 = d0 - along * a0, d1 - along * a1, d2 - along * a2
-        p_pos, p_neg = _pseudo_angles(y[j], x[j])
+        p_pos, p_neg = geo.pseudo_angles(y[j], x[j])
         on_line = p0 * p0 + p1 * p1 + p2 * p2 < tie2  # excluded (inf), like i₁ and i₂
         pseudo[j] = np.inf if on_line else p_pos
         pseudo_neg[j] = np.inf if on_line else p_neg

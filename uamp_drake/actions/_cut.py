@@ -854,7 +854,7 @@ def _inner_line_points(row, redundant, on, n, start, planes, view, line, tie, dr
     kept = start
     for k in range(start, n):
         if not redundant[k]:
-            row[kept] = row[k]
+            row[kept, 0], row[kept, 1], row[kept, 2] = row[k, 0], row[k, 1], row[k, 2]
             redundant[kept] = False
             on[kept] = on[k]
             kept += 1

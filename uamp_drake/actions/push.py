@@ -98,9 +98,51 @@ _REASONS = np.array(["", COG_OUTSIDE, NOT_REACHED, BALANCED], dtype=object)
 
 @dataclass(frozen=True)
 class _PushContacts:
-    t1: np.ndarray  # (N, 3) object-frame contact point at the start of the final edge
-    t2: np.ndarray  # (N, 3) object-frame point at its end
-    fd: np.ndarray  # (N,) rotation sense
+    """The chosen contacts of a batch, which the linearised mode keeps fixed (gathered only when asked for: the
+    particle mode never does)."""
+
+    cut: np.ndarray  #: (N, K, 3) the cut points (object frame)
+    t: np.ndarray  #: (N, 2, 2) per sense slot, the contact points (indices into K)
+    val: np.ndarray  #: (N, 2, 2) per sense slot, (rotation sense, turn)
+    slot: np.ndarray  #: (N,) the chosen slot
+
+    @property
+    def t1(self) -> np.ndarray:
+        """(N, 3) object-frame contact point at the start of the final edge."""
+        rows = np.arange(len(self.slot))
+        return self.cut[rows, self.t[rows, self.slot, 0]]
+
+    @property
+    def t2(self) -> np.ndarray:
+        """(N, 3) object-frame point at its end."""
+        rows = np.arange(len(self.slot))
+        return self.cut[rows, self.t[rows, self.slot, 1]]
+
+    @property
+    def fd(self) -> np.ndarray:
+        """(N,) rotation sense."""
+        return self.val[np.arange(len(self.slot)), self.slot, 0]
+
+
+@numba.njit(**_JIT)
+def _cog_rows(X_GO, C, cog, mask, half_thickness, center_y, c2, bad) -> None:
+    """Per particle: the CoG's coordinate across the pushing face ``center_y (N,)`` (gripper frame), the CoG in
+    the rotated world frame ``c2 (N, 3)`` (poses ``C``), and ``bad (N,)``: the CoG is outside the face
+    (|center_y| > ``half_thickness``) or nothing of the part is in the pushed region (no ``mask (N, M)`` point).
+    Products summed like :func:`._geometry.transform_batch` (x, y, z, then the translation)."""
+    x, y, z = cog[0], cog[1], cog[2]
+    for n in range(X_GO.shape[0]):
+        r = X_GO[n]
+        center_y[n] = r[1, 0] * x + r[1, 1] * y + r[1, 2] * z + r[1, 3]
+        q = C[n]
+        for i in range(3):
+            c2[n, i] = q[i, 0] * x + q[i, 1] * y + q[i, 2] * z + q[i, 3]
+        found = False
+        for j in range(mask.shape[1]):
+            if mask[n, j]:
+                found = True
+                break
+        bad[n] = abs(center_y[n]) > half_thickness or not found
 
 
 @numba.njit(**_JIT)
@@ -221,13 +263,11 @@ def push_poses(
     if on_balance not in ("split", "fail"):
         raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
     n = len(X_GO)
-    rows = np.arange(n)
-    reasons = np.full(n, "", dtype=object)
-    dummy = _PushContacts(np.zeros((n, 3)), np.zeros((n, 3)), np.ones(n))
     G_W = horizontal_frame(X_WG, 2)
     if G_W is None:
-        reasons[:] = INVALID_TRANSFORM
-        return X_GO.copy(), reasons, dummy
+        empty = _PushContacts(np.zeros((n, 1, 3)), np.zeros((n, 2, 2), dtype=np.int64), np.ones((n, 2, 2)),
+                              np.zeros(n, dtype=np.int64))
+        return X_GO.copy(), np.full(n, INVALID_TRANSFORM, dtype=object), empty
     vertices, edges, faces = geom.cut_mesh
     bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
     planes = region_planes(X_GO, bounds)
@@ -240,13 +280,10 @@ def push_poses(
     # Only the projection's hull matters: points that change none of its vertices are left out.
     pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True)
     u = geo.transform_batch(C, pts)
-    cog = np.broadcast_to(geom.cog, (n, 1, 3))
-    center_y = geo.transform_batch(X_GO, cog)[:, 0, 1]
-    bad = (np.abs(center_y) > gripper.pad_thickness) | ~mask.any(axis=1)
-    for i in np.flatnonzero(bad):
-        reasons[i] = cannot_push(float(center_y[i]))
+    center_y, c2, bad = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.bool_)
+    cog = np.ascontiguousarray(geom.cog, dtype=np.float64)
+    _cog_rows(np.ascontiguousarray(X_GO, dtype=np.float64), C, cog, mask, float(gripper.pad_thickness), center_y, c2, bad)
 
-    c2 = geo.transform_batch(C, cog)[:, 0]
     hidx, hn = hull_2d(u, mask, tol.tie)
     x_face = G_W[0, 3] + gripper.half_width
     code = np.empty((n, 2), dtype=np.int64)
@@ -266,12 +303,12 @@ def push_poses(
         use_alt = geo.resolve_balanced(geom, G_W, C, bal, code, motion, val[bal, :, 1], flat_alt, tol, on_balance,
                                        split_coins, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
-    ok = reasons == ""
-    reasons[ok] = _REASONS[code[rows, slot]][ok]
-
-    t1, t2 = t[rows, slot, 0], t[rows, slot, 1]
-    contacts = _PushContacts(pts[rows, t1], pts[rows, t2], val[rows, slot, 0])
-    return geo.moved_rows(G_W, motion, slot, C, X_GO, reasons != ""), reasons, contacts
+    chosen = code[np.arange(n), slot]
+    reasons = _REASONS[chosen]
+    failed = bad | (chosen != _OK)
+    for i in np.flatnonzero(bad):
+        reasons[i] = cannot_push(float(center_y[i]))
+    return geo.moved_rows(G_W, motion, slot, C, X_GO, failed), reasons, _PushContacts(pts, t, val, slot)
 
 
 def push_update(

@@ -95,11 +95,22 @@ class FixedContacts:
     only when asked for: the particle mode never does)."""
 
     cut: np.ndarray  #: (N, K, 3) the cut points (object frame)
-    ix: np.ndarray  #: (N, 7) the integer branch fields of the chosen outcome
-    vl: np.ndarray  #: (N, 4) its real branch fields
+    idx: np.ndarray  #: (N, 2, 7) per sense slot, the integer branch fields
+    val: np.ndarray  #: (N, 2, 4) per sense slot, the real branch fields
+    slot: np.ndarray  #: (N,) the chosen slot
     low1_index: np.ndarray  #: (N,) the lowest hull vertex before the grasp
     hull_vertices: np.ndarray  #: (K', 3) the part's hull vertices (object frame)
     G_W: np.ndarray  #: (4, 4) the rotated world frame W' of the pads
+
+    @property
+    def ix(self) -> np.ndarray:
+        """(N, 7) the integer branch fields of the chosen outcome."""
+        return self.idx[np.arange(len(self.slot)), self.slot]
+
+    @property
+    def vl(self) -> np.ndarray:
+        """(N, 4) its real branch fields."""
+        return self.val[np.arange(len(self.slot)), self.slot]
 
     @property
     def points(self) -> np.ndarray:
@@ -547,12 +558,9 @@ def grasp_poses(
     if on_balance not in ("split", "fail"):
         raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
     n = len(X_GO)
-    rows = np.arange(n)
-    reasons = np.full(n, "", dtype=object)
     G_W = horizontal_frame(X_WG, 0 if legacy_x_closing else 1)
     if G_W is None:
-        reasons[:] = INVALID_TRANSFORM
-        return X_GO.copy(), reasons, None
+        return X_GO.copy(), np.full(n, INVALID_TRANSFORM, dtype=object), None
     C = geo.in_frame(G_W, X_GO)
     if legacy_x_closing:
         pts = np.broadcast_to(geom.hull_vertices, (n,) + geom.hull_vertices.shape)
@@ -589,10 +597,9 @@ def grasp_poses(
                                        on_balance, split_coins, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
 
-    reasons = _REASONS[code[rows, slot]]
-    ix, vl = idx[rows, slot], val[rows, slot]
-    out = geo.moved_rows(G_W, motion, slot, C, X_GO, reasons != "")
-    return out, reasons, FixedContacts(pts, ix, vl, low1, geom.hull_vertices, G_W)
+    chosen = code[np.arange(n), slot]
+    out = geo.moved_rows(G_W, motion, slot, C, X_GO, chosen != _OK)
+    return out, _REASONS[chosen], FixedContacts(pts, idx, val, slot, low1, geom.hull_vertices, G_W)
 
 
 def grasp_update(

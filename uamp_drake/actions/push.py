@@ -281,8 +281,9 @@ def push_poses(
     pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True)
     u = geo.transform_batch(C, pts)
     center_y, c2, bad = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.bool_)
-    cog = np.ascontiguousarray(geom.cog, dtype=np.float64)
-    _cog_rows(np.ascontiguousarray(X_GO, dtype=np.float64), C, cog, mask, float(gripper.pad_thickness), center_y, c2, bad)
+    X_GO = np.ascontiguousarray(X_GO, dtype=np.float64)
+    _cog_rows(X_GO, C, np.ascontiguousarray(geom.cog, dtype=np.float64), mask, float(gripper.pad_thickness), center_y,
+              c2, bad)
 
     hidx, hn = hull_2d(u, mask, tol.tie)
     x_face = G_W[0, 3] + gripper.half_width

@@ -58,22 +58,32 @@ def cannot_push(center_y: float) -> str:
 
 def horizontal_frame(X_WG: np.ndarray, axis: int) -> np.ndarray | None:
     """``Q X_WG`` with Q = Rz(−heading) so that gripper axis ``axis`` points along +x; None if not horizontal."""
-    dx, dy, dz = float(X_WG[0, axis]), float(X_WG[1, axis]), float(X_WG[2, axis])
+    out = np.empty((4, 4))
+    return out if _heading_frame(np.ascontiguousarray(X_WG, dtype=np.float64), int(axis), out) else None
+
+
+@numba.njit(**_JIT)
+def _heading_frame(X_WG, axis, out) -> bool:
+    """:func:`horizontal_frame` into ``out``; False (``out`` unset) if gripper axis ``axis`` is not horizontal
+    (|z| > 1e-3)."""
+    dx, dy, dz = X_WG[0, axis], X_WG[1, axis], X_WG[2, axis]
     if abs(dz) > 1e-3:
-        return None
+        return False
     heading = math.atan2(dy, dx)
     c, s = math.cos(heading), math.sin(heading)
-    out = np.array(X_WG, dtype=float)  # the z and homogeneous rows are unchanged
-    out[0] = c * X_WG[0] + s * X_WG[1]
-    out[1] = c * X_WG[1] - s * X_WG[0]
-    return out
+    for j in range(4):  # the z and homogeneous rows are unchanged
+        out[0, j] = c * X_WG[0, j] + s * X_WG[1, j]
+        out[1, j] = c * X_WG[1, j] - s * X_WG[0, j]
+        out[2, j] = X_WG[2, j]
+        out[3, j] = X_WG[3, j]
+    return True
 
 
 def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
     """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi`` (per bound, the
     upper plane first; infinite bounds give none)."""
     sides = [(axis, sign, limit) for axis, lo, hi in bounds for sign, limit in ((-1.0, hi), (1.0, lo))
-             if np.isfinite(limit)]
+             if math.isfinite(limit)]
     planes = np.empty((len(X_GO), len(sides), 4))
     _region_planes(np.ascontiguousarray(X_GO, dtype=np.float64), np.array(sides, dtype=np.float64).reshape(-1, 3),
                    planes)

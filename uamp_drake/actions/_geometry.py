@@ -237,13 +237,17 @@ def _moved_rows(G, motion, slot, C, X, failed, out) -> None:
 
 @numba.njit(**_JIT)
 def _transform_rows(X, p, out) -> None:
-    """:func:`transform_batch` into ``out``."""
+    """:func:`transform_batch` into ``out`` (the row's 12 coefficients held in scalars)."""
     for n in range(p.shape[0]):
-        r = X[n]
+        r00, r01, r02, r03 = X[n, 0, 0], X[n, 0, 1], X[n, 0, 2], X[n, 0, 3]
+        r10, r11, r12, r13 = X[n, 1, 0], X[n, 1, 1], X[n, 1, 2], X[n, 1, 3]
+        r20, r21, r22, r23 = X[n, 2, 0], X[n, 2, 1], X[n, 2, 2], X[n, 2, 3]
+        pn, on = p[n], out[n]
         for k in range(p.shape[1]):
-            x, y, z = p[n, k, 0], p[n, k, 1], p[n, k, 2]
-            for i in range(3):
-                out[n, k, i] = r[i, 0] * x + r[i, 1] * y + r[i, 2] * z + r[i, 3]
+            x, y, z = pn[k, 0], pn[k, 1], pn[k, 2]
+            on[k, 0] = r00 * x + r01 * y + r02 * z + r03
+            on[k, 1] = r10 * x + r11 * y + r12 * z + r13
+            on[k, 2] = r20 * x + r21 * y + r22 * z + r23
 
 
 def common_row(X: np.ndarray, i: int, tol: float = 1e-14) -> np.ndarray | None:

@@ -116,6 +116,11 @@ def test_fit_result_orders_reasons_by_frequency():
     reasons[4] = "Balanced at the second rotation"
     result = fit_result(_spread(6), reasons, X0)
     assert result.reasons == (UNSTABLE, "Balanced at the second rotation")
+    # Equally frequent reasons come in string order, whatever the particle order.
+    tied = _reasons(6, [])
+    tied[[0, 5]], tied[[1, 3]] = "b reason", "a reason"
+    assert fit_result(_spread(6), tied, X0).reasons == ("a reason", "b reason")
+    assert fit_result(_spread(6), _reasons(6), X0).reasons == ()
 
 
 @pytest.mark.parametrize("failing", [range(6), range(1, 6)])

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections import Counter
 from dataclasses import dataclass
 
 import numpy as np
@@ -46,12 +47,9 @@ class ActionResult:
     def from_failures(
         cls, belief: PoseBelief | None, failed: np.ndarray, reason_per_particle: np.ndarray
     ) -> ActionResult:
-        """Build a result from a failure mask and an array of per-particle reason strings."""
+        """Build a result from a failure mask and an array of per-particle reason strings (distinct reasons of the
+        failed particles, most frequent first, ties in string order)."""
         failed = np.asarray(failed, dtype=bool)
-        reasons = np.asarray(reason_per_particle, dtype=object)[failed]
-        if len(reasons):
-            names, counts = np.unique(reasons.astype(str), return_counts=True)
-            ordered = tuple(str(n) for n in names[np.argsort(-counts, kind="stable")])
-        else:
-            ordered = ()
+        counts = Counter(str(r) for r in np.asarray(reason_per_particle, dtype=object)[failed].tolist())
+        ordered = tuple(name for name, _ in sorted(counts.items(), key=lambda item: (-item[1], item[0])))
         return cls(belief, failed, ordered)

@@ -50,6 +50,8 @@ class ActionResult:
         """Build a result from a failure mask and an array of per-particle reason strings (distinct reasons of the
         failed particles, most frequent first, ties in string order)."""
         failed = np.asarray(failed, dtype=bool)
+        if not failed.any():
+            return cls(belief, failed, ())
         counts = Counter(str(r) for r in np.asarray(reason_per_particle, dtype=object)[failed].tolist())
         ordered = tuple(name for name, _ in sorted(counts.items(), key=lambda item: (-item[1], item[0])))
         return cls(belief, failed, ordered)

@@ -357,3 +357,23 @@ def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
             got = _first_reached(pads, flip, angle_tol, flat, *scratch)
             assert got[0] and got[2] == expected
             assert got[1] == (vmin < flat) or abs(vmin - flat) < 1e-15
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.9, 1.0 + 1e-9, 1.5])
+def test_phase5_with_many_pad_contacts_reduces_them_to_extreme_points(offset):
+    # Beyond _PAIRS_MAX pairs of contacts, phase 5 first reduces the contact sets to their hull vertices: the same
+    # answer as testing every pair of the full sets.
+    from uamp_drake.actions._geometry import hulls_intersect
+    from uamp_drake.actions.grasp import _PAIRS_MAX, _pads_intersect
+
+    rng = np.random.default_rng(3)
+    m = 2 * 90
+    assert (m // 2) ** 2 > _PAIRS_MAX
+    u = np.empty((3, m))
+    u[0] = np.r_[np.zeros(m // 2), np.ones(m // 2)]  # x: the left pad at 0, the right one at 1
+    u[1:, : m // 2] = rng.uniform(0.0, 1.0, size=(2, m // 2))
+    u[1:, m // 2 :] = rng.uniform(0.0, 1.0, size=(2, m // 2)) + np.array([[offset], [0.0]])
+    pad = np.empty((2, m, 2))
+    got = _pads_intersect(u[0].copy(), u, np.eye(4), np.ones(m, dtype=bool), True, 0.0, 1.0, 1e-6, 1e-9, 1e-12, pad)
+    left, right = np.ascontiguousarray(u[1:, : m // 2].T), np.ascontiguousarray(u[1:, m // 2 :].T)
+    assert got == hulls_intersect(left, len(left), right, len(right), 1e-9, 1e-12)

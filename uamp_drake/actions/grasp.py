@@ -389,30 +389,44 @@ def _pads_intersect(fx, u, out, mask, on_t1_left, x1, x3, accept, angle_tol, tie
     the pairs of contacts exceed ``_PAIRS_MAX``, the larger contact set (then the other) is reduced to the extreme
     points of its projection first (the test only depends on those)."""
     xl, xr = (x1, x3) if on_t1_left else (x3, x1)
-    counts = np.zeros(2, dtype=np.int64)
+    n_l, n_r = 0, 0
     for j in range(fx.shape[0]):
         if mask[j]:
             on_l, on_r = fx[j] <= xl + accept, fx[j] >= xr - accept
             if on_l or on_r:
                 y = out[1, 0] * u[0, j] + out[1, 1] * u[1, j] + out[1, 2] * u[2, j] + out[1, 3]
                 z = out[2, 0] * u[0, j] + out[2, 1] * u[1, j] + out[2, 2] * u[2, j] + out[2, 3]
-                for s in range(2):
-                    if on_l if s == 0 else on_r:
-                        pad[s, counts[s], 0], pad[s, counts[s], 1] = y, z
-                        counts[s] += 1
-    first = 0 if counts[0] >= counts[1] else 1
+                if on_l:
+                    pad[0, n_l, 0], pad[0, n_l, 1] = y, z
+                    n_l += 1
+                if on_r:
+                    pad[1, n_r, 0], pad[1, n_r, 1] = y, z
+                    n_r += 1
+    first = 0 if n_l >= n_r else 1
     for s in (first, 1 - first):
-        cnt = counts[s]
-        if counts[0] * counts[1] > _PAIRS_MAX and cnt > 3:
-            xy = np.empty((1, cnt, 2))
-            xy[0] = pad[s, :cnt]
-            index = np.zeros((1, cnt), dtype=np.int64)
-            count = np.zeros(1, dtype=np.int64)
-            _hull_rows(xy, np.ones((1, cnt), dtype=np.bool_), tie, index, count)
-            for i in range(count[0]):
-                pad[s, i] = xy[0, index[0, i]]
-            counts[s] = count[0]
-    return geo.hulls_intersect(pad[0], counts[0], pad[1], counts[1], angle_tol, tie)
+        cnt = n_l if s == 0 else n_r
+        if n_l * n_r > _PAIRS_MAX and cnt > 3:
+            cnt = _extreme_points(pad[s], cnt, tie)
+            if s == 0:
+                n_l = cnt
+            else:
+                n_r = cnt
+    return geo.hulls_intersect(pad[0], n_l, pad[1], n_r, angle_tol, tie)
+
+
+@numba.njit(**_JIT)
+def _extreme_points(points, cnt, tie) -> int:
+    """Reduce ``points[:cnt]`` (2-D, in place) to the vertices of their convex hull (:func:`._hull._hull_rows`);
+    returns their number."""
+    xy = np.empty((1, cnt, 2))
+    for i in range(cnt):
+        xy[0, i, 0], xy[0, i, 1] = points[i, 0], points[i, 1]
+    index = np.zeros((1, cnt), dtype=np.int64)
+    count = np.zeros(1, dtype=np.int64)
+    _hull_rows(xy, np.ones((1, cnt), dtype=np.bool_), tie, index, count)
+    for i in range(count[0]):
+        points[i, 0], points[i, 1] = xy[0, index[0, i], 0], xy[0, index[0, i], 1]
+    return count[0]
 
 
 @numba.njit(**_JIT)

@@ -28,6 +28,7 @@ plane, corners pair of planes by pair.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numba
@@ -393,8 +394,8 @@ def _checked_view(view: np.ndarray | None) -> np.ndarray:
     if view is None:
         return _read_only(np.zeros(3))
     view = np.asarray(view, dtype=np.float64)
-    norm = float(np.linalg.norm(view)) if view.shape == (3,) else 0.0
-    if view.shape != (3,) or not np.isfinite(norm) or norm == 0.0:
+    norm = math.sqrt(view.dot(view)) if view.shape == (3,) else 0.0  # what np.linalg.norm computes for a vector
+    if view.shape != (3,) or not math.isfinite(norm) or norm == 0.0:
         raise ValueError(f"view must be a finite nonzero (3,) direction, got {view!r}")
     return _read_only(view / norm)
 
@@ -426,7 +427,8 @@ def _checked_mesh(vertices, edges, faces, planes) -> tuple[np.ndarray, np.ndarra
 def _checked_outline(outline, n_vertices: int, n_edges: int, n_planes: int) -> tuple[np.ndarray, ...]:
     """``(vertex_keep (V,), edge_keep (E,), parallel (P,))`` bool arrays; keep-everything when ``outline`` is None."""
     if outline is None:
-        outline = (np.ones(n_vertices, dtype=bool), np.ones(n_edges, dtype=bool), np.zeros(n_planes, dtype=bool))
+        return (_read_only(np.ones(n_vertices, dtype=bool)), _read_only(np.ones(n_edges, dtype=bool)),
+                _read_only(np.zeros(n_planes, dtype=bool)))
     if len(outline) != 3:
         raise ValueError("outline must be (vertex_keep, edge_keep, parallel)")
     out = []

@@ -350,11 +350,12 @@ def test_phase4_first_reached_equals_evaluating_every_candidate(seed):
                 cands.append(2 * j + o)
         vmin = min(vals)
         expected = cands[next(i for i, v in enumerate(vals) if v <= vmin + angle_tol)]
-        pads = np.empty((8, m))
-        _pad_offsets(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, tie, pads)
-        scratch = (np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64))
+        x, y, pos, neg = (np.empty(2 * m) for _ in range(4))
+        _pad_offsets(np.ascontiguousarray(ur.T), mask, tuple(p1), tuple(p3), a2, side, tie, x, y, pos, neg)
+        scratch = (np.empty(2 * m, dtype=np.int64), np.empty(2 * m))
         for flat in (-np.inf, 1e-4, vmin, np.nextafter(vmin, np.inf), vmin + 5e-14):
-            got = _first_reached(pads, flip, angle_tol, flat, *scratch)
+            pseudo = pos if flip > 0 else neg
+            got = _first_reached(x, y, pseudo, pseudo.min(), flip, angle_tol, flat, *scratch)
             assert got[0] and got[2] == expected
             assert got[1] == (vmin < flat) or abs(vmin - flat) < 1e-15
 

@@ -293,11 +293,10 @@ def test_phase2_skipped_with_a_face_level_under_the_cog():
 
 
 def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
-    # _refine_min_angle against evaluating every angle: the same index and angle (bit for bit), and the same
+    # robust_min_angle against evaluating every angle: the same index and angle (bit for bit), and the same
     # flat decision, with exact ties (a face landing at once), near-ties around tol, and flat thresholds at the
     # minimum itself.
-    from uamp_drake.actions._geometry import pseudo_angles
-    from uamp_drake.actions.place import _refine_min_angle
+    from uamp_drake.actions._geometry import pseudo_angles, robust_min_angle
 
     rng = np.random.default_rng(0)
     tol = 1e-9
@@ -319,7 +318,7 @@ def test_robust_min_angle_by_pseudo_angles_is_the_plain_rule():
                 continue
             want = int(robust_argmin(theta, tol))
             for flat in (-np.inf, 1e-4, theta.min(), np.nextafter(theta.min(), np.inf), theta.min() + 5e-14):
-                got = _refine_min_angle(pseudo, pseudo.min(), y, x, sign, tol, flat, np.empty(k, dtype=np.int64),
+                got = robust_min_angle(pseudo, pseudo.min(), y, x, sign, tol, flat, np.empty(k, dtype=np.int64),
                                         np.empty(k))
                 # compiled and numpy atan2 may differ in the last bit; ties are 0.3 tol apart from the tol boundary
                 assert got[0] == want, (trial, sign)

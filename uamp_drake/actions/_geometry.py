@@ -115,6 +115,53 @@ def pseudo_angles(y: float, x: float) -> tuple[float, float]:
     return 1.0 - q, 1.0 + q
 
 
+@numba.njit(**_JIT)
+def robust_min_angle(pseudo, pmin, y, x, sign, tol, flat, cand_index, cand_angle) -> tuple[int, float, bool]:
+    """Robust argmin of ``atan2(y_k, sign·x_k)`` given the pseudo-angles ``pseudo`` (∞ for excluded vertices).
+
+    The reference's rule: the first ``k`` within ``tol`` of the minimum (ties go to the earliest vertex). Returns
+    (that index, its angle, whether the minimum is below ``flat``); (0, ∞, False) when every vertex is excluded.
+
+    An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``PSEUDO_SLACK``) of
+    the smallest one ``pmin``; only those are candidates. As the pseudo-angle grows with the angle at a slope in
+    [1/2, 1], a candidate ``Δp`` above ``pmin`` is ``Δp`` to ``2·Δp`` above the angle θ_b of the smallest
+    pseudo-angle, which is itself at most ``ANGLE_SLACK`` (rounding) above the minimum. So ``atan2`` is
+    evaluated for θ_b and the chosen vertex only when every candidate before the chosen one is surely out (``Δp >
+    tol`` + slack) and the chosen one surely in (``2·Δp`` + slack <= ``tol``), and θ_b decides ``flat`` surely;
+    otherwise every candidate's angle is evaluated, as the rule reads. Either way the result is that rule's
+    (tests/test_place.py). Place phases 2–3 and grasp phase 4 use it.
+    Exact ties (a face landing at once: tens of candidates) then cost two ``atan2``.
+    """
+    if pmin == np.inf:
+        return 0, np.inf, False
+    bound = pmin + tol + PSEUDO_SLACK
+    m, b = 0, -1
+    for j in range(pseudo.shape[0]):
+        if pseudo[j] <= bound:
+            cand_index[m] = j
+            if b < 0 and pseudo[j] == pmin:
+                b = m
+            m += 1
+    theta_b = np.arctan2(y[cand_index[b]], sign * x[cand_index[b]])
+    if not (flat - ANGLE_SLACK <= theta_b < flat + ANGLE_SLACK):  # θ_b − slack <= minimum <= θ_b decides flat
+        for c in range(m):
+            dp = pseudo[cand_index[c]] - pmin
+            if 2.0 * dp + 2.0 * ANGLE_SLACK <= tol:  # surely within tol of the minimum: the first such wins
+                j = cand_index[c]
+                return j, theta_b if c == b else np.arctan2(y[j], sign * x[j]), theta_b < flat
+            if not dp > tol + ANGLE_SLACK:  # undecided without its angle
+                break
+    amin = np.inf
+    for c in range(m):
+        j = cand_index[c]
+        cand_angle[c] = np.arctan2(y[j], sign * x[j])
+        amin = min(amin, cand_angle[c])
+    for c in range(m):
+        if cand_angle[c] <= amin + tol:
+            return cand_index[c], cand_angle[c], amin < flat
+    return 0, np.inf, amin < flat  # not reached: the minimum itself qualifies
+
+
 @numba.vectorize(["float64(float64, float64)", "complex128(complex128, complex128)"], cache=True)
 def atan2(y, x):
     """Complex-safe elementwise ``atan2`` (:func:`atan2_cs` as a ufunc): real for real input."""

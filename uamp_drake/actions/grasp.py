@@ -57,7 +57,6 @@ The linearised second angle uses the absolute value the reference forgot (§10.4
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numba
@@ -273,108 +272,69 @@ def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nx
 
 
 @numba.njit(**_JIT)
-def _pad_offsets(ur, mask, p1, p3, a2, side, tie, pads) -> None:
-    """Phase 4's table of candidates for both senses of the turn, from the points ``ur (3, M)`` (coordinate rows).
+def _pad_offsets(ur, mask, p1, p3, a2, side, tie, x, y, pos, neg) -> None:
+    """Phase 4's candidates for both senses of the turn, from the points ``ur (3, M)`` (coordinate rows).
 
-    A candidate is a point and a pad: 0 the t1 pad about ``p1``, 1 the other about ``p3``. Turning about ``±a2``,
-    it reaches the pad at the angle ``atan2(|d_x|, ±sense·q)`` in [0, π] for its offset ``d`` from the pad edge.
-    Per pad ``o``: ``pads[4o] = sense·q``, ``pads[4o + 1] = |d_x|`` and the pseudo-angles
-    (:func:`._geometry.pseudo_angles`, increasing in the angle with a slope in [1/2, 1]) of the turns about +a2
-    (``pads[4o + 2]``) and −a2 (``pads[4o + 3]``); ∞ for no candidate (a masked point, or one on the axis, which
-    never reaches a pad). ``pads (8, M)``; the loop is element-wise (the compiler vectorises it).
+    A candidate (index ``2·point + pad``) is a point and a pad: 0 the t1 pad about ``p1``, 1 the other about
+    ``p3``. Turning about ``±a2``, it reaches the pad at the angle ``atan2(|d_x|, ±sense·q)`` in [0, π] for its
+    offset ``d`` from the pad edge. Fills ``x = sense·q``, ``y = |d_x|`` and the pseudo-angles
+    (:func:`._geometry.pseudo_angles`) of the turns about +a2 (``pos``) and −a2 (``neg``), all ``(2M,)``; ∞ for
+    no candidate (a masked point, or one on the axis, which never reaches a pad). The loop is element-wise.
     """
-    m = ur.shape[1]
     ux, uy, uz = ur[0], ur[1], ur[2]
+    a21, a22 = a2[1], a2[2]
     for o in range(2):
         (ox, oy, oz), sense = (p1, -side) if o == 0 else (p3, side)
-        px, py, pos, neg = pads[4 * o], pads[4 * o + 1], pads[4 * o + 2], pads[4 * o + 3]
-        for j in range(m):
+        for j in range(ur.shape[1]):
             d0, d1, d2 = ux[j] - ox, uy[j] - oy, uz[j] - oz
-            q = a2[2] * d1 - a2[1] * d2
+            q = a22 * d1 - a21 * d2
             use = mask[j] & ((abs(d0) >= tie) | (abs(q) >= tie))
-            px[j] = sense * q
-            py[j] = abs(d0)
-            p_pos, p_neg = geo.pseudo_angles(py[j], px[j])
-            pos[j] = p_pos if use else np.inf
-            neg[j] = p_neg if use else np.inf
+            xc, yc = sense * q, abs(d0)
+            p_pos, p_neg = geo.pseudo_angles(yc, xc)
+            c = 2 * j + o
+            x[c], y[c] = xc, yc
+            pos[c] = p_pos if use else np.inf
+            neg[c] = p_neg if use else np.inf
 
 
 @numba.njit(**_JIT)
-def _first_reached(pads, flip, angle_tol, flat, xy, vals, cands):
-    """Phase 4 for one sense of the turn (about ``flip·a2``) over the table ``pads`` of :func:`_pad_offsets`:
-    whether a candidate reaches a pad, whether the smallest angle is below ``flat``, and the first candidate
-    (index 2·point + pad) within ``angle_tol`` of it; ``(False, False, 0)`` without candidates.
-
-    A candidate within ``angle_tol`` of the smallest angle has a pseudo-angle within ``angle_tol`` (plus rounding,
-    ``geo.PSEUDO_SLACK``) of the smallest one; only those are kept (``xy``, ``cands``: scratch), in index order.
-    The angle θ_b of the smallest pseudo-angle is within rounding (``geo.ANGLE_SLACK``) above the smallest angle.
-    The angles of the kept ones are needed only where the sines of their offsets from θ_b leave the rule or
-    ``flat`` undecided (as in :func:`.place._refine_min_angle`): usually one ``atan2`` instead of one per kept
-    candidate. The result is that of evaluating every candidate's ``atan2``.
-    """
-    m = pads.shape[1]
-    r = 2 if flip > 0.0 else 3
-    pp0, pp1 = pads[r], pads[4 + r]
-    pmin = np.inf
-    for j in range(m):
-        pmin = min(pmin, min(pp0[j], pp1[j]))
+def _first_reached(x, y, pseudo, pmin, flip, angle_tol, flat, cand_index, cand_angle):
+    """Phase 4 for one sense of the turn (about ``flip·a2``) over the candidates of :func:`_pad_offsets` (``pseudo``
+    their pseudo-angles for that sense, ``pmin`` the smallest): whether one reaches a pad, whether the smallest
+    angle is below ``flat``, and the first candidate within ``angle_tol`` of it
+    (:func:`._geometry.robust_min_angle`); ``(False, False, 0)`` without candidates."""
     if pmin == np.inf:
         return False, False, 0
-    bound = pmin + angle_tol + geo.PSEUDO_SLACK
-    k, b = 0, -1
-    for j in range(m):
-        if pp0[j] <= bound or pp1[j] <= bound:
-            for o in range(2):
-                if pads[4 * o + r, j] <= bound:
-                    xy[k, 0], xy[k, 1], cands[k] = flip * pads[4 * o, j], pads[4 * o + 1, j], 2 * j + o
-                    if b < 0 and pads[4 * o + r, j] == pmin:
-                        b = k
-                    k += 1
-    bx, by = xy[b, 0], xy[b, 1]
-    theta_b = math.atan2(by, bx)
-    within = angle_tol - 2.0 * geo.ANGLE_SLACK
-    if within > 0.0 and not (flat - geo.ANGLE_SLACK <= theta_b < flat + geo.ANGLE_SLACK):
-        # A candidate with dot > 0 is asin(sine) >= sine above θ_b: surely within angle_tol of the smallest angle
-        # when sine <= sin(angle_tol − 2·slack), surely not when sine > angle_tol + slack.
-        sin_within = math.sin(min(within, 0.5 * math.pi))
-        norm_b = math.sqrt(bx * bx + by * by)
-        for i in range(k):
-            x, y = xy[i, 0], xy[i, 1]
-            dot = bx * x + by * y
-            sine = (bx * y - by * x) / (norm_b * math.sqrt(x * x + y * y))
-            if dot > 0.0 and sine <= sin_within:  # surely within angle_tol: the first wins
-                return True, theta_b < flat, cands[i]
-            if not (dot > 0.0 and sine > angle_tol + geo.ANGLE_SLACK):  # undecided without its angle
-                break
-    vmin = np.inf
-    for i in range(k):
-        vals[i] = math.atan2(xy[i, 1], xy[i, 0])
-        vmin = min(vmin, vals[i])
-    i = 0
-    while not vals[i] <= vmin + angle_tol:
-        i += 1
-    return True, vmin < flat, cands[i]
+    best, _, is_flat = geo.robust_min_angle(pseudo, pmin, y, x, flip, angle_tol, flat, cand_index, cand_angle)
+    return True, is_flat, best
 
 
 @numba.njit(**_JIT)
-def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, pads, xy, vals, cands):
+def _phase4(ur, mask, p1, p3, a2, side, tie, angle_tol, flat, balance, cand):
     """Phase 4 on the rotated points ``ur (3, M)`` (coordinate rows) of one row: sign σ₂ of the turn about the pad
     edge ``a2`` through ``p1``, the fourth contact (point index, -1 when no turn happens) and whether it is on the
-    t1 pad (:func:`_first_reached`; ``pads (8, M)`` and the rest are scratch)."""
+    t1 pad (:func:`_first_reached`; ``cand`` is scratch: x, y, pseudo-angles ±, candidate indices and
+    angles, each ``(2M,)``)."""
     s2v = -side * ((p3[1] - p1[1]) * a2[2] - (p3[2] - p1[2]) * a2[1])
     sigma2 = 1.0 if s2v > 0.0 else -1.0
-    _pad_offsets(ur, mask, p1, p3, a2, side, tie, pads)
+    x, y, pos, neg, cand_index, cand_angle = cand
+    _pad_offsets(ur, mask, p1, p3, a2, side, tie, x, y, pos, neg)
+    min_pos, min_neg = np.inf, np.inf
+    for c in range(pos.shape[0]):
+        min_pos, min_neg = min(min_pos, pos[c]), min(min_neg, neg[c])
     if abs(s2v) < balance:
         # Balanced (no squeeze torque about the edge): turn towards a side where a fourth point already touches;
         # if there is none, nothing turns the part, which rests on its support (the grasp model's premise), so it
         # stays (no fourth contact). The reference decided this by rounding noise (§10.3).
-        found_pos, flat_pos, best_pos = _first_reached(pads, 1.0, angle_tol, flat, xy, vals, cands)
-        found_neg, flat_neg, best_neg = _first_reached(pads, -1.0, angle_tol, flat, xy, vals, cands)
+        found_pos, flat_pos, best_pos = _first_reached(x, y, pos, min_pos, 1.0, angle_tol, flat, cand_index, cand_angle)
+        found_neg, flat_neg, best_neg = _first_reached(x, y, neg, min_neg, -1.0, angle_tol, flat, cand_index,
+                                                       cand_angle)
         sigma2 = 1.0 if flat_pos or not flat_neg else -1.0
         found, best = (found_pos, best_pos) if sigma2 > 0.0 else (found_neg, best_neg)
         none = not found or not (flat_pos or flat_neg)
     else:
-        found, _, best = _first_reached(pads, sigma2, angle_tol, -np.inf, xy, vals, cands)
+        pseudo, pmin = (pos, min_pos) if sigma2 > 0.0 else (neg, min_neg)
+        found, _, best = _first_reached(x, y, pseudo, pmin, sigma2, angle_tol, -np.inf, cand_index, cand_angle)
         none = not found
     return sigma2, -1 if none else best // 2, best % 2 == 0
 
@@ -451,8 +411,8 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
     # part's hull vertices (object frame, then W').
     ut, ur, fx = np.empty((3, m)), np.empty((3, m)), np.empty(m)
     hull_t, sup = np.ascontiguousarray(hull_O.T), np.empty((3, k_hull))
-    xy, vals, cands = np.empty((2 * m, 2)), np.empty(2 * m), np.empty(2 * m, dtype=np.int64)
-    pads = np.empty((8, m))
+    cand = (np.empty(2 * m), np.empty(2 * m), np.empty(2 * m), np.empty(2 * m), np.empty(2 * m, dtype=np.int64),
+            np.empty(2 * m))  # phase 4's candidates (_phase4)
     pad = np.empty((2, m, 2))
     a2 = np.empty(3)
     c_w = np.empty(3)
@@ -520,7 +480,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
                 norm = norm if norm > 0.0 else 1.0
                 a2[0], a2[1], a2[2] = e0 / norm, e1 / norm, e2 / norm
                 sigma2, t4, same = _phase4(ur, mask[r], (r0[t1], r1[t1], r2[t1]), (r0[t3], r1[t3], r2[t3]), a2, side,
-                                           tie, angle_tol, flat, balance, pads, xy, vals, cands)
+                                           tie, angle_tol, flat, balance, cand)
                 _grasp_rotation(u[r, t1], u[r, t2], u[r, t3], u[r, max(t4, 0)], side, fd, sigma2, same, t4 >= 0,
                                 out[:3, :3])
                 low = 0  # the rotation does not depend on the height term: the lowest hull point after it

@@ -180,53 +180,6 @@ def _motion_into(w1, w2, w3, g, flip, skip, support_z, rot1, rot2, out) -> None:
 
 
 @numba.njit(**_JIT)
-def _refine_min_angle(pseudo, pmin, y, x, sign, tol, flat, cand_index, cand_angle) -> tuple[int, float, bool]:
-    """Robust argmin of ``atan2(y_k, sign·x_k)`` given the pseudo-angles ``pseudo`` (∞ for excluded vertices).
-
-    The reference's rule: the first ``k`` within ``tol`` of the minimum (ties go to the earliest vertex). Returns
-    (that index, its angle, whether the minimum is below ``flat``); (0, ∞, False) when every vertex is excluded.
-
-    An angle within ``tol`` of the minimum has a pseudo-angle within ``tol`` (plus rounding, ``geo.PSEUDO_SLACK``) of
-    the smallest one ``pmin``; only those are candidates. As the pseudo-angle grows with the angle at a slope in
-    [1/2, 1], a candidate ``Δp`` above ``pmin`` is ``Δp`` to ``2·Δp`` above the angle θ_b of the smallest
-    pseudo-angle, which is itself at most ``geo.ANGLE_SLACK`` (rounding) above the minimum. So ``atan2`` is
-    evaluated for θ_b and the chosen vertex only when every candidate before the chosen one is surely out (``Δp >
-    tol`` + slack) and the chosen one surely in (``2·Δp`` + slack <= ``tol``), and θ_b decides ``flat`` surely;
-    otherwise every candidate's angle is evaluated, as the rule reads. Either way the result is that rule's
-    (tests/test_place.py).
-    Exact ties (a face landing at once: tens of candidates) then cost two ``atan2``.
-    """
-    if pmin == np.inf:
-        return 0, np.inf, False
-    bound = pmin + tol + geo.PSEUDO_SLACK
-    m, b = 0, -1
-    for j in range(pseudo.shape[0]):
-        if pseudo[j] <= bound:
-            cand_index[m] = j
-            if b < 0 and pseudo[j] == pmin:
-                b = m
-            m += 1
-    theta_b = np.arctan2(y[cand_index[b]], sign * x[cand_index[b]])
-    if not (flat - geo.ANGLE_SLACK <= theta_b < flat + geo.ANGLE_SLACK):  # θ_b − slack <= minimum <= θ_b decides flat
-        for c in range(m):
-            dp = pseudo[cand_index[c]] - pmin
-            if 2.0 * dp + 2.0 * geo.ANGLE_SLACK <= tol:  # surely within tol of the minimum: the first such wins
-                j = cand_index[c]
-                return j, theta_b if c == b else np.arctan2(y[j], sign * x[j]), theta_b < flat
-            if not dp > tol + geo.ANGLE_SLACK:  # undecided without its angle
-                break
-    amin = np.inf
-    for c in range(m):
-        j = cand_index[c]
-        cand_angle[c] = np.arctan2(y[j], sign * x[j])
-        amin = min(amin, cand_angle[c])
-    for c in range(m):
-        if cand_angle[c] <= amin + tol:
-            return cand_index[c], cand_angle[c], amin < flat
-    return 0, np.inf, amin < flat  # not reached: the minimum itself qualifies
-
-
-@numba.njit(**_JIT)
 def _phase2(g, i1, tie, angle_tol, contact, balance, s):
     """Second contact i₂: the first vertex to land turning about the horizontal axis ⊥ (i₁ − CoG).
 
@@ -259,7 +212,7 @@ def _phase2(g, i1, tie, angle_tol, contact, balance, s):
     has_level = level < contact
     if (r_h < contact and has_level) or r_h < balance:
         return i_level, 0.0, True, _OK if has_level else _BALANCED_FIRST
-    i2, theta1, _ = _refine_min_angle(pseudo, pmin, y, x, 1.0, angle_tol, -np.inf, s.cand_index, s.cand_angle)
+    i2, theta1, _ = geo.robust_min_angle(pseudo, pmin, y, x, 1.0, angle_tol, -np.inf, s.cand_index, s.cand_angle)
     return i2, theta1, False, _OK
 
 
@@ -300,9 +253,9 @@ def _phase3(g, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance,
     min_pos, min_neg = np.inf, np.inf
     for j in range(dx.shape[0]):
         min_pos, min_neg = min(min_pos, pseudo[j]), min(min_neg, pseudo_neg[j])
-    i_pos, _, flat_pos = _refine_min_angle(pseudo, min_pos, y, x, 1.0, angle_tol, flat_angle, s.cand_index,
+    i_pos, _, flat_pos = geo.robust_min_angle(pseudo, min_pos, y, x, 1.0, angle_tol, flat_angle, s.cand_index,
                                            s.cand_angle)
-    i_neg, _, flat_neg = _refine_min_angle(pseudo_neg, min_neg, y, x, -1.0, angle_tol, flat_angle, s.cand_index,
+    i_neg, _, flat_neg = geo.robust_min_angle(pseudo_neg, min_neg, y, x, -1.0, angle_tol, flat_angle, s.cand_index,
                                            s.cand_angle)
     flip = -1.0 if direction < 0.0 else 1.0
     if abs(direction) < contact and (flat_pos or flat_neg):

@@ -7,7 +7,7 @@ arrays so that the linearised modes can differentiate the outcome maps by the **
 Branch decisions (signs, comparisons) are always taken on the real part. The compiled (numba) helpers work on one
 particle's arrays and are called from the grasp and push kernels: :func:`atan2_cs` (complex-safe scalar
 ``atan2``, also the ufunc :func:`atan2`), :func:`hulls_intersect`, :func:`caliper_row`, :func:`mm4_into` and
-:func:`transform_coordinate_rows` (also used by the place kernel). Numba caches a kernel
+:func:`transform_coordinate_rows`, :func:`transform_point_into` (also used by the place kernel). Numba caches a kernel
 per file and does not notice edits to helpers it compiles in from other files: after changing one of these,
 delete the ``__pycache__/*.nbi``/``*.nbc`` caches of ``grasp``, ``push`` and ``place`` too.
 
@@ -220,6 +220,14 @@ def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     out = np.empty(p.shape)
     _transform_rows(X, p, out)
     return out
+
+
+@numba.njit(**_JIT)
+def transform_point_into(X: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
+    """``out (3,) = X[:3, :3] p + X[:3, 3]`` for a homogeneous transform ``X`` (compiled, real or complex; summed
+    like :func:`transform_batch`)."""
+    for i in range(3):
+        out[i] = X[i, 0] * p[0] + X[i, 1] * p[1] + X[i, 2] * p[2] + X[i, 3]
 
 
 @numba.njit(**_JIT)

@@ -428,14 +428,12 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
             continue
         for j in range(m):
             ut[0, j], ut[1, j], ut[2, j] = u[r, j, 0], u[r, j, 1], u[r, j, 2]
-        R, t = C[r, :3, :3], C[r, :3, 3]
         geo.transform_coordinate_rows(C[r], hull_t, sup)
         low1[r] = 0
         for k in range(k_hull):
             if sup[2, k] < sup[2, low1[r]]:
                 low1[r] = k
-        for i in range(3):
-            c_w[i] = R[i, 0] * cog_O[0] + R[i, 1] * cog_O[1] + R[i, 2] * cog_O[2] + t[i]
+        geo.transform_point_into(C[r], cog_O, c_w)
         # The pads start at the hull's extreme points (ties: lowest y, as the reference's CGAL order).
         n = hn[r]
         hx_min, hx_max = np.inf, -np.inf

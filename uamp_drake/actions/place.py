@@ -137,13 +137,6 @@ def _rotate(R: np.ndarray, v0, v1, v2):
 
 
 @numba.njit(**_JIT)
-def _transform_into(X: np.ndarray, p: np.ndarray, out: np.ndarray) -> None:
-    """``out (3,) = X[:3, :3] p + X[:3, 3]`` for a homogeneous transform ``X``."""
-    for i in range(3):
-        out[i] = X[i, 0] * p[0] + X[i, 1] * p[1] + X[i, 2] * p[2] + X[i, 3]
-
-
-@numba.njit(**_JIT)
 def _motion_into(w1, w2, w3, g, flip, skip, support_z, rot1, rot2, out) -> None:
     """World motion ``out (4, 4)`` of the placed part for fixed contacts (ALGORITHMS.md §3.1–3.3).
 
@@ -399,7 +392,7 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
             zmin = min(zmin, wz[j])
         while wz[i1] > zmin + tie:  # the first vertex within tie of the lowest
             i1 += 1
-        _transform_into(C, cog, g)
+        geo.transform_point_into(C, cog, g)
         i2, theta1, skip, c = _phase2(g, i1, tie, angle_tol, contact, balance, s)
         ax, ay = _tilt_axis(s.wx[i1] - g[0], s.wy[i1] - g[1], skip)
         _axis_angle_into(ax, ay, 0.0, theta1, rot1)
@@ -435,8 +428,8 @@ def _fixed_contact_batch(X_WG, G_inv, X_GO, fixed, cog, sense, skip, support_z, 
     for m in range(X_GO.shape[0]):
         geo.mm4_into(X_WG, X_GO[m], C)
         for i in range(3):
-            _transform_into(C, fixed[i], p[i])
-        _transform_into(C, cog, g)
+            geo.transform_point_into(C, fixed[i], p[i])
+        geo.transform_point_into(C, cog, g)
         _motion_into(p[0], p[1], p[2], g, sense, skip, support_z, rot1, rot2, motion)
         geo.mm4_into(G_inv, motion, tmp)
         geo.mm4_into(tmp, C, out[m])

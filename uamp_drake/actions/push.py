@@ -139,14 +139,12 @@ def _cog_rows(X_GO, C, cog, mask, half_thickness, center_y, c2, bad) -> None:
     """Per particle: the CoG's coordinate across the pushing face ``center_y (N,)`` (gripper frame), the CoG in
     the rotated world frame ``c2 (N, 3)`` (poses ``C``), and ``bad (N,)``: the CoG is outside the face
     (|center_y| > ``half_thickness``) or nothing of the part is in the pushed region (no ``mask (N, M)`` point).
-    Products summed like :func:`._geometry.transform_batch` (x, y, z, then the translation)."""
-    x, y, z = cog[0], cog[1], cog[2]
+    (:func:`._geometry.transform_point_into`)."""
+    g = np.empty(3)
     for n in range(X_GO.shape[0]):
-        r = X_GO[n]
-        center_y[n] = r[1, 0] * x + r[1, 1] * y + r[1, 2] * z + r[1, 3]
-        q = C[n]
-        for i in range(3):
-            c2[n, i] = q[i, 0] * x + q[i, 1] * y + q[i, 2] * z + q[i, 3]
+        geo.transform_point_into(X_GO[n], cog, g)
+        center_y[n] = g[1]
+        geo.transform_point_into(C[n], cog, c2[n])
         found = False
         for j in range(mask.shape[1]):
             if mask[n, j]:

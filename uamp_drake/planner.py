@@ -37,6 +37,7 @@ import hashlib
 import heapq
 import itertools
 import time
+import warnings
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -525,7 +526,12 @@ class Planner:
         _FORKED = (self, root, root_score, actions, depth, kinds)
         try:
             ctx = multiprocessing.get_context("fork")
-            with ctx.Pool(min(processes, len(actions))) as pool:
+            with warnings.catch_warnings():
+                # The batch kernels' idle threads make this process multi-threaded; the forked workers never use
+                # them (uamp_drake.actions._parallel runs worker processes serially), so fork is safe here.
+                warnings.filterwarnings("ignore", r".*multi-threaded, use of fork\(\)", DeprecationWarning)
+                pool = ctx.Pool(min(processes, len(actions)))
+            with pool:
                 parts = pool.map(_subtree_in_worker, range(len(actions)), chunksize=1)
         finally:
             _FORKED = None

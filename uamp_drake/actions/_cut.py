@@ -33,9 +33,11 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba.typed import List
 
 from uamp_drake.actions._geometry import append_distinct
 from uamp_drake.actions._hull import _hull_rows
+from uamp_drake.actions._parallel import block, row_chunks
 
 _INSIDE_EPS = 1e-12  # metres; crossing points are on a plane up to rounding
 _MAX_PLANES = 21  # the candidate selection packs 3 bits per plane into an int64
@@ -338,7 +340,7 @@ def cut_checked(
     line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=bool)
     return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
+        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant, row_chunks(len(planes)),
     ))  # fmt: skip
 
 
@@ -502,8 +504,9 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
 
 @numba.njit(cache=True)
 def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
-                view, line, tie, drop_redundant):
-    """Candidate selection and per-particle evaluation of :func:`cut`; returns ``(points, mask, redundant)``."""
+                view, line, tie, drop_redundant, chunks):
+    """Candidate selection and per-particle evaluation of :func:`cut` (in ``chunks`` blocks of particles); returns
+    ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
@@ -522,10 +525,49 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     if drop_redundant:
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
-    buf, flags, counts = _evaluate(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge,
-                                   face_loc, n_face, edge_along, group_local, view, line, tie, drop_redundant,
-                                   vertices.shape[0])
-    return _gather(buf, flags, counts)
+    return _evaluate_chunks(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
+                            n_face, edge_along, group_local, view, line, tie, drop_redundant, vertices.shape[0], chunks)
+
+
+@numba.njit(parallel=True, cache=True)
+def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face,
+                     edge_along, group_local, view, line, tie, drop_redundant, n_vert, chunks):
+    """:func:`_evaluate` over ``chunks`` blocks of particles in parallel threads (:mod:`._parallel`; no thread is
+    started for one block), gathered into ``(points, mask, redundant)``."""
+    n_part = planes.shape[0]
+    bufs, flags, counts = List(), List(), List()
+    if chunks == 1:
+        buf, flag, count = _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
+                                     n_face, edge_along, group_local, view, line, tie, drop_redundant, n_vert)
+        bufs.append(buf)
+        flags.append(flag)
+        counts.append(count)
+    else:
+        for _ in range(chunks):
+            bufs.append(np.empty((0, 3)))
+            flags.append(np.empty(0, dtype=np.bool_))
+            counts.append(np.empty(0, dtype=np.int64))
+        for c in numba.prange(chunks):
+            lo, hi = block(n_part, chunks, c)
+            k = np.int64(c)  # the prange index is unsigned, list indices are signed
+            bufs[k], flags[k], counts[k] = _evaluate(planes[lo:hi], core_xyz, core_group, core_twin, xyz, some,
+                                                     edge_loc, n_edge, face_loc, n_face, edge_along, group_local,
+                                                     view, line, tie, drop_redundant, n_vert)
+    width = 1
+    for c in range(chunks):
+        for k in counts[c]:
+            width = max(width, k)
+    points = np.empty((n_part, width, 3))
+    mask = np.empty((n_part, width), dtype=np.bool_)
+    redundant = np.empty((n_part, width), dtype=np.bool_)
+    if chunks == 1:
+        _gather(bufs[0], flags[0], counts[0], points, mask, redundant)
+    else:
+        for c in numba.prange(chunks):
+            lo, hi = block(n_part, chunks, c)
+            k = np.int64(c)
+            _gather(bufs[k], flags[k], counts[k], points[lo:hi], mask[lo:hi], redundant[lo:hi])
+    return points, mask, redundant
 
 
 @numba.njit(cache=True)
@@ -864,18 +906,12 @@ def _inner_line_points(row, redundant, on, n, start, planes, view, line, tie, dr
 
 
 @numba.njit(cache=True)
-def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray):
-    """Rows ``(N, K, 3)``, mask and redundant flags ``(N, K)`` (K >= 1) from back-to-back points ``buf``,
-    ``flags`` and their ``counts``."""
-    n_part = counts.shape[0]
-    width = 1
-    for i in range(n_part):
-        width = max(width, counts[i])
-    points = np.empty((n_part, width, 3))
-    mask = np.empty((n_part, width), dtype=np.bool_)
-    redundant = np.empty((n_part, width), dtype=np.bool_)
+def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray, points: np.ndarray, mask: np.ndarray,
+            redundant: np.ndarray) -> None:
+    """Fill rows ``points (N, K, 3)``, ``mask`` and ``redundant`` ``(N, K)`` (zeros / False past each row's count)
+    from back-to-back points ``buf``, their ``flags`` and ``counts (N,)``."""
     row = 0
-    for i in range(n_part):
+    for i in range(counts.shape[0]):
         c = counts[i]
         for k in range(c):
             points[i, k, 0], points[i, k, 1], points[i, k, 2] = buf[row + k, 0], buf[row + k, 1], buf[row + k, 2]
@@ -885,7 +921,6 @@ def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray):
         mask[i, c:] = False
         redundant[i, c:] = False
         row += c
-    return points, mask, redundant
 
 
 @numba.njit(cache=True, inline="always")

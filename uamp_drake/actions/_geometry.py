@@ -26,6 +26,7 @@ from functools import cached_property
 import numba
 import numpy as np
 
+from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.se3 import _JIT, _inverse_into
 
 COMPLEX_STEP = 1e-30
@@ -218,7 +219,7 @@ def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     if X.ndim != 3 or X.shape[1:] != (4, 4) or p.ndim != 3 or p.shape[2] != 3 or len(p) != len(X):
         raise ValueError(f"need X (N, 4, 4) and p (N, K, 3), got {X.shape} and {p.shape}")
     out = np.empty(p.shape)
-    _transform_rows(X, p, out)
+    _transform_chunks(X, p, out, row_chunks(len(p)))
     return out
 
 
@@ -303,6 +304,17 @@ def _transform_rows(X, p, out) -> None:
             on[k, 0] = r00 * x + r01 * y + r02 * z + r03
             on[k, 1] = r10 * x + r11 * y + r12 * z + r13
             on[k, 2] = r20 * x + r21 * y + r22 * z + r23
+
+
+@numba.njit(parallel=True, **_JIT)
+def _transform_chunks(X, p, out, chunks: int) -> None:
+    """:func:`_transform_rows` over ``chunks`` blocks of rows in parallel threads (:mod:`._parallel`)."""
+    if chunks == 1:
+        _transform_rows(X, p, out)
+        return
+    for c in numba.prange(chunks):
+        lo, hi = block(p.shape[0], chunks, c)
+        _transform_rows(X[lo:hi], p[lo:hi], out[lo:hi])
 
 
 def common_row(X: np.ndarray, i: int, tol: float = 1e-14) -> np.ndarray | None:

@@ -29,6 +29,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 
+from uamp_drake.actions._parallel import block, row_chunks
+
 #: Rows with more points than this are pruned (Akl–Toussaint) before sorting.
 _PRUNE_MIN = 16
 _EPS = np.finfo(np.float64).eps
@@ -72,7 +74,8 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
     n, m = mask.shape
     index = np.zeros((n, max(m, 1)), dtype=np.int64)
     count = np.zeros(n, dtype=np.int64)
-    bad = _hull_rows(np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(mask), tie, index, count)
+    bad = _hull_chunks(np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(mask), tie, index, count,
+                       row_chunks(n))
     if bad >= 0:
         raise ValueError(f"xy row {bad} has a non-finite point where mask is True")
     h = max(int(count.max(initial=0)), 1)
@@ -367,4 +370,23 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
             vid[st[k]] = -1
         index[r, h:] = index[r, 0]
         count[r] = h
+    return -1
+
+
+@numba.njit(parallel=True, cache=True)
+def _hull_chunks(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, count: np.ndarray,
+                 chunks: int) -> int:
+    """:func:`_hull_rows` over ``chunks`` blocks of rows in parallel threads (:mod:`._parallel`)."""
+    n_rows = mask.shape[0]
+    if chunks == 1:
+        return _hull_rows(xy, mask, tie, index, count)
+    bad = np.full(chunks, -1, dtype=np.int64)
+    for c in numba.prange(chunks):
+        lo, hi = block(n_rows, chunks, c)
+        b = _hull_rows(xy[lo:hi], mask[lo:hi], tie, index[lo:hi], count[lo:hi])
+        if b >= 0:
+            bad[c] = lo + b
+    for c in range(chunks):
+        if bad[c] >= 0:
+            return bad[c]
     return -1

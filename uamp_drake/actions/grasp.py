@@ -66,6 +66,7 @@ from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_checked
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import _hull_rows, hull_2d
+from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
@@ -505,6 +506,21 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
             fd = -fd
 
 
+@numba.njit(parallel=True, cache=True)
+def _grasp_chunks(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie, angle_tol, flat, accept, balance,
+                  code, need_alt, idx, val, motion, low1, chunks):
+    """:func:`_grasp_rows` over ``chunks`` blocks of rows in parallel threads (:mod:`._parallel`)."""
+    if chunks == 1:
+        _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie, angle_tol, flat, accept, balance,
+                    code, need_alt, idx, val, motion, low1)
+        return
+    for c in numba.prange(chunks):
+        lo, hi = block(mask.shape[0], chunks, c)
+        _grasp_rows(u[lo:hi], mask[lo:hi], hidx[lo:hi], hn[lo:hi], C[lo:hi], hull_O, cog_O, x_center, max_opening,
+                    tie, angle_tol, flat, accept, balance, code[lo:hi], need_alt[lo:hi], idx[lo:hi], val[lo:hi],
+                    motion[lo:hi], low1[lo:hi])
+
+
 def grasp_poses(
     geom: geo.PartGeometry,
     X_WG: np.ndarray,
@@ -556,8 +572,9 @@ def grasp_poses(
     motion = np.zeros((n, 2, 4, 4))
     low1 = np.zeros(n, dtype=np.int64)
     max_opening = np.inf if legacy_x_closing else gripper.max_opening
-    _grasp_rows(u, np.ascontiguousarray(mask), hidx, hn, C, geom.hull_vertices, geom.cog, G_W[0, 3], max_opening,
-                tol.tie, tol.angle, tol.flat_angle, tol.accept, tol.balance, code, need_alt, idx, val, motion, low1)
+    _grasp_chunks(u, np.ascontiguousarray(mask), hidx, hn, C, geom.hull_vertices, geom.cog, G_W[0, 3], max_opening,
+                  tol.tie, tol.angle, tol.flat_angle, tol.accept, tol.balance, code, need_alt, idx, val, motion, low1,
+                  row_chunks(n))
 
     # A balanced start that does not end flat in either sense: if both senses lead to equivalent poses (a round
     # or symmetric part), the choice is immaterial: take the smaller turn. Otherwise the outcome is undetermined.

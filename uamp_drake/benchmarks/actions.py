@@ -16,8 +16,9 @@ For each part the scene is fixed, valid and representative of what the planner a
 
 Beliefs: σ = 1 mm in x, y and 0.05 rad in yaw (world); place adds 1 mm in z and 0.02 rad in roll/pitch. Reported:
 median wall time over ``--repeats`` of one update with 100 particles and in linearised mode (``*_ms``; also the
-median process CPU time, ``*_cpu_ms``, which is less sensitive to other jobs on a shared machine), plus the failing
-particle fraction (a failing action is still timed: the planner pays for it too).
+median process CPU time, ``*_cpu_ms``, summed over the threads), plus the failing particle fraction (a failing
+action is still timed: the planner pays for it too) and ``threads``, how many threads a 100-particle batch kernel
+ran on (:func:`uamp_drake.actions._parallel.row_chunks`; ``--threads 1`` times the serial kernels).
 """
 
 from __future__ import annotations
@@ -27,9 +28,11 @@ import json
 import time
 from pathlib import Path
 
+import numba
 import numpy as np
 
 from uamp_drake import se3
+from uamp_drake.actions._parallel import row_chunks
 from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
 from uamp_drake.actions.push import push_update
@@ -138,14 +141,20 @@ def _run(args: argparse.Namespace) -> int:
         from uamp_drake.part import load_wrs_parts
 
         sets["cad"] = load_wrs_parts(Path(args.cad))
+    if args.threads is not None:
+        if args.threads < 1:
+            raise SystemExit(f"--threads must be >= 1, got {args.threads}")
+        numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
+    threads = row_chunks(100)
     results: dict[str, dict[str, float]] = {}
     for label, parts in sets.items():
         for name, part in parts.items():
             key = name if label == "built-in" else f"cad:{name}"
-            results[key] = time_part(part, args.repeats) | {"vertices": len(part.vertices)}
+            results[key] = time_part(part, args.repeats) | {"vertices": len(part.vertices), "threads": threads}
     if args.json:
         print(json.dumps(results, indent=1))
         return 0
+    print(f"batch kernels on {threads} thread(s)")
     cols = ["place_ms", "grasp_ms", "push_ms", "place_linear_ms", "grasp_linear_ms", "push_linear_ms"]
     print(f"{'part':24s} {'V':>6s} " + " ".join(f"{c:>15s}" for c in cols) + "  failed(pl/gr/pu)")
     for key, row in results.items():
@@ -159,4 +168,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--cad", type=str, default=None, help="WRS2020 CAD folder (e.g. ../shared/wrs2020)")
     parser.add_argument("--json", action="store_true", help="print {part: {place_ms, ...}} as JSON")
     parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (median)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="threads for the batch kernels (default: numba's, at most the usable CPUs)")
     parser.set_defaults(func=_run)

@@ -51,6 +51,7 @@ import numpy as np
 
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
+from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import GripperModel
 from uamp_drake.se3 import _IN1, _IN2, _IN3, _JIT, _inverse_into
@@ -415,6 +416,18 @@ def _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index,
             geo.mm4_into(tmp, C, out_alt[n])
 
 
+@numba.njit(parallel=True, **_JIT)
+def _place_chunks(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index, flip, code, flags, chunks) -> None:
+    """:func:`_place_batch` over ``chunks`` blocks of particles in parallel threads (:mod:`._parallel`)."""
+    if chunks == 1:
+        _place_batch(vertices, cog, X_WG, X_GO, support_z, tol, out, out_alt, index, flip, code, flags)
+        return
+    for c in numba.prange(chunks):
+        lo, hi = block(X_GO.shape[0], chunks, c)
+        _place_batch(vertices, cog, X_WG, X_GO[lo:hi], support_z, tol, out[lo:hi], out_alt[lo:hi], index[lo:hi],
+                     flip[lo:hi], code[lo:hi], flags[lo:hi])
+
+
 _C3 = numba.complex128[:, :, ::1]
 
 
@@ -507,8 +520,8 @@ def place_poses(
     index, flip = np.empty((n, 4), dtype=np.int64), np.empty(n)
     code, flags = np.empty(n, dtype=np.int64), np.empty((n, 4), dtype=bool)
     tol = np.array([tolerances.tie, tolerances.angle, tolerances.contact, tolerances.flat_angle, tolerances.balance])
-    _place_batch(vertices, _as_array(cog, (3,), "cog"), X_WG, X_GO, float(support_z), tol, out, out_alt, index, flip,
-                 code, flags)
+    _place_chunks(vertices, _as_array(cog, (3,), "cog"), X_WG, X_GO, float(support_z), tol, out, out_alt, index,
+                  flip, code, flags, row_chunks(n))
     # CoG exactly above the contact line (code 2): both senses were evaluated; if both are stable and end in
     # equivalent poses (a round part lying on its side rolls by half a facet either way), the choice is immaterial
     # and the smaller turn is kept; otherwise it is an unstable equilibrium ("split": either way; "fail").

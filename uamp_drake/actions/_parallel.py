@@ -1,8 +1,8 @@
 """How many threads the compiled batch kernels split their particles (rows) over.
 
 The per-particle kernels of the cut, the projected hull, the grasp walk, the batch transform and the place model
-are independent from row to row, so each has a ``…_chunks`` variant that runs contiguous blocks of rows in numba ``prange`` threads and
-gives bit-identical results. :func:`row_chunks` decides the number of blocks for a batch:
+are independent from row to row, so each has a ``…_chunks`` variant that runs contiguous blocks of rows in numba
+``prange`` threads and gives bit-identical results. :func:`row_chunks` decides the number of blocks for a batch:
 
 * 1 (serial) in a process started by :mod:`multiprocessing` or forked (``os.fork``) after this module was imported:
   worker pools already spread their work over the cores, and GNU OpenMP, numba's usual threading layer, aborts a

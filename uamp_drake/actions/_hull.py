@@ -103,11 +103,12 @@ def _straight(ox: float, oy: float, ax: float, ay: float, bx: float, by: float, 
 
 
 @numba.njit(cache=True)
-def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float, edge: np.ndarray) -> int:
+def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float, edge: np.ndarray,
+           inside: np.ndarray) -> int:
     """Akl–Toussaint: drop (in place, order kept) the points farther than 2·``tie`` (plus rounding) inside every edge
     of the polygon of the extreme points in the eight directions k·45°; returns the new count.
 
-    ``edge (8, 5)`` is scratch (per edge: origin x, y, direction x, y, threshold).
+    ``edge (8, 5)`` (per edge: origin x, y, direction x, y, threshold) and ``inside (>= n,)`` bool are scratch.
     """
     # Extreme point per direction k·45° (counter-clockwise from +x): the first point of largest x, x + y, y, ...
     e0 = e1 = e2 = e3 = e4 = e5 = e6 = e7 = 0
@@ -147,16 +148,29 @@ def _prune(px: np.ndarray, py: np.ndarray, pc: np.ndarray, n: int, tie: float, e
             n_edges += 1
     if n_edges < 3:  # a point or a segment: nothing is strictly inside
         return n
-    kept = 0
+    for e in range(n_edges, 8):  # absent edges: a test every point passes
+        edge[e, 0], edge[e, 1], edge[e, 2], edge[e, 3], edge[e, 4] = 0.0, 0.0, 0.0, 0.0, -np.inf
+    # Inside every edge, tested without branches (the loop over the points vectorises), then compacted.
+    ox0, oy0, ux0, uy0, t0 = edge[0, 0], edge[0, 1], edge[0, 2], edge[0, 3], edge[0, 4]
+    ox1, oy1, ux1, uy1, t1 = edge[1, 0], edge[1, 1], edge[1, 2], edge[1, 3], edge[1, 4]
+    ox2, oy2, ux2, uy2, t2 = edge[2, 0], edge[2, 1], edge[2, 2], edge[2, 3], edge[2, 4]
+    ox3, oy3, ux3, uy3, t3 = edge[3, 0], edge[3, 1], edge[3, 2], edge[3, 3], edge[3, 4]
+    ox4, oy4, ux4, uy4, t4 = edge[4, 0], edge[4, 1], edge[4, 2], edge[4, 3], edge[4, 4]
+    ox5, oy5, ux5, uy5, t5 = edge[5, 0], edge[5, 1], edge[5, 2], edge[5, 3], edge[5, 4]
+    ox6, oy6, ux6, uy6, t6 = edge[6, 0], edge[6, 1], edge[6, 2], edge[6, 3], edge[6, 4]
+    ox7, oy7, ux7, uy7, t7 = edge[7, 0], edge[7, 1], edge[7, 2], edge[7, 3], edge[7, 4]
     for i in range(n):
         x, y = px[i], py[i]
-        inside = True
-        for e in range(n_edges):
-            if edge[e, 2] * (y - edge[e, 1]) - edge[e, 3] * (x - edge[e, 0]) <= edge[e, 4]:
-                inside = False
-                break
-        if not inside:
-            px[kept], py[kept], pc[kept] = x, y, pc[i]
+        inside[i] = (
+            (ux0 * (y - oy0) - uy0 * (x - ox0) > t0) & (ux1 * (y - oy1) - uy1 * (x - ox1) > t1)
+            & (ux2 * (y - oy2) - uy2 * (x - ox2) > t2) & (ux3 * (y - oy3) - uy3 * (x - ox3) > t3)
+            & (ux4 * (y - oy4) - uy4 * (x - ox4) > t4) & (ux5 * (y - oy5) - uy5 * (x - ox5) > t5)
+            & (ux6 * (y - oy6) - uy6 * (x - ox6) > t6) & (ux7 * (y - oy7) - uy7 * (x - ox7) > t7)
+        )
+    kept = 0
+    for i in range(n):
+        if not inside[i]:
+            px[kept], py[kept], pc[kept] = px[i], py[i], pc[i]
             kept += 1
     return kept
 
@@ -342,7 +356,7 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
     tx, ty, tc = np.empty(m), np.empty(m), np.empty(m, dtype=np.int64)
     st = np.empty(2 * m + 1, dtype=np.int64)
     prv, nxt = np.empty(2 * m + 1, dtype=np.int64), np.empty(2 * m + 1, dtype=np.int64)
-    edge = np.empty((8, 5))
+    edge, inside = np.empty((8, 5)), np.empty(m, dtype=np.bool_)
     vid = np.full(m, -1, dtype=np.int64)  # sorted position -> hull vertex number (-1: none), reset after each row
     near = np.empty(m, dtype=np.int64)
     for r in range(n_rows):
@@ -359,7 +373,7 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
             index[r, :] = 0
             continue
         if n > _PRUNE_MIN:
-            n = _prune(sx, sy, sc, n, tie, edge)
+            n = _prune(sx, sy, sc, n, tie, edge, inside)
         _lex_sort(sx, sy, sc, tx, ty, tc, n)
         h = _simplify(sx, sy, st, _chain(sx, sy, n, st), tie, prv, nxt)
         for k in range(h):

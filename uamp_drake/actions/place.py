@@ -248,9 +248,9 @@ def _phase3(g, i1, i2, rot1, code, tie, angle_tol, contact, flat_angle, balance,
     for j in range(dx.shape[0]):
         min_pos, min_neg = min(min_pos, pseudo[j]), min(min_neg, pseudo_neg[j])
     i_pos, _, flat_pos = geo.robust_min_angle(pseudo, min_pos, y, x, 1.0, angle_tol, flat_angle, s.cand_index,
-                                           s.cand_angle)
+                                              s.cand_angle)
     i_neg, _, flat_neg = geo.robust_min_angle(pseudo_neg, min_neg, y, x, -1.0, angle_tol, flat_angle, s.cand_index,
-                                           s.cand_angle)
+                                              s.cand_angle)
     flip = -1.0 if direction < 0.0 else 1.0
     if abs(direction) < contact and (flat_pos or flat_neg):
         flip = 1.0 if flat_pos else -1.0

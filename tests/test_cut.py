@@ -346,6 +346,39 @@ def test_inner_points_of_a_line_plane():
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])
 
 
+def test_inner_points_of_projected_edges():
+    # An upright 16-sided prism seen along z, cut by z <= 0.3: the bottom ring is inside, the top ring (same
+    # projections) outside. The crossings of the vertical edges repeat ring vertices (twins, flagged without a
+    # tie); those of the side faces' diagonals project inside the ring's edges, and with a tie they are flagged
+    # too. Either way the projected hull is the bottom ring's.
+    prism = trimesh.creation.cylinder(radius=0.01, height=0.02, sections=16)
+    edges = mesh_edges(prism.faces)
+    planes = np.array([[[0.0, 0.0, -1.0, 0.003]]])
+    view = np.array([0.0, 0.0, 1.0])
+    twins_only = cut(prism.vertices, edges, prism.faces, planes, view=view)
+    with_tie = cut(prism.vertices, edges, prism.faces, planes, view=view, tie=1e-10)
+    np.testing.assert_array_equal(with_tie.points, twins_only.points)
+    m = with_tie.mask[0]
+    pts, red, twin = with_tie.points[0][m], with_tie.redundant[0][m], twins_only.redundant[0][m]
+    crossing = np.abs(pts[:, 2] - 0.003) < 1e-12
+    radius = np.linalg.norm(pts[:, :2], axis=1)
+    on_ring = np.abs(radius - 0.01) < 1e-12
+    assert crossing.sum() == 32 and np.all(twin == (crossing & on_ring))
+    # Also flagged: the 16 diagonal crossings (inside the ring's edges), and the bottom face's centre (an inner
+    # core point).
+    assert np.all(red == (crossing | (radius < 1e-12)))
+    assert np.all(radius[crossing & ~on_ring] < 0.01 * (1.0 - 1e-3))  # strictly inside the ring
+    from uamp_drake.actions._hull import hull_2d
+
+    full = hull_2d(pts[None], np.ones((1, len(pts)), dtype=bool), 1e-10)
+    reduced = hull_2d(pts[None], ~red[None], 1e-10)
+    assert full[1][0] == reduced[1][0] == 16
+    np.testing.assert_array_equal(full[0], reduced[0])
+    assert np.all(np.abs(pts[full[0][0], 2] + 0.01) < 1e-12)  # bottom ring vertices
+    dropped = cut(prism.vertices, edges, prism.faces, planes, view=view, tie=1e-10, drop_redundant=True)
+    np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])
+
+
 def test_core_reduction_keeps_every_hull_vertex_and_marks_only_interior_points():
     # Random clouds (round, flat and elongated): the kept core contains every vertex of its hull; the vertices
     # marked deep are strictly inside that hull; a flat core (no interior) marks nothing.

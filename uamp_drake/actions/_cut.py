@@ -282,9 +282,13 @@ def cut(
           bulges that the hull's ``tie`` simplification removes anyway); near the ends, a point at the same place
           along the line as an earlier one (to rounding) is that point's twin;
         * *inner core points*: core points (inside the region for every particle) whose projection is inside the
-          polygon of the core's projected hull by more than 2·``tie`` — inside every particle's projected hull.
+          polygon of the core's projected hull by more than 2·``tie`` — inside every particle's projected hull;
+        * *inner edge points*: a crossing on an edge both of whose ends project where a vertex inside the region
+          for every particle projects (a cut point of every particle), farther than 2·``tie`` (and rounding)
+          from both ends of the projected edge: it lies inside a segment between two cut points (e.g. where a
+          horizontal plane crosses the diagonals of an upright prism's side faces).
     tie : float
-        The hull's tolerance [m] (inner line and core points are only looked for when it is > 0).
+        The hull's tolerance [m] (inner line, core and edge points are only looked for when it is > 0).
     drop_redundant : bool
         Leave the redundant candidates out (when only the projection's hull matters) instead of flagging them.
 
@@ -508,7 +512,7 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     """Candidate selection and per-particle evaluation of :func:`cut` (in ``chunks`` blocks of particles); returns
     ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
-    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, group_local = _select(
+    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
         _meeting_pairs(planes),
     )
@@ -526,19 +530,21 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
     return _evaluate_chunks(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                            n_face, edge_along, group_local, view, line, tie, drop_redundant, vertices.shape[0], chunks)
+                            n_face, edge_along, edge_span, group_local, view, line, tie, drop_redundant,
+                            vertices.shape[0], chunks)
 
 
 @numba.njit(parallel=True, cache=True)
 def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face,
-                     edge_along, group_local, view, line, tie, drop_redundant, n_vert, chunks):
+                     edge_along, edge_span, group_local, view, line, tie, drop_redundant, n_vert, chunks):
     """:func:`_evaluate` over ``chunks`` blocks of particles in parallel threads (:mod:`._parallel`; no thread is
     started for one block), gathered into ``(points, mask, redundant)``."""
     n_part = planes.shape[0]
     bufs, flags, counts = List(), List(), List()
     if chunks == 1:
         buf, flag, count = _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                                     n_face, edge_along, group_local, view, line, tie, drop_redundant, n_vert)
+                                     n_face, edge_along, edge_span, group_local, view, line, tie, drop_redundant,
+                                     n_vert)
         bufs.append(buf)
         flags.append(flag)
         counts.append(count)
@@ -551,8 +557,8 @@ def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_lo
             lo, hi = block(n_part, chunks, c)
             k = np.int64(c)  # the prange index is unsigned, list indices are signed
             bufs[k], flags[k], counts[k] = _evaluate(planes[lo:hi], core_xyz, core_group, core_twin, xyz, some,
-                                                     edge_loc, n_edge, face_loc, n_face, edge_along, group_local,
-                                                     view, line, tie, drop_redundant, n_vert)
+                                                     edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
+                                                     group_local, view, line, tie, drop_redundant, n_vert)
     width = 1
     for c in range(chunks):
         for k in counts[c]:
@@ -661,8 +667,9 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
     plane the straddling edges ``(P, E', 2)`` and per pair of planes the straddling triangles ``(P(P-1)/2, F', 3)``
     (local indices into ``xyz``, with their counts; none for a pair of planes that never meets, ``meeting``); per
-    straddling edge, whether it is parallel to ``view`` (its crossings can be twins) ``(P, E')``; per used vertex,
-    its projection group (:func:`_projection_groups`) ``(L,)``.
+    straddling edge, whether it is parallel to ``view`` (its crossings can be twins) and the length of its
+    projection if both its ends' projection groups hold a vertex inside for every particle (else 0) ``(P, E')``
+    each; per used vertex, its projection group (:func:`_projection_groups`) ``(L,)``.
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -697,6 +704,11 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
             if q != p:
                 cross[p] |= 4 << (3 * q)
 
+    # Projection groups holding a vertex inside the region for every particle: a point there is always in the cut.
+    held = np.zeros(n_vert, dtype=np.bool_)
+    for v in range(n_vert):
+        held[group[v]] = held[group[v]] or always[v]
+
     # Edges crossing plane p for some particle whose points can satisfy the other planes.
     n_edge = np.zeros(n_planes, dtype=np.int64)
     has_view = view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0
@@ -704,6 +716,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
         if not count_only:
             edge_loc = np.empty((n_planes, np.max(n_edge) if n_planes else 0, 2), dtype=np.int64)
             edge_along = np.zeros((n_planes, np.max(n_edge) if n_planes else 0), dtype=np.bool_)
+            edge_span = np.zeros((n_planes, np.max(n_edge) if n_planes else 0))
             n_edge[:] = 0
         for e in range(edges.shape[0]):
             a, b = edges[e, 0], edges[e, 1]
@@ -718,6 +731,8 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                     n_local = _use(b, local, used, n_local)
                     edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
                     edge_along[p, n_edge[p]] = has_view and _along(vertices[a], vertices[b], view)
+                    if has_view and held[group[a]] and held[group[b]]:
+                        edge_span[p, n_edge[p]] = _projected_length(vertices[a], vertices[b], view)
                 n_edge[p] += 1
 
     # Triangles straddling both planes of a pair for some particle.
@@ -743,8 +758,16 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                                 face_loc[pair, n_face[pair], k] = local[faces[f, k]]
                         n_face[pair] += 1
                     pair += 1
-    return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along,
+    return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
             group[used[:n_local]])
+
+
+@numba.njit(cache=True, inline="always")
+def _projected_length(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> float:
+    """Length [m] of the projection of the segment ``a → b`` along the unit ``view``."""
+    dx, dy, dz = b[0] - a[0], b[1] - a[1], b[2] - a[2]
+    along = dx * view[0] + dy * view[1] + dz * view[2]
+    return np.sqrt(max(0.0, dx * dx + dy * dy + dz * dz - along * along))
 
 
 @numba.njit(cache=True, inline="always")
@@ -757,14 +780,16 @@ def _along(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
-              group_local, view, line, tie, drop_redundant, n_vert):
+              edge_span, group_local, view, line, tie, drop_redundant, n_vert):
     """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
     of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is redundant
     (:func:`cut`; left out if ``drop_redundant``) ``(M,)`` and the count per particle.
 
     Twins: a vertex whose projection group already has a point of the particle (the core's twins are given), a
     crossing on an edge parallel to the view whose end vertices' groups already have one. Inner line points: on a
-    ``line`` plane, farther than 2·``tie`` (and rounding) from both extremes of the plane's points along it."""
+    ``line`` plane, farther than 2·``tie`` (and rounding) from both extremes of the plane's points along it. Inner
+    edge points: farther than that from both ends of an edge with a projected length ``edge_span`` (0 unless both
+    ends' groups always have a cut point)."""
     n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
     row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
     row_flag = np.zeros(row.shape[0], dtype=np.bool_)
@@ -778,6 +803,11 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     dist = np.empty((n_planes, n_local))
     x_l, y_l, z_l = xyz[:, 0].copy(), xyz[:, 1].copy(), xyz[:, 2].copy()
     stamp = np.zeros(n_vert, dtype=np.int64)  # per projection group, the last particle (+1) with a point on it
+    big = 0.0
+    for j in range(n_local):
+        big = max(big, abs(x_l[j]) + abs(y_l[j]) + abs(z_l[j]))
+    # Projected distance to an edge end beyond which a crossing is an inner edge point (none without a tie).
+    span_margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big if tie > 0.0 else np.inf
     total = 0
     for i in range(n_part):
         for k in range(n_core):
@@ -814,10 +844,11 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
                 z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
                 if _inside_others(planes, i, x, y, z, p, p):
-                    twin = False
+                    # Strictly inside the projected edge, whose two ends always have a cut point (edge_span > 0).
+                    twin = min(t, 1.0 - t) * edge_span[p, k] > span_margin
                     if edge_along[p, k]:
                         ga, gb = group_local[a], group_local[b]
-                        twin = stamp[ga] == i + 1 or stamp[gb] == i + 1
+                        twin = twin or stamp[ga] == i + 1 or stamp[gb] == i + 1
                         stamp[ga], stamp[gb] = i + 1, i + 1
                     if twin and drop_redundant:
                         continue

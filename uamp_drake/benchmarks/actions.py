@@ -32,6 +32,7 @@ import numba
 import numpy as np
 
 from uamp_drake import se3
+from uamp_drake.actions import _allocator as allocator
 from uamp_drake.actions._parallel import row_chunks
 from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
@@ -154,7 +155,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.json:
         print(json.dumps(results, indent=1))
         return 0
-    print(f"batch kernels on {threads} thread(s)")
+    heap = "freed heap kept (glibc thresholds fixed)" if allocator.applied else "allocator defaults"
+    print(f"batch kernels on {threads} thread(s); {heap}")
     cols = ["place_ms", "grasp_ms", "push_ms", "place_linear_ms", "grasp_linear_ms", "push_linear_ms"]
     print(f"{'part':24s} {'V':>6s} " + " ".join(f"{c:>15s}" for c in cols) + "  failed(pl/gr/pu)")
     for key, row in results.items():

@@ -277,7 +277,8 @@ def test_twins_of_a_box_seen_along_an_edge():
         cut(box.vertices, edges, box.faces, planes, view=np.array([0.0, 0.0, 1.0]), tie=-1.0)
 
 
-@pytest.mark.parametrize("name", ["idler_spacer", "bearing", "shaft", "panel_motor", "motor_pulley"])
+@pytest.mark.parametrize("name", ["idler_spacer", "bearing", "shaft", "panel_motor", "motor_pulley", "end_cap",
+                                  "idler_pin"])
 def test_redundant_points_change_no_projected_hull(name):
     """On the grasp and push scenes of ``uamp bench actions`` (parts resting on a face, yaw noise), leaving the
     redundant points (twins, inner line points) out of the projected hull gives the same hull vertices (same
@@ -377,6 +378,18 @@ def test_inner_points_of_projected_edges():
     assert np.all(np.abs(pts[full[0][0], 2] + 0.01) < 1e-12)  # bottom ring vertices
     dropped = cut(prism.vertices, edges, prism.faces, planes, view=view, tie=1e-10, drop_redundant=True)
     np.testing.assert_array_equal(dropped.points[0][dropped.mask[0]], pts[~red])
+
+
+def test_depth_inside_the_core_polygon():
+    # The core: the corners of a 2 x 2 square (z = 0 and z = 1, seen along z). The depth is the distance to the
+    # nearest side inside, negative outside, and -inf without a polygon (too few points).
+    square = np.array([[x, y, z] for z in (0.0, 1.0) for x in (-1.0, 1.0) for y in (-1.0, 1.0)])
+    view = np.array([0.0, 0.0, 1.0])
+    lines = _cut._core_lines(square, view, 1e-9)
+    assert lines.shape == (4, 3)
+    probe = np.array([[0.0, 0.0, 5.0], [0.5, -0.2, 0.0], [0.9, 0.9, -3.0], [1.5, 0.0, 0.0], [1.0, 1.0, 0.0]])
+    np.testing.assert_allclose(_cut._depths(probe, view, lines), [1.0, 0.5, 0.1, -0.5, 0.0], atol=1e-15)
+    assert np.all(_cut._depths(probe, view, np.empty((0, 3))) == -np.inf)
 
 
 def test_core_reduction_keeps_every_hull_vertex_and_marks_only_interior_points():

@@ -281,12 +281,16 @@ def cut(
           segment between them, so are no hull vertex and not within ``tie`` of one (up to rounding-level
           bulges that the hull's ``tie`` simplification removes anyway); near the ends, a point at the same place
           along the line as an earlier one (to rounding) is that point's twin;
-        * *inner core points*: core points (inside the region for every particle) whose projection is inside the
-          polygon of the core's projected hull by more than 2·``tie`` — inside every particle's projected hull;
+        * *inner core points*: candidates whose projection is inside the polygon of the core's projected hull
+          (the core: the vertices inside the region for every particle) by more than 2·``tie`` — inside every
+          particle's projected hull. For a vertex inside for some particles that is its depth; for a crossing,
+          the bound that the depth's concavity gives from the depths of its edge's ends;
         * *inner edge points*: a crossing on an edge both of whose ends project where a vertex inside the region
           for every particle projects (a cut point of every particle), farther than 2·``tie`` (and rounding)
           from both ends of the projected edge: it lies inside a segment between two cut points (e.g. where a
-          horizontal plane crosses the diagonals of an upright prism's side faces).
+          horizontal plane crosses the diagonals of an upright prism's side faces);
+        * a crossing within the projection groups' tolerance of an end of its edge (the end lies on the plane,
+          to rounding) is a twin if that end's group already has a point of the particle.
     tie : float
         The hull's tolerance [m] (inner line, core and edge points are only looked for when it is > 0).
     drop_redundant : bool
@@ -524,27 +528,38 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     for k in range(core.shape[0]):
         core_twin[k] = seen[core_group[k]]
         seen[core_group[k]] = True
+    lines = np.empty((0, 3))
     if tie > 0.0 and (view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0) and core.shape[0] > 3:
-        _mark_inner_core(vertices[core], view, tie, core_twin)
+        lines = _core_lines(vertices[core], view, tie)
+    depth = _depths(xyz, view, lines)  # per used vertex
+    if lines.shape[0]:
+        core_xyz = vertices[core]
+        core_depth = _depths(core_xyz, view, lines)
+        big = 0.0
+        for k in range(core.shape[0]):
+            big = max(big, abs(core_xyz[k, 0]) + abs(core_xyz[k, 1]) + abs(core_xyz[k, 2]))
+        margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big
+        for k in range(core.shape[0]):
+            core_twin[k] = core_twin[k] or core_depth[k] > margin
     if drop_redundant:
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
     return _evaluate_chunks(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                            n_face, edge_along, edge_span, group_local, view, line, tie, drop_redundant,
+                            n_face, edge_along, edge_span, depth, group_local, view, line, tie, drop_redundant,
                             vertices.shape[0], chunks)
 
 
 @numba.njit(parallel=True, cache=True)
 def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face,
-                     edge_along, edge_span, group_local, view, line, tie, drop_redundant, n_vert, chunks):
+                     edge_along, edge_span, depth, group_local, view, line, tie, drop_redundant, n_vert, chunks):
     """:func:`_evaluate` over ``chunks`` blocks of particles in parallel threads (:mod:`._parallel`; no thread is
     started for one block), gathered into ``(points, mask, redundant)``."""
     n_part = planes.shape[0]
     bufs, flags, counts = List(), List(), List()
     if chunks == 1:
         buf, flag, count = _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                                     n_face, edge_along, edge_span, group_local, view, line, tie, drop_redundant,
-                                     n_vert)
+                                     n_face, edge_along, edge_span, depth, group_local, view, line, tie,
+                                     drop_redundant, n_vert)
         bufs.append(buf)
         flags.append(flag)
         counts.append(count)
@@ -557,7 +572,7 @@ def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_lo
             lo, hi = block(n_part, chunks, c)
             k = np.int64(c)  # the prange index is unsigned, list indices are signed
             bufs[k], flags[k], counts[k] = _evaluate(planes[lo:hi], core_xyz, core_group, core_twin, xyz, some,
-                                                     edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
+                                                     edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, depth,
                                                      group_local, view, line, tie, drop_redundant, n_vert)
     width = 1
     for c in range(chunks):
@@ -592,10 +607,12 @@ def _projected(points: np.ndarray, view: np.ndarray) -> tuple[np.ndarray, np.nda
 
 
 @numba.njit(cache=True)
-def _mark_inner_core(core_xyz: np.ndarray, view: np.ndarray, tie: float, redundant: np.ndarray) -> None:
-    """Set ``redundant`` for the core points whose projection is inside the convex polygon of the core's
-    projected hull vertices (:func:`._hull.hull_2d`) by more than 2·``tie`` (and rounding): they are inside every
-    particle's projected hull by that much, so neither a vertex of it nor within ``tie`` of one."""
+def _core_lines(core_xyz: np.ndarray, view: np.ndarray, tie: float) -> np.ndarray:
+    """The edges of the convex polygon of the core's projected hull vertices (:func:`._hull.hull_2d`; the
+    projection of :func:`_projected`) as lines ``(H, 3)``: ``(nx, ny, c)`` with a unit inward normal, so that
+    :func:`_depths` is the distance inside the polygon. None (0 rows) for fewer than 3 vertices.
+
+    The core is in every particle's cut, so its polygon is inside every particle's projected hull."""
     px, py = _projected(core_xyz, view)
     m = core_xyz.shape[0]
     xy = np.empty((1, m, 2))
@@ -603,23 +620,29 @@ def _mark_inner_core(core_xyz: np.ndarray, view: np.ndarray, tie: float, redunda
     index, count = np.zeros((1, m), dtype=np.int64), np.zeros(1, dtype=np.int64)
     _hull_rows(xy, np.ones((1, m), dtype=np.bool_), tie, index, count)
     h = count[0]
-    if h < 3:
-        return
-    big = 0.0
-    for k in range(m):
-        big = max(big, abs(px[k]) + abs(py[k]))
-    margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big
-    for k in range(m):
-        inside = True
-        for e in range(h):
-            a, b = index[0, e], index[0, (e + 1) % h]
-            ux, uy = px[b] - px[a], py[b] - py[a]
-            # CCW polygon: the interior is on the left of each edge.
-            if ux * (py[k] - py[a]) - uy * (px[k] - px[a]) <= margin * np.sqrt(ux * ux + uy * uy):
-                inside = False
-                break
-        if inside:
-            redundant[k] = True
+    lines = np.empty((h if h >= 3 else 0, 3))
+    for e in range(lines.shape[0]):
+        a, b = index[0, e], index[0, (e + 1) % h]
+        ux, uy = px[b] - px[a], py[b] - py[a]
+        norm = np.sqrt(ux * ux + uy * uy)
+        # CCW polygon: the interior is on the left of each edge.
+        lines[e, 0], lines[e, 1] = -uy / norm, ux / norm
+        lines[e, 2] = -(lines[e, 0] * px[a] + lines[e, 1] * py[a])
+    return lines
+
+
+@numba.njit(cache=True)
+def _depths(points: np.ndarray, view: np.ndarray, lines: np.ndarray) -> np.ndarray:
+    """``(M,)`` the smallest signed distance [m] of the projections of ``points (M, 3)`` to the lines of
+    :func:`_core_lines` (positive inside the polygon; -inf without one). It is concave, so along a segment, or
+    over a triangle, it is at least the weighted mean of its values at the ends or corners."""
+    px, py = _projected(points, view)
+    out = np.full(points.shape[0], -np.inf if lines.shape[0] == 0 else np.inf)
+    for e in range(lines.shape[0]):
+        nx, ny, c = lines[e, 0], lines[e, 1], lines[e, 2]
+        for k in range(points.shape[0]):
+            out[k] = min(out[k], nx * px[k] + ny * py[k] + c)
+    return out
 
 
 @numba.njit(cache=True)
@@ -780,16 +803,17 @@ def _along(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
-              edge_span, group_local, view, line, tie, drop_redundant, n_vert):
+              edge_span, depth, group_local, view, line, tie, drop_redundant, n_vert):
     """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
     of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is redundant
     (:func:`cut`; left out if ``drop_redundant``) ``(M,)`` and the count per particle.
 
     Twins: a vertex whose projection group already has a point of the particle (the core's twins are given), a
-    crossing on an edge parallel to the view whose end vertices' groups already have one. Inner line points: on a
-    ``line`` plane, farther than 2·``tie`` (and rounding) from both extremes of the plane's points along it. Inner
-    edge points: farther than that from both ends of an edge with a projected length ``edge_span`` (0 unless both
-    ends' groups always have a cut point)."""
+    crossing on an edge parallel to the view whose end vertices' groups already have one, or on an end vertex (to
+    the group tolerance) whose group has one. Inner line points: on a ``line`` plane, farther than 2·``tie`` (and
+    rounding) from both extremes of the plane's points along it. Inner edge points: farther than that from both
+    ends of an edge with a projected length ``edge_span`` (0 unless both ends' groups always have a cut point).
+    Inner core points: a ``depth`` (per used vertex, :func:`_depths`), or its bound on a crossing, beyond that."""
     n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
     row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
     row_flag = np.zeros(row.shape[0], dtype=np.bool_)
@@ -806,6 +830,10 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     big = 0.0
     for j in range(n_local):
         big = max(big, abs(x_l[j]) + abs(y_l[j]) + abs(z_l[j]))
+    size = 0.0
+    for c in range(3):
+        size = max(size, np.max(xyz[:, c]) - np.min(xyz[:, c])) if n_local else 0.0
+    same2 = (_PARALLEL_SIN * size) ** 2  # squared distance within which points share a projection group
     # Projected distance to an edge end beyond which a crossing is an inner edge point (none without a tie).
     span_margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big if tie > 0.0 else np.inf
     total = 0
@@ -824,7 +852,7 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 ok = ok and dist[p, j] >= 0.0
             if ok:
                 g = group_local[j]
-                twin = stamp[g] == i + 1
+                twin = stamp[g] == i + 1 or depth[j] > span_margin
                 stamp[g] = i + 1
                 if twin and drop_redundant:
                     continue
@@ -844,12 +872,25 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
                 z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
                 if _inside_others(planes, i, x, y, z, p, p):
-                    # Strictly inside the projected edge, whose two ends always have a cut point (edge_span > 0).
-                    twin = min(t, 1.0 - t) * edge_span[p, k] > span_margin
+                    # Strictly inside the projected edge, whose two ends always have a cut point (edge_span > 0),
+                    # or inside the core's polygon (the depth is concave).
+                    twin = (min(t, 1.0 - t) * edge_span[p, k] > span_margin
+                            or (1.0 - t) * depth[a] + t * depth[b] > span_margin)
                     if edge_along[p, k]:
                         ga, gb = group_local[a], group_local[b]
                         twin = twin or stamp[ga] == i + 1 or stamp[gb] == i + 1
                         stamp[ga], stamp[gb] = i + 1, i + 1
+                    else:  # a crossing within the group tolerance of an end vertex (on the plane) is on its group
+                        g = -1
+                        ex, ey, ez = xyz[b, 0] - xyz[a, 0], xyz[b, 1] - xyz[a, 1], xyz[b, 2] - xyz[a, 2]
+                        length2 = ex * ex + ey * ey + ez * ez
+                        if t * t * length2 <= same2:
+                            g = group_local[a]
+                        elif (1.0 - t) * (1.0 - t) * length2 <= same2:
+                            g = group_local[b]
+                        if g >= 0:
+                            twin = twin or stamp[g] == i + 1
+                            stamp[g] = i + 1
                     if twin and drop_redundant:
                         continue
                     row[n, 0], row[n, 1], row[n, 2] = x, y, z

@@ -516,31 +516,33 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     """Candidate selection and per-particle evaluation of :func:`cut` (in ``chunks`` blocks of particles); returns
     ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
-    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local = _select(
-        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
-        _meeting_pairs(planes),
-    )
-    # The core's redundant points are the same for every particle: twins, and (with a tie) the points inside the
-    # hull of the core's projection by more than 2·tie, which are inside every particle's projected hull.
-    core_group = group[core]
-    core_twin = np.zeros(core.shape[0], dtype=np.bool_)
-    seen = np.zeros(vertices.shape[0], dtype=np.bool_)
-    for k in range(core.shape[0]):
-        core_twin[k] = seen[core_group[k]]
-        seen[core_group[k]] = True
+    # With a tie, the polygon of the core's projection: candidates deeper inside it than 2·tie (and rounding) are
+    # inside every particle's projected hull. Left out, vertices that deep take no part at all (with their edges
+    # and triangles: every point on them is as deep).
     lines = np.empty((0, 3))
     if tie > 0.0 and (view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0) and core.shape[0] > 3:
         lines = _core_lines(vertices[core], view, tie)
-    depth = _depths(xyz, view, lines)  # per used vertex
+    skip = np.zeros(vertices.shape[0], dtype=np.bool_)
+    margin = np.inf
     if lines.shape[0]:
-        core_xyz = vertices[core]
-        core_depth = _depths(core_xyz, view, lines)
         big = 0.0
-        for k in range(core.shape[0]):
-            big = max(big, abs(core_xyz[k, 0]) + abs(core_xyz[k, 1]) + abs(core_xyz[k, 2]))
+        for v in range(vertices.shape[0]):
+            big = max(big, abs(vertices[v, 0]) + abs(vertices[v, 1]) + abs(vertices[v, 2]))
         margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big
-        for k in range(core.shape[0]):
-            core_twin[k] = core_twin[k] or core_depth[k] > margin
+        if drop_redundant:
+            skip = _depths(vertices, view, lines) > margin
+    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local = _select(
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
+        _meeting_pairs(planes), skip,
+    )
+    depth = _depths(xyz, view, lines)  # per used vertex
+    # The core's redundant points are the same for every particle: twins, and those deep inside the polygon.
+    core_group = group[core]
+    core_twin = _depths(vertices[core], view, lines) > margin
+    seen = np.zeros(vertices.shape[0], dtype=np.bool_)
+    for k in range(core.shape[0]):
+        core_twin[k] = core_twin[k] or seen[core_group[k]]
+        seen[core_group[k]] = True
     if drop_redundant:
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
@@ -684,7 +686,7 @@ def _find(root: np.ndarray, v: int) -> int:
 
 @numba.njit(cache=True)
 def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
-            meeting):
+            meeting, skip):
     """The candidates that can contribute for some particle, over a compact table of the vertices they use.
 
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
@@ -692,7 +694,8 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     (local indices into ``xyz``, with their counts; none for a pair of planes that never meets, ``meeting``); per
     straddling edge, whether it is parallel to ``view`` (its crossings can be twins) and the length of its
     projection if both its ends' projection groups hold a vertex inside for every particle (else 0) ``(P, E')``
-    each; per used vertex, its projection group (:func:`_projection_groups`) ``(L,)``.
+    each; per used vertex, its projection group (:func:`_projection_groups`) ``(L,)``. Vertices flagged in
+    ``skip (V,)``, and edges and triangles all of whose vertices are, are left out.
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -703,7 +706,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     some = np.empty(n_vert, dtype=np.int64)
     n_some = 0
     for v in range(n_vert):
-        ok = not (always[v] or deep[v]) and vertex_keep[v]
+        ok = not (always[v] or deep[v] or skip[v]) and vertex_keep[v]
         for p in range(n_planes):
             ok = ok and dmax[p, v] >= 0.0
         if ok:
@@ -743,7 +746,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
             n_edge[:] = 0
         for e in range(edges.shape[0]):
             a, b = edges[e, 0], edges[e, 1]
-            if deep[a] and deep[b]:
+            if (deep[a] and deep[b]) or (skip[a] and skip[b]):
                 continue
             c = code[a] | code[b]
             for p in range(n_planes):
@@ -767,7 +770,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
             n_face[:] = 0
         for f in range(faces.shape[0]):
             u, v, w = faces[f, 0], faces[f, 1], faces[f, 2]
-            if deep[u] and deep[v] and deep[w]:
+            if (deep[u] and deep[v] and deep[w]) or (skip[u] and skip[v] and skip[w]):
                 continue
             c = code[u] | code[v] | code[w]
             pair = 0

@@ -255,6 +255,13 @@ def _simplify(sx: np.ndarray, sy: np.ndarray, st: np.ndarray, h: int, tie: float
     links of at least ``h`` entries) and the pass goes on with its successor.
     """
     if h > 2:
+        # A vertex can only be dropped after one is dropped in the first pass: none is, typically.
+        straight = _straight(sx[st[h - 1]], sy[st[h - 1]], sx[st[0]], sy[st[0]], sx[st[1]], sy[st[1]], tie)
+        for i in range(1, h):
+            u, v, w = st[i - 1], st[i], st[(i + 1) % h]
+            straight = straight or _straight(sx[u], sy[u], sx[v], sy[v], sx[w], sy[w], tie)
+        if not straight:
+            return h
         for i in range(h):
             prv[i], nxt[i] = i - 1, i + 1
         prv[0], nxt[h - 1] = h - 1, 0

@@ -834,8 +834,8 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     for j in range(n_local):
         big = max(big, abs(x_l[j]) + abs(y_l[j]) + abs(z_l[j]))
     size = 0.0
-    for c in range(3):
-        size = max(size, np.max(xyz[:, c]) - np.min(xyz[:, c])) if n_local else 0.0
+    for c in range(3 if n_local else 0):
+        size = max(size, np.max(xyz[:, c]) - np.min(xyz[:, c]))
     same2 = (_PARALLEL_SIN * size) ** 2  # squared distance within which points share a projection group
     # Projected distance to an edge end beyond which a crossing is an inner edge point (none without a tie).
     span_margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big if tie > 0.0 else np.inf

@@ -17,6 +17,7 @@ builds all of them in one compiled kernel (numba) that loops over the batch rows
 6. **Representatives**: each hull vertex is replaced by the lowest-column point among the points coincident with
    it, i.e. within ``tie`` of it and strictly nearer to it than to any other hull vertex (so the choice does not
    depend on the sort and no two vertices share a point); only vertices within 2·``tie`` in x of it can be nearer.
+   A row whose sorted points are all more than ``tie`` apart in x has none: each vertex is its own.
 
 The result is the list of extreme points in counter-clockwise order from the lexicographically smallest point
 (x, then y; its successor if step 5 drops it), like the reference's CGAL hull. Degenerate rows: no point gives
@@ -383,12 +384,19 @@ def _hull_rows(xy: np.ndarray, mask: np.ndarray, tie: float, index: np.ndarray, 
             n = _prune(sx, sy, sc, n, tie, edge, inside)
         _lex_sort(sx, sy, sc, tx, ty, tc, n)
         h = _simplify(sx, sy, st, _chain(sx, sy, n, st), tie, prv, nxt)
-        for k in range(h):
-            vid[st[k]] = k
-        for k in range(h):
-            index[r, k] = _representative(sx, sy, sc, n, st, k, tie, vid, near)
-        for k in range(h):
-            vid[st[k]] = -1
+        apart = True  # no two points within tie in x: each vertex is its own representative
+        for i in range(1, n):
+            apart = apart and sx[i] - sx[i - 1] > tie
+        if apart:
+            for k in range(h):
+                index[r, k] = sc[st[k]]
+        else:
+            for k in range(h):
+                vid[st[k]] = k
+            for k in range(h):
+                index[r, k] = _representative(sx, sy, sc, n, st, k, tie, vid, near)
+            for k in range(h):
+                vid[st[k]] = -1
         index[r, h:] = index[r, 0]
         count[r] = h
     return -1

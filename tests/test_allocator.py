@@ -17,8 +17,7 @@ _PROBE = textwrap.dedent(
     """
     import resource
     import numpy as np
-    import uamp_drake.actions._allocator as allocator
-    import uamp_drake.actions  # noqa: F401  (sets the thresholds)
+    import uamp_drake.actions._allocator as allocator  # importing uamp_drake.actions sets the thresholds
     faults = []
     for _ in range(3):
         f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt

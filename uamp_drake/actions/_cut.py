@@ -525,10 +525,7 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     skip = np.zeros(vertices.shape[0], dtype=np.bool_)
     margin = np.inf
     if lines.shape[0]:
-        big = 0.0
-        for v in range(vertices.shape[0]):
-            big = max(big, abs(vertices[v, 0]) + abs(vertices[v, 1]) + abs(vertices[v, 2]))
-        margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big
+        margin = _tie_margin(tie, vertices)
         if drop_redundant:
             skip = _depths(vertices, view, lines) > margin
     xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local = _select(
@@ -631,6 +628,16 @@ def _core_lines(core_xyz: np.ndarray, view: np.ndarray, tie: float) -> np.ndarra
         lines[e, 0], lines[e, 1] = -uy / norm, ux / norm
         lines[e, 2] = -(lines[e, 0] * px[a] + lines[e, 1] * py[a])
     return lines
+
+
+@numba.njit(cache=True)
+def _tie_margin(tie: float, points: np.ndarray) -> float:
+    """2·``tie`` [m] and the rounding of the distance tests on ``points (M, 3)``: the margin by which a candidate
+    must be inside a segment or polygon of cut points to be neither a hull vertex nor within ``tie`` of one."""
+    big = 0.0
+    for k in range(points.shape[0]):
+        big = max(big, abs(points[k, 0]) + abs(points[k, 1]) + abs(points[k, 2]))
+    return 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big
 
 
 @numba.njit(cache=True)
@@ -830,15 +837,12 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     dist = np.empty((n_planes, n_local))
     x_l, y_l, z_l = xyz[:, 0].copy(), xyz[:, 1].copy(), xyz[:, 2].copy()
     stamp = np.zeros(n_vert, dtype=np.int64)  # per projection group, the last particle (+1) with a point on it
-    big = 0.0
-    for j in range(n_local):
-        big = max(big, abs(x_l[j]) + abs(y_l[j]) + abs(z_l[j]))
     size = 0.0
     for c in range(3 if n_local else 0):
         size = max(size, np.max(xyz[:, c]) - np.min(xyz[:, c]))
     same2 = (_PARALLEL_SIN * size) ** 2  # squared distance within which points share a projection group
     # Projected distance to an edge end beyond which a crossing is an inner edge point (none without a tie).
-    span_margin = 2.0 * tie * (1.0 + 1e-6) + 64.0 * _EPS * big if tie > 0.0 else np.inf
+    span_margin = _tie_margin(tie, xyz) if tie > 0.0 else np.inf
     total = 0
     for i in range(n_part):
         for k in range(n_core):

@@ -343,7 +343,13 @@ def cut_checked(
         return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
     dmin, dmax = _distance_ranges(vertices, planes)
     always = _always_inside(dmin)
-    core, deep = _reduce_core(vertices, np.flatnonzero(always & vertex_keep))
+    core = np.flatnonzero(always & vertex_keep)
+    if drop_redundant and tie > 0.0 and view.any():
+        # Only the projection's hull matters: the polygon of the core's projection leaves out what is inside it
+        # (_cut_kernel), which covers what the 3-D reduction would drop.
+        deep = np.zeros(len(vertices), dtype=bool)
+    else:
+        core, deep = _reduce_core(vertices, core)
     # Planes parallel to the view for every particle: their candidates project onto a line.
     line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=bool)
     return Cut(*_cut_kernel(

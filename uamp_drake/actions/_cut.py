@@ -20,7 +20,9 @@ particles) are examined. Of the vertices inside the region for *every* particle 
 inside the polytope spanned by its extreme points in 26 directions are not hull vertices and are dropped (exact:
 the hull of the union is unchanged; a compiled search, ~20× cheaper here than a full 3-D hull). Mesh vertices
 strictly inside that polytope are inside the cut's hull for every particle; they, and the edges and triangles made
-only of them, are skipped (only the hull of the cut matters downstream, see the grasp and push models). The
+only of them, are skipped (only the hull of the cut matters downstream, see the grasp and push models). When only
+the hull of the projection along a common view matters (``drop_redundant``), the polygon of the core's projection
+does that job instead, in 2-D (:func:`_core_lines`): what projects deep inside it is left out. The
 per-particle work is a compiled kernel (numba) over the particles and the remaining candidates; its output is
 gathered per particle (ragged rows padded to the longest) in a fixed order: core, vertices, edge crossings plane by
 plane, corners pair of planes by pair.

@@ -530,20 +530,16 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     lines = np.empty((0, 3))
     if tie > 0.0 and (view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0) and core.shape[0] > 3:
         lines = _core_lines(vertices[core], view, tie)
-    skip = np.zeros(vertices.shape[0], dtype=np.bool_)
-    margin = np.inf
-    if lines.shape[0]:
-        margin = _tie_margin(tie, vertices)
-        if drop_redundant:
-            skip = _depths(vertices, view, lines) > margin
-    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local = _select(
+    depth = _depths(vertices, view, lines)  # per vertex (-inf without a polygon)
+    margin = _tie_margin(tie, vertices) if lines.shape[0] else np.inf
+    skip = depth > margin if drop_redundant else np.zeros(vertices.shape[0], dtype=np.bool_)
+    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local, depth_local = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
-        _meeting_pairs(planes), skip,
+        _meeting_pairs(planes), skip, depth,
     )
-    depth = _depths(xyz, view, lines)  # per used vertex
     # The core's redundant points are the same for every particle: twins, and those deep inside the polygon.
     core_group = group[core]
-    core_twin = _depths(vertices[core], view, lines) > margin
+    core_twin = depth[core] > margin
     seen = np.zeros(vertices.shape[0], dtype=np.bool_)
     for k in range(core.shape[0]):
         core_twin[k] = core_twin[k] or seen[core_group[k]]
@@ -552,8 +548,8 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
     return _evaluate_chunks(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                            n_face, edge_along, edge_span, depth, group_local, view, line, tie, drop_redundant,
-                            vertices.shape[0], chunks)
+                            n_face, edge_along, edge_span, depth_local, group_local, view, line, tie,
+                            drop_redundant, vertices.shape[0], chunks)
 
 
 @numba.njit(parallel=True, cache=True)
@@ -701,7 +697,7 @@ def _find(root: np.ndarray, v: int) -> int:
 
 @numba.njit(cache=True)
 def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
-            meeting, skip):
+            meeting, skip, depth):
     """The candidates that can contribute for some particle, over a compact table of the vertices they use.
 
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
@@ -709,8 +705,8 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     (local indices into ``xyz``, with their counts; none for a pair of planes that never meets, ``meeting``); per
     straddling edge, whether it is parallel to ``view`` (its crossings can be twins) and the length of its
     projection if both its ends' projection groups hold a vertex inside for every particle (else 0) ``(P, E')``
-    each; per used vertex, its projection group (:func:`_projection_groups`) ``(L,)``. Vertices flagged in
-    ``skip (V,)``, and edges and triangles all of whose vertices are, are left out.
+    each; per used vertex, its projection group (:func:`_projection_groups`) and its ``depth (V,)`` ``(L,)``
+    each. Vertices flagged in ``skip (V,)``, and edges and triangles all of whose vertices are, are left out.
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -800,7 +796,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                         n_face[pair] += 1
                     pair += 1
     return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
-            group[used[:n_local]])
+            group[used[:n_local]], depth[used[:n_local]])
 
 
 @numba.njit(cache=True, inline="always")

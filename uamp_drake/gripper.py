@@ -72,3 +72,7 @@ class GripperModel:
     def reference(cls) -> GripperModel:
         """The released reference parameters (gripper_height −8.1 mm, width 17.999 mm, thickness 6 mm)."""
         return cls(pad_width=0.017999, pad_thickness=0.006, reach=-0.0081)
+
+
+#: The default gripper (frozen, so one instance serves every action that is given none).
+DEFAULT_GRIPPER = GripperModel()

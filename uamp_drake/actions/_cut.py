@@ -330,11 +330,13 @@ def cut_checked(
     view: np.ndarray | None,
     tie: float,
     drop_redundant: bool,
+    chunks: int | None = None,
 ) -> Cut:
     """:func:`cut` without its input checks, for the actions' per-particle calls: the mesh as returned by
     :func:`checked_mesh` (:attr:`~uamp_drake.actions._geometry.PartGeometry.cut_mesh`), finite ``planes (N, P,
     4)`` with unit normals (P <= 21), ``outline`` masks of the right shapes, ``view`` a nonzero (3,) direction
-    (normalised here) or None, ``tie`` >= 0."""
+    (normalised here) or None, ``tie`` >= 0; ``chunks`` blocks of particles in parallel (default
+    :func:`._parallel.row_chunks`)."""
     planes = _read_only(np.ascontiguousarray(planes, dtype=np.float64))
     if outline is None:
         vertex_keep, edge_keep, parallel = _checked_outline(None, len(vertices), len(edges), planes.shape[1])
@@ -356,7 +358,8 @@ def cut_checked(
     line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=bool)
     return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant, row_chunks(len(planes)),
+        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
+        row_chunks(len(planes)) if chunks is None else chunks,
     ))  # fmt: skip
 
 
@@ -746,55 +749,75 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     for v in range(n_vert):
         held[group[v]] = held[group[v]] or always[v]
 
-    # Edges crossing plane p for some particle whose points can satisfy the other planes.
+    # Edges crossing plane p for some particle whose points can satisfy the other planes: bit p of edge_sel,
+    # counted, then filled in the same order.
     n_edge = np.zeros(n_planes, dtype=np.int64)
+    edge_sel = np.zeros(edges.shape[0], dtype=np.int64)
+    for e in range(edges.shape[0]):
+        a, b = edges[e, 0], edges[e, 1]
+        if (deep[a] and deep[b]) or (skip[a] and skip[b]):
+            continue
+        c = code[a] | code[b]
+        for p in range(n_planes):
+            if (c & cross[p]) == cross[p] and not (parallel[p] and not edge_keep[e]):
+                edge_sel[e] |= 1 << p
+                n_edge[p] += 1
+    width = np.max(n_edge) if n_planes else 0
+    edge_loc = np.empty((n_planes, width, 2), dtype=np.int64)
+    edge_along = np.zeros((n_planes, width), dtype=np.bool_)
+    edge_span = np.zeros((n_planes, width))
+    n_edge[:] = 0
     has_view = view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0
-    for count_only in (True, False):
-        if not count_only:
-            edge_loc = np.empty((n_planes, np.max(n_edge) if n_planes else 0, 2), dtype=np.int64)
-            edge_along = np.zeros((n_planes, np.max(n_edge) if n_planes else 0), dtype=np.bool_)
-            edge_span = np.zeros((n_planes, np.max(n_edge) if n_planes else 0))
-            n_edge[:] = 0
-        for e in range(edges.shape[0]):
-            a, b = edges[e, 0], edges[e, 1]
-            if (deep[a] and deep[b]) or (skip[a] and skip[b]):
-                continue
-            c = code[a] | code[b]
-            for p in range(n_planes):
-                if (c & cross[p]) != cross[p] or (parallel[p] and not edge_keep[e]):
-                    continue
-                if not count_only:
-                    n_local = _use(a, local, used, n_local)
-                    n_local = _use(b, local, used, n_local)
-                    edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
-                    edge_along[p, n_edge[p]] = has_view and _along(vertices[a], vertices[b], view)
-                    if has_view and held[group[a]] and held[group[b]]:
-                        edge_span[p, n_edge[p]] = _projected_length(vertices[a], vertices[b], view)
+    for e in range(edges.shape[0]):
+        if edge_sel[e] == 0:
+            continue
+        a, b = edges[e, 0], edges[e, 1]
+        along = has_view and _along(vertices[a], vertices[b], view)
+        span = _projected_length(vertices[a], vertices[b], view) if has_view and held[group[a]] and held[
+            group[b]] else 0.0
+        for p in range(n_planes):
+            if edge_sel[e] & (1 << p):
+                n_local = _use(a, local, used, n_local)
+                n_local = _use(b, local, used, n_local)
+                edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
+                edge_along[p, n_edge[p]] = along
+                edge_span[p, n_edge[p]] = span
                 n_edge[p] += 1
 
-    # Triangles straddling both planes of a pair for some particle.
+    # Triangles straddling both planes of a pair for some particle: counted (with the triangles that straddle
+    # some pair), then filled in the same order.
     n_pairs = n_planes * (n_planes - 1) // 2
     n_face = np.zeros(n_pairs, dtype=np.int64)
-    for count_only in (True, False):
-        if not count_only:
-            face_loc = np.empty((n_pairs, np.max(n_face) if n_pairs else 0, 3), dtype=np.int64)
-            n_face[:] = 0
-        for f in range(faces.shape[0]):
-            u, v, w = faces[f, 0], faces[f, 1], faces[f, 2]
-            if (deep[u] and deep[v] and deep[w]) or (skip[u] and skip[v] and skip[w]):
-                continue
-            c = code[u] | code[v] | code[w]
-            pair = 0
-            for p in range(n_planes):
-                for q in range(p + 1, n_planes):
-                    both = (3 << (3 * p)) | (3 << (3 * q))
-                    if meeting[pair] and (c & both) == both:
-                        if not count_only:
-                            for k in range(3):
-                                n_local = _use(faces[f, k], local, used, n_local)
-                                face_loc[pair, n_face[pair], k] = local[faces[f, k]]
-                        n_face[pair] += 1
-                    pair += 1
+    straddling = np.empty(faces.shape[0], dtype=np.int64)
+    n_straddling = 0
+    for f in range(faces.shape[0]):
+        u, v, w = faces[f, 0], faces[f, 1], faces[f, 2]
+        if (deep[u] and deep[v] and deep[w]) or (skip[u] and skip[v] and skip[w]):
+            continue
+        c = code[u] | code[v] | code[w]
+        pair, any_pair = 0, False
+        for p in range(n_planes):
+            for q in range(p + 1, n_planes):
+                if meeting[pair] and (c & _straddles(p, q)) == _straddles(p, q):
+                    n_face[pair] += 1
+                    any_pair = True
+                pair += 1
+        if any_pair:
+            straddling[n_straddling] = f
+            n_straddling += 1
+    face_loc = np.empty((n_pairs, np.max(n_face) if n_pairs else 0, 3), dtype=np.int64)
+    n_face[:] = 0
+    for f in straddling[:n_straddling]:
+        c = code[faces[f, 0]] | code[faces[f, 1]] | code[faces[f, 2]]
+        pair = 0
+        for p in range(n_planes):
+            for q in range(p + 1, n_planes):
+                if meeting[pair] and (c & _straddles(p, q)) == _straddles(p, q):
+                    for k in range(3):
+                        n_local = _use(faces[f, k], local, used, n_local)
+                        face_loc[pair, n_face[pair], k] = local[faces[f, k]]
+                    n_face[pair] += 1
+                pair += 1
     return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
             group[used[:n_local]], depth[used[:n_local]])
 
@@ -1004,6 +1027,12 @@ def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray, points: np.n
         mask[i, c:] = False
         redundant[i, c:] = False
         row += c
+
+
+@numba.njit(cache=True, inline="always")
+def _straddles(p: int, q: int) -> int:
+    """The code bits (:func:`_select`) of a triangle with vertices on both sides of planes p and q."""
+    return (3 << (3 * p)) | (3 << (3 * q))
 
 
 @numba.njit(cache=True, inline="always")

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import cached_property
+from functools import cached_property, lru_cache
 
 import numba
 import numpy as np
@@ -70,6 +70,7 @@ class Tolerances:
     balance: float
 
     @classmethod
+    @lru_cache(maxsize=256)  # frozen, so shared: one per part size
     def for_size(cls, size: float) -> Tolerances:
         """Tolerances for a part whose bounding-box diagonal is ``size`` metres.
 
@@ -208,8 +209,9 @@ def append_distinct(values: np.ndarray, count: int, value: int) -> int:
     return count + 1
 
 
-def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Per row, ``X[n] (4, 4)`` applied to the points ``p[n] (K, 3)`` -> ``(N, K, 3)`` (real; C-contiguous).
+def transform_batch(X: np.ndarray, p: np.ndarray, chunks: int | None = None) -> np.ndarray:
+    """Per row, ``X[n] (4, 4)`` applied to the points ``p[n] (K, 3)`` -> ``(N, K, 3)`` (real; C-contiguous), in
+    ``chunks`` blocks of rows in parallel (default :func:`._parallel.row_chunks`).
 
     A compiled loop with the products summed in a fixed order (x, y, z, then the translation), so the result does
     not depend on the BLAS kernels of the CPU (``np.matmul`` may fuse multiply-adds); several times faster than
@@ -219,7 +221,7 @@ def transform_batch(X: np.ndarray, p: np.ndarray) -> np.ndarray:
     if X.ndim != 3 or X.shape[1:] != (4, 4) or p.ndim != 3 or p.shape[2] != 3 or len(p) != len(X):
         raise ValueError(f"need X (N, 4, 4) and p (N, K, 3), got {X.shape} and {p.shape}")
     out = np.empty(p.shape)
-    _transform_chunks(X, p, out, row_chunks(len(p)))
+    _transform_chunks(X, p, out, row_chunks(len(p)) if chunks is None else chunks)
     return out
 
 

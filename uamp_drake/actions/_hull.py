@@ -37,7 +37,7 @@ _PRUNE_MIN = 16
 _EPS = np.finfo(np.float64).eps
 
 
-def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, np.ndarray]:
+def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Counter-clockwise convex hulls of the masked 2-D points of each batch row.
 
     Parameters
@@ -49,6 +49,8 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
         Which points exist (rows with no point give an empty hull). Masked points must be finite.
     tie : float
         Length [m], >= 0, below which points coincide and turns count as straight.
+    chunks : int, optional
+        Blocks of rows built in parallel threads (default :func:`._parallel.row_chunks` of N).
 
     Returns
     -------
@@ -76,7 +78,7 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, n
     index = np.zeros((n, max(m, 1)), dtype=np.int64)
     count = np.zeros(n, dtype=np.int64)
     bad = _hull_chunks(np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(mask), tie, index, count,
-                       row_chunks(n))
+                       row_chunks(n) if chunks is None else chunks)
     if bad >= 0:
         raise ValueError(f"xy row {bad} has a non-finite point where mask is True")
     h = max(int(count.max(initial=0)), 1)

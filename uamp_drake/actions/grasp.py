@@ -69,7 +69,7 @@ from uamp_drake.actions._hull import _hull_rows, hull_2d
 from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.gripper import GripperModel
+from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.se3 import _JIT
 
 CANNOT_GRASP = "The object cannot be grasped"
@@ -550,21 +550,22 @@ def grasp_poses(
     if G_W is None:
         return X_GO.copy(), np.full(n, INVALID_TRANSFORM, dtype=object), None
     C = geo.in_frame(G_W, X_GO)
+    chunks = row_chunks(n)
     if legacy_x_closing:
         pts = np.broadcast_to(geom.hull_vertices, (n,) + geom.hull_vertices.shape)
         mask = np.ones(pts.shape[:2], dtype=bool)
-        u = geo.transform_batch(C, pts)
+        u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask
     else:
         vertices, edges, faces = geom.cut_mesh
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
         pts, mask, redundant = cut_checked(vertices, edges, faces, region_planes(X_GO, bounds), None,
-                                           geo.common_row(C, 2), tol.tie, False)
-        u = geo.transform_batch(C, pts)
+                                           geo.common_row(C, 2), tol.tie, False, chunks)
+        u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
-    hidx, hn = hull_2d(u, hull_mask, tol.tie)
+    hidx, hn = hull_2d(u, hull_mask, tol.tie, chunks)
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)
     idx = np.zeros((n, 2, 7), dtype=np.int64)
@@ -574,7 +575,7 @@ def grasp_poses(
     max_opening = np.inf if legacy_x_closing else gripper.max_opening
     _grasp_chunks(u, np.ascontiguousarray(mask), hidx, hn, C, geom.hull_vertices, geom.cog, G_W[0, 3], max_opening,
                   tol.tie, tol.angle, tol.flat_angle, tol.accept, tol.balance, code, need_alt, idx, val, motion, low1,
-                  row_chunks(n))
+                  chunks)
 
     # A balanced start that does not end flat in either sense: if both senses lead to equivalent poses (a round
     # or symmetric part), the choice is immaterial: take the smaller turn. Otherwise the outcome is undetermined.
@@ -628,7 +629,7 @@ def grasp_update(
         Belief relative to G (part held), failure mask and reasons.
     """
     geom = geo.part_geometry(part)
-    gripper = GripperModel() if gripper is None else gripper
+    gripper = DEFAULT_GRIPPER if gripper is None else gripper
     tol = geo.Tolerances.for_size(geom.size) if tolerances is None else tolerances
     X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
     if mode == "linear":

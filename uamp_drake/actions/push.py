@@ -41,8 +41,9 @@ from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_checked, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import hull_2d
+from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.gripper import GripperModel
+from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.se3 import _JIT
 
 INVALID_TRANSFORM = "Invalid gripper transform"
@@ -253,6 +254,19 @@ def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, 
             fd = -fd
 
 
+@numba.njit(parallel=True, **_JIT)
+def _push_chunks(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, code, need_alt, t, val, motion,
+                 chunks):
+    """:func:`_push_rows` over ``chunks`` blocks of rows in parallel threads (:mod:`._parallel`)."""
+    if chunks == 1:
+        _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, code, need_alt, t, val, motion)
+        return
+    for c in numba.prange(chunks):
+        lo, hi = block(u.shape[0], chunks, c)
+        _push_rows(u[lo:hi], hidx[lo:hi], hn[lo:hi], c2[lo:hi], skip[lo:hi], x_face, tie, angle_flat, accept, balance,
+                   code[lo:hi], need_alt[lo:hi], t[lo:hi], val[lo:hi], motion[lo:hi])
+
+
 def push_poses(
     geom: geo.PartGeometry,
     X_WG: np.ndarray,
@@ -286,22 +300,23 @@ def push_poses(
         keep_v, keep_e = silhouette_candidates(vertices, edges, faces, geom.edge_faces, view_O)
         outline = (keep_v, keep_e, _vertical_planes(planes, C))
     # Only the projection's hull matters: points that change none of its vertices are left out.
-    pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True)
-    u = geo.transform_batch(C, pts)
+    chunks = row_chunks(n)
+    pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True, chunks)
+    u = geo.transform_batch(C, pts, chunks)
     center_y, c2, bad = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.bool_)
     X_GO = np.ascontiguousarray(X_GO, dtype=np.float64)
     _cog_rows(X_GO, C, np.ascontiguousarray(geom.cog, dtype=np.float64), mask, float(gripper.pad_thickness), center_y,
               c2, bad)
 
-    hidx, hn = hull_2d(u, mask, tol.tie)
+    hidx, hn = hull_2d(u, mask, tol.tie, chunks)
     x_face = G_W[0, 3] + gripper.half_width
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)
     t = np.zeros((n, 2, 2), dtype=np.int64)
     val = np.zeros((n, 2, 2))
     motion = np.zeros((n, 2, 4, 4))
-    _push_rows(u, hidx, hn, c2, bad, x_face, tol.tie, tol.flat_angle, tol.accept, tol.balance, code, need_alt, t,
-               val, motion)
+    _push_chunks(u, hidx, hn, c2, bad, x_face, tol.tie, tol.flat_angle, tol.accept, tol.balance, code, need_alt, t,
+                 val, motion, chunks)
 
     # Balanced: keep a sense in which an edge already lies flat on the face; else, if both senses end in
     # equivalent poses (a round part), take the smaller turn; otherwise the outcome is undetermined.
@@ -354,7 +369,7 @@ def push_update(
         Belief relative to the same G (part on the table), failure mask and reasons.
     """
     geom = geo.part_geometry(part)
-    gripper = GripperModel() if gripper is None else gripper
+    gripper = DEFAULT_GRIPPER if gripper is None else gripper
     tol = geo.Tolerances.for_size(geom.size) if tolerances is None else tolerances
     X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
     if mode == "linear":

@@ -7,7 +7,7 @@ from scipy.spatial import ConvexHull
 
 from uamp_drake import se3
 from uamp_drake.actions import _cut
-from uamp_drake.actions._cut import cut, edge_faces, mesh_edges, silhouette_candidates
+from uamp_drake.actions._cut import cut, edge_faces, flat_edges, mesh_edges, silhouette_candidates
 
 
 def _mesh():
@@ -39,6 +39,60 @@ def test_edge_faces_of_a_box():
     assert len(edges) == 18 and np.all(adj >= 0) and np.all(adj[:, 0] != adj[:, 1])
     for (a, b), (f, g) in zip(edges, adj, strict=True):
         assert {a, b} <= set(box.faces[f]) and {a, b} <= set(box.faces[g])
+
+
+def test_flat_edges_of_a_box_are_its_face_diagonals():
+    box = trimesh.creation.box((1.0, 2.0, 3.0))
+    edges = mesh_edges(box.faces)
+    flat = flat_edges(box.vertices, box.faces, edges, edge_faces(box.faces, edges), 1e-12)
+    length = np.linalg.norm(box.vertices[edges[:, 0]] - box.vertices[edges[:, 1]], axis=1)
+    assert flat.sum() == 6
+    assert np.all(np.isin(length[flat], [np.hypot(1, 2), np.hypot(1, 3), np.hypot(2, 3)]))
+    # A bent face is not flat: lift one box corner out of its faces' planes by more than the tolerance.
+    bent = box.vertices.copy()
+    bent[0] += 1e-6
+    assert flat_edges(bent, box.faces, edges, edge_faces(box.faces, edges), 1e-9).sum() < 6
+
+
+def _same_hull(a, b):
+    ha, hb = ConvexHull(a), ConvexHull(b)
+    va, vb = a[ha.vertices], b[hb.vertices]
+    return (abs(ha.volume - hb.volume) <= 1e-12 * ha.volume and len(va) == len(vb)
+            and np.max(np.min(np.linalg.norm(va[:, None] - vb[None], axis=-1), axis=1)) < 1e-12)
+
+
+def test_flat_edge_crossings_are_redundant_and_keep_the_hull():
+    # Crossings on edges between coplanar triangles are redundant (left out with drop_redundant): the 3-D hull of
+    # every particle's other points is unchanged, also where two planes meet exactly on such an edge (that corner
+    # is kept: it is no crossing inside a segment).
+    mesh = _mesh()
+    edges = mesh_edges(mesh.faces)
+    flat = flat_edges(mesh.vertices, mesh.faces, edges, edge_faces(mesh.faces, edges), 1e-12)
+    assert flat.sum() > 0.2 * len(edges)
+    X_GO, planes = _planes(np.random.default_rng(2), 30)
+    full, mask_f, red_f = cut(mesh.vertices, edges, mesh.faces, planes)
+    flagged, mask_r, red_r = cut(mesh.vertices, edges, mesh.faces, planes, flat=flat)
+    lean, mask_l, _ = cut(mesh.vertices, edges, mesh.faces, planes, flat=flat, drop_redundant=True)
+    assert not red_f.any() and np.array_equal(flagged[mask_r], full[mask_f])
+    assert mask_l.sum() == (mask_r & ~red_r).sum() < 0.9 * mask_f.sum()
+    for i in range(len(planes)):
+        assert _same_hull(full[i][mask_f[i]], flagged[i][mask_r[i] & ~red_r[i]])
+        assert _same_hull(full[i][mask_f[i]], lean[i][mask_l[i]])
+    box = trimesh.creation.box((2.0, 2.0, 2.0))
+    edges = mesh_edges(box.faces)
+    flat = flat_edges(box.vertices, box.faces, edges, edge_faces(box.faces, edges), 1e-12)
+    for a, b in edges[flat]:
+        u, v = box.vertices[a], box.vertices[b]
+        w = np.flatnonzero(u != v)  # the two axes the diagonal spans; it lies in a face normal to the third
+        s = np.sign((v - u)[w[1]] / (v - u)[w[0]])
+        n_p, n_q = np.zeros(3), np.zeros(3)
+        n_p[w[0]], n_q[w[1]] = 1.0, 1.0
+        mid = 0.5 * (u + v) + 0.3 * (v - u)  # a point of the diagonal
+        # Plane p: coordinate w0 >= mid's; plane q: coordinate w1 on the side the diagonal leaves it for.
+        planes = np.array([[[*n_p, -mid[w[0]]], [*(-s * n_q), s * mid[w[1]]]]])
+        full, mask_f = cut(box.vertices, edges, box.faces, planes)[:2]
+        lean, mask_l = cut(box.vertices, edges, box.faces, planes, flat=flat, drop_redundant=True)[:2]
+        assert _same_hull(full[0][mask_f[0]], lean[0][mask_l[0]])
 
 
 def test_outline_pruning_keeps_the_projected_hull():
@@ -229,10 +283,12 @@ def test_one_plane_and_no_plane():
     assert mask.all() and abs(ConvexHull(pts[0]).volume - 8.0) < 1e-12
 
 
+@pytest.mark.parametrize("chunks", [1, 3])
 @pytest.mark.parametrize("spread", [0.0, 1e-3, 0.05, 1.0])
-def test_distance_ranges_settle_the_same_sides_as_the_exact_range(spread):
+def test_distance_ranges_settle_the_same_sides_as_the_exact_range(spread, chunks):
     # The bounded shortcut of _distance_ranges must classify every (plane, vertex) like the exact min/max over the
-    # particles against 0 and -1e-12 m, including vertices lying exactly on a plane.
+    # particles against 0 and -1e-12 m, including vertices lying exactly on a plane, whether the particles are
+    # taken in one block or in three (threads).
     from uamp_drake.actions._cut import _INSIDE_EPS, _distance_ranges
 
     mesh = _mesh()
@@ -242,7 +298,7 @@ def test_distance_ranges_settle_the_same_sides_as_the_exact_range(spread):
     planes[:, :, :3] /= np.linalg.norm(planes[:, :, :3], axis=-1, keepdims=True)
     v = mesh.vertices
     planes[:, 0, 3] = -planes[:, 0, :3] @ v[7]  # plane 0 through vertex 7 for every particle
-    dmin, dmax = _distance_ranges(v, planes)
+    dmin, dmax = _distance_ranges(v, planes, chunks)
     # Same operations in the same order as the kernel, so that the signs of exact zeros agree bit for bit.
     dist = planes[..., 0:1] * v[:, 0] + planes[..., 1:2] * v[:, 1] + planes[..., 2:3] * v[:, 2] + planes[..., 3:4]
     lo, hi = dist.min(axis=0), dist.max(axis=0)

@@ -20,7 +20,12 @@ particles) are examined. Of the vertices inside the region for *every* particle 
 inside the polytope spanned by its extreme points in 26 directions are not hull vertices and are dropped (exact:
 the hull of the union is unchanged; a compiled search, ~20× cheaper here than a full 3-D hull). Mesh vertices
 strictly inside that polytope are inside the cut's hull for every particle; they, and the edges and triangles made
-only of them, are skipped (only the hull of the cut matters downstream, see the grasp and push models). When only
+only of them, are skipped (only the hull of the cut matters downstream, see the grasp and push models). A
+crossing on a *flat* edge (its two triangles coplanar, :func:`flat_edges`) lies inside the segment along which
+the plane cuts their planar facet, between points that are in the set (crossings of the facet's boundary edges, or
+corners where another plane clips it), so unless it lies on another plane (where it is such a clip point) it is
+redundant (:func:`cut`), and edges strictly inside the other planes for every particle are not even examined when
+the redundant points are left out. When only
 the hull of the projection along a common view matters (``drop_redundant``), the polygon of the core's projection
 does that job instead, in 2-D (:func:`_core_lines`): what projects deep inside it is left out. The
 per-particle work is a compiled kernel (numba) over the particles and the remaining candidates; its output is
@@ -172,6 +177,25 @@ def edge_faces(faces: np.ndarray, edges: np.ndarray) -> np.ndarray:
     return out
 
 
+def flat_edges(vertices: np.ndarray, faces: np.ndarray, edges: np.ndarray, adjacency: np.ndarray, tol: float
+               ) -> np.ndarray:
+    """``(E,)`` whether each edge of ``edges`` lies between two triangles of ``faces`` (``adjacency``,
+    :func:`edge_faces`) that are coplanar: each one's opposite vertex within ``tol`` [m] of the other's plane
+    (degenerate triangles are never coplanar). A plane crosses such an edge inside the segment it cuts from their
+    common facet."""
+    flat = (adjacency[:, 0] >= 0) & (adjacency[:, 1] >= 0)
+    f0, f1 = faces[np.maximum(adjacency[:, 0], 0)], faces[np.maximum(adjacency[:, 1], 0)]
+    a = vertices[edges[:, 0]]
+    for this, other in ((f0, f1), (f1, f0)):
+        n = np.cross(vertices[this[:, 1]] - vertices[this[:, 0]], vertices[this[:, 2]] - vertices[this[:, 0]])
+        norm = np.linalg.norm(n, axis=1)
+        # The other triangle's vertex that is not on the edge.
+        opposite = np.where((other != edges[:, :1]) & (other != edges[:, 1:]), other, -1).max(axis=1)
+        height = np.abs(np.einsum("ij,ij->i", n, vertices[np.maximum(opposite, 0)] - a))
+        flat &= (norm > 0.0) & (opposite >= 0) & (height <= tol * norm)
+    return flat
+
+
 def silhouette_candidates(
     vertices: np.ndarray, edges: np.ndarray, faces: np.ndarray, adjacency: np.ndarray, view_O: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -252,6 +276,7 @@ def cut(
     view: np.ndarray | None = None,
     tie: float = 0.0,
     drop_redundant: bool = False,
+    flat: np.ndarray | None = None,
 ) -> Cut:
     """Points whose convex hull is that of ``mesh ∩ {n_p·v + d_p >= 0 for all p}``, per particle.
 
@@ -292,11 +317,16 @@ def cut(
           from both ends of the projected edge: it lies inside a segment between two cut points (e.g. where a
           horizontal plane crosses the diagonals of an upright prism's side faces);
         * a crossing within the projection groups' tolerance of an end of its edge (the end lies on the plane,
-          to rounding) is a twin if that end's group already has a point of the particle.
+          to rounding) is a twin if that end's group already has a point of the particle;
+        * with ``flat``, a crossing on a flat edge off the other planes (it is so with or without a view).
     tie : float
         The hull's tolerance [m] (inner line, core and edge points are only looked for when it is > 0).
     drop_redundant : bool
         Leave the redundant candidates out (when only the projection's hull matters) instead of flagging them.
+    flat : (E,) bool array, optional
+        Edges between coplanar triangles (:func:`flat_edges`): their crossings are redundant unless they lie on
+        another plane (to 1e-12 m): they are inside a segment between other cut points (the 3-D hull, and so the
+        projection's, is the same without them).
 
     Returns
     -------
@@ -311,8 +341,13 @@ def cut(
     tie = float(tie)
     if not np.isfinite(tie) or tie < 0.0:
         raise ValueError(f"tie must be a finite length >= 0, got {tie}")
+    if flat is not None:
+        flat = np.asarray(flat)
+        if flat.dtype != np.bool_ or flat.shape != (len(edges),):
+            raise ValueError(f"flat must be a bool array of shape ({len(edges)},), got {flat.dtype} {flat.shape}")
     # cut_checked checks the view
-    return cut_checked(vertices, edges, faces, planes, (vertex_keep, edge_keep, parallel), view, tie, drop_redundant)
+    return cut_checked(vertices, edges, faces, planes, (vertex_keep, edge_keep, parallel), view, tie, drop_redundant,
+                       flat=flat)
 
 
 def checked_mesh(vertices: np.ndarray, edges: np.ndarray, faces: np.ndarray) -> tuple[np.ndarray, ...]:
@@ -331,21 +366,24 @@ def cut_checked(
     tie: float,
     drop_redundant: bool,
     chunks: int | None = None,
+    flat: np.ndarray | None = None,
 ) -> Cut:
     """:func:`cut` without its input checks, for the actions' per-particle calls: the mesh as returned by
     :func:`checked_mesh` (:attr:`~uamp_drake.actions._geometry.PartGeometry.cut_mesh`), finite ``planes (N, P,
     4)`` with unit normals (P <= 21), ``outline`` masks of the right shapes, ``view`` a nonzero (3,) direction
-    (normalised here) or None, ``tie`` >= 0; ``chunks`` blocks of particles in parallel (default
-    :func:`._parallel.row_chunks`)."""
+    (normalised here) or None, ``tie`` >= 0, ``flat`` an (E,) bool mask or None (no flat edge); ``chunks`` blocks
+    of particles in parallel (default :func:`._parallel.row_chunks`)."""
     planes = _read_only(np.ascontiguousarray(planes, dtype=np.float64))
     if outline is None:
         vertex_keep, edge_keep, parallel = _checked_outline(None, len(vertices), len(edges), planes.shape[1])
     else:
         vertex_keep, edge_keep, parallel = (_read_only(np.ascontiguousarray(m)) for m in outline)
     view = _checked_view(view)
+    flat = _read_only(np.zeros(len(edges), dtype=bool) if flat is None else np.ascontiguousarray(flat))
     if len(planes) == 0:
         return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
-    dmin, dmax = _distance_ranges(vertices, planes)
+    chunks = row_chunks(len(planes)) if chunks is None else chunks
+    dmin, dmax = _distance_ranges(vertices, planes, chunks)
     always = _always_inside(dmin)
     core = np.flatnonzero(always & vertex_keep)
     if drop_redundant and tie > 0.0 and view.any():
@@ -358,8 +396,7 @@ def cut_checked(
     line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=bool)
     return Cut(*_cut_kernel(
         vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, view, line, tie, drop_redundant,
-        row_chunks(len(planes)) if chunks is None else chunks,
+        vertex_keep, edge_keep, parallel, flat, view, line, tie, drop_redundant, chunks,
     ))  # fmt: skip
 
 
@@ -470,9 +507,9 @@ def _read_only(a: np.ndarray) -> np.ndarray:
 
 
 @numba.njit(cache=True)
-def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _distance_ranges(vertices: np.ndarray, planes: np.ndarray, chunks: int) -> tuple[np.ndarray, np.ndarray]:
     """Per plane and vertex, the min and max over the particles of the signed distance, ``(P, V)`` each [m], exact
-    wherever it matters.
+    wherever it matters (the particles in ``chunks`` blocks in parallel threads, :mod:`._parallel`).
 
     Only their sides of 0 and of -1e-12 m are used (the candidate selection compares with nothing else). A
     particle's distance at v differs from the first particle's by at most |Δn|·|v - c| + |Δ(n·c + d)| (c: the
@@ -490,8 +527,10 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
     cx, cy, cz = 0.5 * (x.min() + x.max()), 0.5 * (y.min() + y.max()), 0.5 * (z.min() + z.max())
     radius = np.sqrt((x - cx) ** 2 + (y - cy) ** 2 + (z - cz) ** 2)
     slack = 1e-9 * (1.0 + radius.max() + np.abs(planes[:, :, 3]).max())  # rounding of the distances, amply
-    open_idx = np.empty(n_vert, dtype=np.int64)
-    xo, yo, zo = np.empty(n_vert), np.empty(n_vert), np.empty(n_vert)
+    # Per plane, the vertices whose sides the bound leaves open ("open"), as coordinate rows.
+    open_idx = np.empty((n_planes, n_vert), dtype=np.int64)
+    xyz_open = np.empty((n_planes, 3, n_vert))
+    n_open = np.zeros(n_planes, dtype=np.int64)
     for p in range(n_planes):
         a0, b0, c0, d0 = planes[0, p, 0], planes[0, p, 1], planes[0, p, 2], planes[0, p, 3]
         o0 = a0 * cx + b0 * cy + c0 * cz + d0
@@ -500,30 +539,61 @@ def _distance_ranges(vertices: np.ndarray, planes: np.ndarray) -> tuple[np.ndarr
             a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
             dn = max(dn, np.sqrt((a - a0) ** 2 + (b - b0) ** 2 + (c - c0) ** 2))
             do = max(do, abs(a * cx + b * cy + c * cz + d - o0))
-        n_open = 0
         for v in range(n_vert):
             dist = a0 * x[v] + b0 * y[v] + c0 * z[v] + d0
             bound = dn * radius[v] + do + slack
             if dist - bound > 0.0 or dist + bound < -_INSIDE_EPS:
                 dmin[p, v] = dmax[p, v] = dist
             else:
-                open_idx[n_open], xo[n_open], yo[n_open], zo[n_open] = v, x[v], y[v], z[v]
-                n_open += 1
-        lo, hi = np.full(n_open, np.inf), np.full(n_open, -np.inf)
-        for i in range(n_part):
-            a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
-            for k in range(n_open):
-                dist = a * xo[k] + b * yo[k] + c * zo[k] + d
-                lo[k] = min(lo[k], dist)
-                hi[k] = max(hi[k], dist)
-        for k in range(n_open):
-            dmin[p, open_idx[k]], dmax[p, open_idx[k]] = lo[k], hi[k]
+                k = n_open[p]
+                open_idx[p, k], xyz_open[p, 0, k], xyz_open[p, 1, k], xyz_open[p, 2, k] = v, x[v], y[v], z[v]
+                n_open[p] += 1
+    width = np.max(n_open)
+    lo, hi = np.empty((chunks, n_planes, width)), np.empty((chunks, n_planes, width))
+    if chunks == 1:
+        _open_ranges(planes, xyz_open, n_open, lo[0], hi[0])
+    else:
+        _open_ranges_chunks(planes, xyz_open, n_open, lo, hi, chunks)
+    for p in range(n_planes):
+        for k in range(n_open[p]):
+            v = open_idx[p, k]
+            dmin[p, v], dmax[p, v] = lo[0, p, k], hi[0, p, k]
+            for c in range(1, chunks):
+                dmin[p, v], dmax[p, v] = min(dmin[p, v], lo[c, p, k]), max(dmax[p, v], hi[c, p, k])
     return dmin, dmax
+
+
+@numba.njit(parallel=True, cache=True)
+def _open_ranges_chunks(planes, xyz_open, n_open, lo, hi, chunks) -> None:
+    """:func:`_open_ranges` of ``chunks`` (> 1) blocks of particles in parallel threads (:mod:`._parallel`), block c
+    into ``lo[c], hi[c]``."""
+    for c in numba.prange(chunks):
+        first, last = block(planes.shape[0], chunks, c)
+        _open_ranges(planes[first:last], xyz_open, n_open, lo[c], hi[c])
+
+
+@numba.njit(cache=True)
+def _open_ranges(planes: np.ndarray, xyz_open: np.ndarray, n_open: np.ndarray, lo: np.ndarray, hi: np.ndarray
+                 ) -> None:
+    """Per plane p, the min ``lo`` and max ``hi`` ``(P, W)`` over the particles of ``planes (N, P, 4)`` of the
+    signed distance of the open vertices ``xyz_open[p, :, :n_open[p]]`` (:func:`_distance_ranges`; the loop
+    works on local copies, which the compiler knows not to alias, so that it vectorises)."""
+    for p in range(planes.shape[1]):
+        m = n_open[p]
+        xo, yo, zo = xyz_open[p, 0, :m].copy(), xyz_open[p, 1, :m].copy(), xyz_open[p, 2, :m].copy()
+        lo_p, hi_p = np.full(m, np.inf), np.full(m, -np.inf)
+        for i in range(planes.shape[0]):
+            a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
+            for k in range(m):
+                dist = a * xo[k] + b * yo[k] + c * zo[k] + d
+                lo_p[k] = min(lo_p[k], dist)
+                hi_p[k] = max(hi_p[k], dist)
+        lo[p, :m], hi[p, :m] = lo_p, hi_p
 
 
 @numba.njit(cache=True)
 def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel,
-                view, line, tie, drop_redundant, chunks):
+                flat, view, line, tie, drop_redundant, chunks):
     """Candidate selection and per-particle evaluation of :func:`cut` (in ``chunks`` blocks of particles); returns
     ``(points, mask, redundant)``."""
     group = _projection_groups(vertices, view)
@@ -536,9 +606,9 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     depth = _depths(vertices, view, lines)  # per vertex (-inf without a polygon)
     margin = _tie_margin(tie, vertices) if lines.shape[0] else np.inf
     skip = depth > margin if drop_redundant else np.zeros(vertices.shape[0], dtype=np.bool_)
-    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, group_local, depth_local = _select(
-        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
-        _meeting_pairs(planes), skip, depth,
+    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, edge_flat, group_local, depth_local = _select(
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, flat, drop_redundant, view,
+        group, _meeting_pairs(planes), skip, depth,
     )
     # The core's redundant points are the same for every particle: twins, and those deep inside the polygon.
     core_group = group[core]
@@ -551,21 +621,22 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
     return _evaluate_chunks(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                            n_face, edge_along, edge_span, depth_local, group_local, view, line, tie,
+                            n_face, edge_along, edge_span, edge_flat, depth_local, group_local, view, line, tie,
                             drop_redundant, vertices.shape[0], chunks)
 
 
 @numba.njit(parallel=True, cache=True)
 def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face,
-                     edge_along, edge_span, depth, group_local, view, line, tie, drop_redundant, n_vert, chunks):
+                     edge_along, edge_span, edge_flat, depth, group_local, view, line, tie, drop_redundant, n_vert,
+                     chunks):
     """:func:`_evaluate` over ``chunks`` blocks of particles in parallel threads (:mod:`._parallel`; no thread is
     started for one block), gathered into ``(points, mask, redundant)``."""
     n_part = planes.shape[0]
     bufs, flags, counts = List(), List(), List()
     if chunks == 1:
         buf, flag, count = _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
-                                     n_face, edge_along, edge_span, depth, group_local, view, line, tie,
-                                     drop_redundant, n_vert)
+                                     n_face, edge_along, edge_span, edge_flat, depth, group_local, view, line,
+                                     tie, drop_redundant, n_vert)
         bufs.append(buf)
         flags.append(flag)
         counts.append(count)
@@ -578,8 +649,9 @@ def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_lo
             lo, hi = block(n_part, chunks, c)
             k = np.int64(c)  # the prange index is unsigned, list indices are signed
             bufs[k], flags[k], counts[k] = _evaluate(planes[lo:hi], core_xyz, core_group, core_twin, xyz, some,
-                                                     edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, depth,
-                                                     group_local, view, line, tie, drop_redundant, n_vert)
+                                                     edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
+                                                     edge_flat, depth, group_local, view, line, tie, drop_redundant,
+                                                     n_vert)
     width = 1
     for c in range(chunks):
         for k in counts[c]:
@@ -699,8 +771,8 @@ def _find(root: np.ndarray, v: int) -> int:
 
 
 @numba.njit(cache=True)
-def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, view, group,
-            meeting, skip, depth):
+def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, flat, drop_flat,
+            view, group, meeting, skip, depth):
     """The candidates that can contribute for some particle, over a compact table of the vertices they use.
 
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
@@ -709,7 +781,9 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     straddling edge, whether it is parallel to ``view`` (its crossings can be twins) and the length of its
     projection if both its ends' projection groups hold a vertex inside for every particle (else 0) ``(P, E')``
     each; per used vertex, its projection group (:func:`_projection_groups`) and its ``depth (V,)`` ``(L,)``
-    each. Vertices flagged in ``skip (V,)``, and edges and triangles all of whose vertices are, are left out.
+    each, and whether it is ``flat`` ``(P, E')``. Vertices flagged in ``skip (V,)``, and edges and triangles all
+    of whose vertices are, are left out, and so, with ``drop_flat``, is a ``flat`` edge for a plane when both its
+    ends are strictly inside (by 1e-12 m) the other planes for every particle (its crossings are all redundant).
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -759,13 +833,15 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
             continue
         c = code[a] | code[b]
         for p in range(n_planes):
-            if (c & cross[p]) == cross[p] and not (parallel[p] and not edge_keep[e]):
+            if (c & cross[p]) == cross[p] and not (parallel[p] and not edge_keep[e]) and not (
+                    drop_flat and flat[e] and _inside_others_always(dmin, a, b, p)):
                 edge_sel[e] |= 1 << p
                 n_edge[p] += 1
     width = np.max(n_edge) if n_planes else 0
     edge_loc = np.empty((n_planes, width, 2), dtype=np.int64)
     edge_along = np.zeros((n_planes, width), dtype=np.bool_)
     edge_span = np.zeros((n_planes, width))
+    edge_flat = np.zeros((n_planes, width), dtype=np.bool_)
     n_edge[:] = 0
     has_view = view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0
     for e in range(edges.shape[0]):
@@ -782,6 +858,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                 edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
                 edge_along[p, n_edge[p]] = along
                 edge_span[p, n_edge[p]] = span
+                edge_flat[p, n_edge[p]] = flat[e]
                 n_edge[p] += 1
 
     # Triangles straddling both planes of a pair for some particle: counted (with the triangles that straddle
@@ -819,7 +896,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                     n_face[pair] += 1
                 pair += 1
     return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
-            group[used[:n_local]], depth[used[:n_local]])
+            edge_flat, group[used[:n_local]], depth[used[:n_local]])
 
 
 @numba.njit(cache=True, inline="always")
@@ -840,7 +917,7 @@ def _along(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> bool:
 
 @numba.njit(cache=True)
 def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
-              edge_span, depth, group_local, view, line, tie, drop_redundant, n_vert):
+              edge_span, edge_flat, depth, group_local, view, line, tie, drop_redundant, n_vert):
     """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
     of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is redundant
     (:func:`cut`; left out if ``drop_redundant``) ``(M,)`` and the count per particle.
@@ -850,7 +927,8 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     the group tolerance) whose group has one. Inner line points: on a ``line`` plane, farther than 2·``tie`` (and
     rounding) from both extremes of the plane's points along it. Inner edge points: farther than that from both
     ends of an edge with a projected length ``edge_span`` (0 unless both ends' groups always have a cut point).
-    Inner core points: a ``depth`` (per used vertex, :func:`_depths`), or its bound on a crossing, beyond that."""
+    Inner core points: a ``depth`` (per used vertex, :func:`_depths`), or its bound on a crossing, beyond that.
+    Flat points: a crossing on an ``edge_flat`` edge strictly inside the other planes."""
     n_part, n_planes, n_local, n_core = planes.shape[0], planes.shape[1], xyz.shape[0], core_xyz.shape[0]
     row = np.empty((n_core + some.shape[0] + np.sum(n_edge) + np.sum(n_face), 3))  # one particle's points
     row_flag = np.zeros(row.shape[0], dtype=np.bool_)
@@ -906,6 +984,16 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
                 z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
                 if _inside_others(planes, i, x, y, z, p, p):
+                    if edge_flat[p, k] and _strictly_inside_others(planes, i, x, y, z, p):
+                        # Inside the segment the plane cuts from the edge's planar facet, between points that are
+                        # no flat points. No other point is declared redundant because of it (no group stamp, not
+                        # on the plane's line), so the redundancies never refer to one another in a cycle.
+                        if not drop_redundant:
+                            row[n, 0], row[n, 1], row[n, 2] = x, y, z
+                            row_flag[n] = True
+                            row_on[n] = 0
+                            n += 1
+                        continue
                     # Strictly inside the projected edge, whose two ends always have a cut point (edge_span > 0),
                     # or inside the core's polygon (the depth is concave).
                     twin = (min(t, 1.0 - t) * edge_span[p, k] > span_margin
@@ -1030,6 +1118,16 @@ def _gather(buf: np.ndarray, flags: np.ndarray, counts: np.ndarray, points: np.n
 
 
 @numba.njit(cache=True, inline="always")
+def _inside_others_always(dmin: np.ndarray, a: int, b: int, p: int) -> bool:
+    """Whether vertices ``a`` and ``b`` are strictly inside (by more than 1e-12 m) every plane but ``p`` for every
+    particle (``dmin (P, V)``, :func:`_distance_ranges`)."""
+    for q in range(dmin.shape[0]):
+        if q != p and not (dmin[q, a] > _INSIDE_EPS and dmin[q, b] > _INSIDE_EPS):
+            return False
+    return True
+
+
+@numba.njit(cache=True, inline="always")
 def _straddles(p: int, q: int) -> int:
     """The code bits (:func:`_select`) of a triangle with vertices on both sides of planes p and q."""
     return (3 << (3 * p)) | (3 << (3 * q))
@@ -1052,6 +1150,15 @@ def _inside_others(planes: np.ndarray, i: int, x: float, y: float, z: float, p: 
         if r != p and r != q and x * planes[i, r, 0] + y * planes[i, r, 1] + z * planes[i, r, 2] + planes[
             i, r, 3
         ] < -_INSIDE_EPS:
+            return False
+    return True
+
+
+@numba.njit(cache=True, inline="always")
+def _strictly_inside_others(planes: np.ndarray, i: int, x: float, y: float, z: float, p: int) -> bool:
+    """Whether (x, y, z) is inside every half-space of particle ``i`` but plane ``p`` by more than 1e-12 m."""
+    for r in range(planes.shape[1]):
+        if r != p and x * planes[i, r, 0] + y * planes[i, r, 1] + z * planes[i, r, 2] + planes[i, r, 3] <= _INSIDE_EPS:
             return False
     return True
 

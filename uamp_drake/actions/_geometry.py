@@ -591,6 +591,17 @@ class PartGeometry:
         _, edges, faces = self.cut_mesh
         return edge_faces(faces, edges)
 
+    @cached_property
+    def flat_edges(self) -> np.ndarray:
+        """``(E,)`` edges of :attr:`cut_mesh` between coplanar triangles (to 1e-9·size: far below the hull's
+        ``Tolerances.tie``), whose crossings the cut can leave out (:func:`._cut.flat_edges`)."""
+        from uamp_drake.actions._cut import edge_faces, flat_edges
+
+        vertices, edges, faces = self.cut_mesh
+        flat = flat_edges(vertices, faces, edges, edge_faces(faces, edges), 1e-9 * self.size)
+        flat.setflags(write=False)
+        return flat
+
 
 _GEOMETRY_CACHE: dict[int, tuple[object, PartGeometry]] = {}
 

@@ -561,7 +561,7 @@ def grasp_poses(
         hw = gripper.half_width
         bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
         pts, mask, redundant = cut_checked(vertices, edges, faces, region_planes(X_GO, bounds), None,
-                                           geo.common_row(C, 2), tol.tie, False, chunks)
+                                           geo.common_row(C, 2), tol.tie, False, chunks, geom.flat_edges)
         u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.

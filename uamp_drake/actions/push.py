@@ -301,7 +301,8 @@ def push_poses(
         outline = (keep_v, keep_e, _vertical_planes(planes, C))
     # Only the projection's hull matters: points that change none of its vertices are left out.
     chunks = row_chunks(n)
-    pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True, chunks)
+    pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True, chunks,
+                               geom.flat_edges)
     u = geo.transform_batch(C, pts, chunks)
     center_y, c2, bad = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.bool_)
     X_GO = np.ascontiguousarray(X_GO, dtype=np.float64)

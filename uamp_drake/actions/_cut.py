@@ -606,10 +606,12 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     depth = _depths(vertices, view, lines)  # per vertex (-inf without a polygon)
     margin = _tie_margin(tie, vertices) if lines.shape[0] else np.inf
     skip = depth > margin if drop_redundant else np.zeros(vertices.shape[0], dtype=np.bool_)
-    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, edge_flat, group_local, depth_local = _select(
-        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, flat, drop_redundant, view,
-        group, _meeting_pairs(planes), skip, depth,
+    selected = _select(
+        vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, flat, drop_redundant,
+        _common_planes(planes) & ~line, view, group, _meeting_pairs(planes), skip, depth,
     )
+    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, edge_flat, group_local, depth_local = (
+        selected[:11])
     # The core's redundant points are the same for every particle: twins, and those deep inside the polygon.
     core_group = group[core]
     core_twin = depth[core] > margin
@@ -620,13 +622,63 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     if drop_redundant:
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
-    return _evaluate_chunks(planes, vertices[core], core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
+    core_xyz, core_twin, core_stamp = _core_crossings(planes[0], vertices[core], core_group, core_twin, xyz,
+                                                      depth_local, group_local, *selected[11:], tie, drop_redundant,
+                                                      vertices.shape[0])
+    return _evaluate_chunks(planes, core_xyz, core_stamp, core_twin, xyz, some, edge_loc, n_edge, face_loc,
                             n_face, edge_along, edge_span, edge_flat, depth_local, group_local, view, line, tie,
                             drop_redundant, vertices.shape[0], chunks)
 
 
+@numba.njit(cache=True)
+def _common_planes(planes: np.ndarray) -> np.ndarray:
+    """``(P,)`` whether each plane of ``planes (N, P, 4)`` is the same, bit for bit, for every particle."""
+    out = np.ones(planes.shape[1], dtype=np.bool_)
+    for i in range(1, planes.shape[0]):
+        for p in range(planes.shape[1]):
+            for c in range(4):
+                out[p] = out[p] and planes[i, p, c] == planes[0, p, c]
+    return out
+
+
+@numba.njit(cache=True)
+def _core_crossings(plane_rows, core_xyz, core_group, core_twin, xyz, depth, group_local, core_cross, core_along,
+                    core_span, core_flat, tie, drop_redundant, n_vert):
+    """The core extended by the crossings of common planes that are inside the region for every particle
+    (:func:`_select`'s ``core_cross``; ``plane_rows (P, 4)`` any particle's planes): points ``(C, 3)``, whether
+    each is redundant ``(C,)`` (left out with ``drop_redundant``), and the projection groups they give a point
+    (stamped for every particle before its own points, :func:`_evaluate`). The crossings are computed, and judged
+    redundant, as :func:`_evaluate` does for one particle, with the core as its earlier points."""
+    n_core, n_cross = core_xyz.shape[0], core_cross.shape[0]
+    out = np.empty((n_core + n_cross, 3))
+    twin = np.empty(n_core + n_cross, dtype=np.bool_)
+    out[:n_core], twin[:n_core] = core_xyz, core_twin
+    stamp = np.zeros(n_vert, dtype=np.int64)
+    for g in core_group:
+        stamp[g] = 1
+    same2, span_margin = _twin_margins(xyz, tie)
+    n = n_core
+    for k in range(n_cross):
+        p, a, b = core_cross[k, 0], core_cross[k, 1], core_cross[k, 2]
+        pa, pb, pc, pd = plane_rows[p, 0], plane_rows[p, 1], plane_rows[p, 2], plane_rows[p, 3]
+        da = pa * xyz[a, 0] + pb * xyz[a, 1] + pc * xyz[a, 2] + pd  # as in _evaluate, bit for bit
+        db = pa * xyz[b, 0] + pb * xyz[b, 1] + pc * xyz[b, 2] + pd
+        if not da * db < 0.0:
+            continue
+        t, x, y, z = _crossing(xyz, a, b, da, db)
+        # A flat point is inside the others for every particle: strictly (both ends are).
+        redundant = core_flat[k] or _crossing_redundant(xyz, a, b, t, core_span[k], core_along[k], depth,
+                                                        group_local, stamp, 1, same2, span_margin)
+        if redundant and drop_redundant:
+            continue
+        out[n, 0], out[n, 1], out[n, 2] = x, y, z
+        twin[n] = redundant
+        n += 1
+    return out[:n].copy(), twin[:n].copy(), np.flatnonzero(stamp == 1)
+
+
 @numba.njit(parallel=True, cache=True)
-def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face,
+def _evaluate_chunks(planes, core_xyz, core_stamp, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face,
                      edge_along, edge_span, edge_flat, depth, group_local, view, line, tie, drop_redundant, n_vert,
                      chunks):
     """:func:`_evaluate` over ``chunks`` blocks of particles in parallel threads (:mod:`._parallel`; no thread is
@@ -634,7 +686,7 @@ def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_lo
     n_part = planes.shape[0]
     bufs, flags, counts = List(), List(), List()
     if chunks == 1:
-        buf, flag, count = _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc,
+        buf, flag, count = _evaluate(planes, core_xyz, core_stamp, core_twin, xyz, some, edge_loc, n_edge, face_loc,
                                      n_face, edge_along, edge_span, edge_flat, depth, group_local, view, line,
                                      tie, drop_redundant, n_vert)
         bufs.append(buf)
@@ -648,7 +700,7 @@ def _evaluate_chunks(planes, core_xyz, core_group, core_twin, xyz, some, edge_lo
         for c in numba.prange(chunks):
             lo, hi = block(n_part, chunks, c)
             k = np.int64(c)  # the prange index is unsigned, list indices are signed
-            bufs[k], flags[k], counts[k] = _evaluate(planes[lo:hi], core_xyz, core_group, core_twin, xyz, some,
+            bufs[k], flags[k], counts[k] = _evaluate(planes[lo:hi], core_xyz, core_stamp, core_twin, xyz, some,
                                                      edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
                                                      edge_flat, depth, group_local, view, line, tie, drop_redundant,
                                                      n_vert)
@@ -772,7 +824,7 @@ def _find(root: np.ndarray, v: int) -> int:
 
 @numba.njit(cache=True)
 def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, flat, drop_flat,
-            view, group, meeting, skip, depth):
+            common, view, group, meeting, skip, depth):
     """The candidates that can contribute for some particle, over a compact table of the vertices they use.
 
     Returns ``xyz (L, 3)`` (the used vertices), the vertices inside for some but not every particle ``(S,)``, per
@@ -784,6 +836,10 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     each, and whether it is ``flat`` ``(P, E')``. Vertices flagged in ``skip (V,)``, and edges and triangles all
     of whose vertices are, are left out, and so, with ``drop_flat``, is a ``flat`` edge for a plane when both its
     ends are strictly inside (by 1e-12 m) the other planes for every particle (its crossings are all redundant).
+    An edge crossing a ``common`` plane (the same for every particle) with both ends strictly inside the others for
+    every particle crosses it at the same point for every particle, inside the region: it is returned apart, as
+    ``core_cross (C, 3)`` rows (plane, local a, local b), with its ``core_along``, ``core_span`` and ``core_flat``
+    ``(C,)``.
     """
     n_planes, n_vert = dmin.shape[0], vertices.shape[0]
     local = np.full(n_vert, -1, dtype=np.int64)  # mesh vertex -> row of xyz
@@ -827,14 +883,23 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     # counted, then filled in the same order.
     n_edge = np.zeros(n_planes, dtype=np.int64)
     edge_sel = np.zeros(edges.shape[0], dtype=np.int64)
+    core_sel = np.zeros(edges.shape[0], dtype=np.int64)
+    n_core_cross = 0
     for e in range(edges.shape[0]):
         a, b = edges[e, 0], edges[e, 1]
         if (deep[a] and deep[b]) or (skip[a] and skip[b]):
             continue
         c = code[a] | code[b]
         for p in range(n_planes):
-            if (c & cross[p]) == cross[p] and not (parallel[p] and not edge_keep[e]) and not (
-                    drop_flat and flat[e] and _inside_others_always(dmin, a, b, p)):
+            if (c & cross[p]) != cross[p] or (parallel[p] and not edge_keep[e]):
+                continue
+            inside = (common[p] or (drop_flat and flat[e])) and _inside_others_always(dmin, a, b, p)
+            if drop_flat and flat[e] and inside:
+                continue
+            if common[p] and inside:
+                core_sel[e] |= 1 << p
+                n_core_cross += 1
+            else:
                 edge_sel[e] |= 1 << p
                 n_edge[p] += 1
     width = np.max(n_edge) if n_planes else 0
@@ -842,24 +907,36 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
     edge_along = np.zeros((n_planes, width), dtype=np.bool_)
     edge_span = np.zeros((n_planes, width))
     edge_flat = np.zeros((n_planes, width), dtype=np.bool_)
+    core_cross = np.empty((n_core_cross, 3), dtype=np.int64)
+    core_along = np.zeros(n_core_cross, dtype=np.bool_)
+    core_span = np.zeros(n_core_cross)
+    core_flat = np.zeros(n_core_cross, dtype=np.bool_)
     n_edge[:] = 0
+    n_core_cross = 0
     has_view = view[0] != 0.0 or view[1] != 0.0 or view[2] != 0.0
     for e in range(edges.shape[0]):
-        if edge_sel[e] == 0:
+        if edge_sel[e] == 0 and core_sel[e] == 0:
             continue
         a, b = edges[e, 0], edges[e, 1]
         along = has_view and _along(vertices[a], vertices[b], view)
         span = _projected_length(vertices[a], vertices[b], view) if has_view and held[group[a]] and held[
             group[b]] else 0.0
         for p in range(n_planes):
-            if edge_sel[e] & (1 << p):
+            if (edge_sel[e] | core_sel[e]) & (1 << p):
                 n_local = _use(a, local, used, n_local)
                 n_local = _use(b, local, used, n_local)
+            if edge_sel[e] & (1 << p):
                 edge_loc[p, n_edge[p], 0], edge_loc[p, n_edge[p], 1] = local[a], local[b]
                 edge_along[p, n_edge[p]] = along
                 edge_span[p, n_edge[p]] = span
                 edge_flat[p, n_edge[p]] = flat[e]
                 n_edge[p] += 1
+            elif core_sel[e] & (1 << p):
+                core_cross[n_core_cross, 0], core_cross[n_core_cross, 1] = p, local[a]
+                core_cross[n_core_cross, 2] = local[b]
+                core_along[n_core_cross], core_span[n_core_cross] = along, span
+                core_flat[n_core_cross] = flat[e]
+                n_core_cross += 1
 
     # Triangles straddling both planes of a pair for some particle: counted (with the triangles that straddle
     # some pair), then filled in the same order.
@@ -896,7 +973,7 @@ def _select(vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_
                     n_face[pair] += 1
                 pair += 1
     return (vertices[used[:n_local]], some[:n_some], edge_loc, n_edge, face_loc, n_face, edge_along, edge_span,
-            edge_flat, group[used[:n_local]], depth[used[:n_local]])
+            edge_flat, group[used[:n_local]], depth[used[:n_local]], core_cross, core_along, core_span, core_flat)
 
 
 @numba.njit(cache=True, inline="always")
@@ -916,10 +993,11 @@ def _along(a: np.ndarray, b: np.ndarray, view: np.ndarray) -> bool:
 
 
 @numba.njit(cache=True)
-def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
+def _evaluate(planes, core_xyz, core_stamp, core_twin, xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along,
               edge_span, edge_flat, depth, group_local, view, line, tie, drop_redundant, n_vert):
-    """Per particle, in order: the core, the vertices inside, the edge crossings plane by plane, the corners pair
-    of planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is redundant
+    """Per particle, in order: the core (the same points for every particle, with the projection groups
+    ``core_stamp`` they give a point), the vertices inside, the edge crossings plane by plane, the corners pair of
+    planes by pair. Returns the points of all particles back to back ``(M, 3)``, whether each is redundant
     (:func:`cut`; left out if ``drop_redundant``) ``(M,)`` and the count per particle.
 
     Twins: a vertex whose projection group already has a point of the particle (the core's twins are given), a
@@ -942,16 +1020,11 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
     dist = np.empty((n_planes, n_local))
     x_l, y_l, z_l = xyz[:, 0].copy(), xyz[:, 1].copy(), xyz[:, 2].copy()
     stamp = np.zeros(n_vert, dtype=np.int64)  # per projection group, the last particle (+1) with a point on it
-    size = 0.0
-    for c in range(3 if n_local else 0):
-        size = max(size, np.max(xyz[:, c]) - np.min(xyz[:, c]))
-    same2 = (_PARALLEL_SIN * size) ** 2  # squared distance within which points share a projection group
-    # Projected distance to an edge end beyond which a crossing is an inner edge point (none without a tie).
-    span_margin = _tie_margin(tie, xyz) if tie > 0.0 else np.inf
+    same2, span_margin = _twin_margins(xyz, tie)
     total = 0
     for i in range(n_part):
-        for k in range(n_core):
-            stamp[core_group[k]] = i + 1
+        for g in core_stamp:
+            stamp[g] = i + 1
         for p in range(n_planes):
             a, b, c, d = planes[i, p, 0], planes[i, p, 1], planes[i, p, 2], planes[i, p, 3]
             dist_p = dist[p]
@@ -979,10 +1052,7 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                 da, db = dist[p, a], dist[p, b]
                 if not da * db < 0.0:
                     continue
-                t = da / (da - db)
-                x = xyz[a, 0] + t * (xyz[b, 0] - xyz[a, 0])
-                y = xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1])
-                z = xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2])
+                t, x, y, z = _crossing(xyz, a, b, da, db)
                 if _inside_others(planes, i, x, y, z, p, p):
                     if edge_flat[p, k] and _strictly_inside_others(planes, i, x, y, z, p):
                         # Inside the segment the plane cuts from the edge's planar facet, between points that are
@@ -994,25 +1064,8 @@ def _evaluate(planes, core_xyz, core_group, core_twin, xyz, some, edge_loc, n_ed
                             row_on[n] = 0
                             n += 1
                         continue
-                    # Strictly inside the projected edge, whose two ends always have a cut point (edge_span > 0),
-                    # or inside the core's polygon (the depth is concave).
-                    twin = (min(t, 1.0 - t) * edge_span[p, k] > span_margin
-                            or (1.0 - t) * depth[a] + t * depth[b] > span_margin)
-                    if edge_along[p, k]:
-                        ga, gb = group_local[a], group_local[b]
-                        twin = twin or stamp[ga] == i + 1 or stamp[gb] == i + 1
-                        stamp[ga], stamp[gb] = i + 1, i + 1
-                    else:  # a crossing within the group tolerance of an end vertex (on the plane) is on its group
-                        g = -1
-                        ex, ey, ez = xyz[b, 0] - xyz[a, 0], xyz[b, 1] - xyz[a, 1], xyz[b, 2] - xyz[a, 2]
-                        length2 = ex * ex + ey * ey + ez * ez
-                        if t * t * length2 <= same2:
-                            g = group_local[a]
-                        elif (1.0 - t) * (1.0 - t) * length2 <= same2:
-                            g = group_local[b]
-                        if g >= 0:
-                            twin = twin or stamp[g] == i + 1
-                            stamp[g] = i + 1
+                    twin = _crossing_redundant(xyz, a, b, t, edge_span[p, k], edge_along[p, k], depth, group_local,
+                                               stamp, i + 1, same2, span_margin)
                     if twin and drop_redundant:
                         continue
                     row[n, 0], row[n, 1], row[n, 2] = x, y, z
@@ -1161,6 +1214,52 @@ def _strictly_inside_others(planes: np.ndarray, i: int, x: float, y: float, z: f
         if r != p and x * planes[i, r, 0] + y * planes[i, r, 1] + z * planes[i, r, 2] + planes[i, r, 3] <= _INSIDE_EPS:
             return False
     return True
+
+
+@numba.njit(cache=True, inline="always")
+def _crossing(xyz: np.ndarray, a: int, b: int, da: float, db: float) -> tuple[float, float, float, float]:
+    """Where the segment between rows ``a`` and ``b`` of ``xyz`` crosses a plane at signed distances ``da, db``
+    (opposite signs) from its ends: (t, x, y, z), t from a."""
+    t = da / (da - db)
+    return (t, xyz[a, 0] + t * (xyz[b, 0] - xyz[a, 0]), xyz[a, 1] + t * (xyz[b, 1] - xyz[a, 1]),
+            xyz[a, 2] + t * (xyz[b, 2] - xyz[a, 2]))
+
+
+@numba.njit(cache=True)
+def _twin_margins(xyz: np.ndarray, tie: float) -> tuple[float, float]:
+    """``(same2, span_margin)`` of the candidates over the used vertices ``xyz``: the squared distance within
+    which points share a projection group, and the projected distance beyond which a crossing is inside a segment
+    or polygon of cut points (:func:`_tie_margin`; none without a tie)."""
+    size = 0.0
+    for c in range(3 if xyz.shape[0] else 0):
+        size = max(size, np.max(xyz[:, c]) - np.min(xyz[:, c]))
+    return (_PARALLEL_SIN * size) ** 2, _tie_margin(tie, xyz) if tie > 0.0 else np.inf
+
+
+@numba.njit(cache=True, inline="always")
+def _crossing_redundant(xyz, a, b, t, span, along, depth, group_local, stamp, mark, same2, span_margin) -> bool:
+    """Whether the crossing at ``t`` on the edge between rows ``a, b`` of ``xyz`` is redundant (:func:`_evaluate`),
+    marking in ``stamp`` (with ``mark``) the projection groups it gives a point: strictly inside its projected edge
+    (``span`` > 0: both ends' groups always have a cut point) or inside the core's polygon (the ``depth`` is
+    concave); a twin on an edge parallel to the view (``along``) whose ends' groups have a point, or within the
+    group tolerance of an end (the end lies on the plane) whose group has one."""
+    twin = min(t, 1.0 - t) * span > span_margin or (1.0 - t) * depth[a] + t * depth[b] > span_margin
+    if along:
+        ga, gb = group_local[a], group_local[b]
+        twin = twin or stamp[ga] == mark or stamp[gb] == mark
+        stamp[ga], stamp[gb] = mark, mark
+        return twin
+    g = -1
+    ex, ey, ez = xyz[b, 0] - xyz[a, 0], xyz[b, 1] - xyz[a, 1], xyz[b, 2] - xyz[a, 2]
+    length2 = ex * ex + ey * ey + ez * ez
+    if t * t * length2 <= same2:
+        g = group_local[a]
+    elif (1.0 - t) * (1.0 - t) * length2 <= same2:
+        g = group_local[b]
+    if g >= 0:
+        twin = twin or stamp[g] == mark
+        stamp[g] = mark
+    return twin
 
 
 @numba.njit(cache=True, inline="always")

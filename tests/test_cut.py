@@ -131,6 +131,26 @@ def test_cut_hull_matches_a_dense_reference():
         assert abs(ref.volume - mine.volume) < 1e-12 * max(ref.volume, 1e-12) + 1e-15
 
 
+def test_cut_with_a_plane_common_to_every_particle_matches_a_dense_reference():
+    # Plane 2 the same for every particle: its crossings inside the slab for every particle are computed once, as
+    # part of the core; the 3-D hull of each row is still that of the clipped mesh, with and without a view.
+    mesh = _mesh()
+    X_GO, planes = _planes(np.random.default_rng(5), 12)
+    planes[:, 2] = planes[0, 2]
+    assert _cut._common_planes(planes).tolist() == [False, False, True]
+    edges = mesh_edges(mesh.faces)
+    for view in (None, X_GO[0, 0, :3]):
+        pts, mask, red = cut(mesh.vertices, edges, mesh.faces, planes, view=view, tie=1e-10)
+        shared = np.all(pts[:, :10] == pts[:1, :10], axis=(0, 2))  # the core comes first, the same in every row
+        assert shared.all()
+        for i in range(len(planes)):
+            v, f = mesh.vertices, mesh.faces
+            for p in planes[i]:
+                v, f = trimesh.intersections.slice_faces_plane(v, f, p[:3], -p[:3] * p[3])[:2]
+            ref = ConvexHull(v[np.unique(f)])
+            assert abs(ref.volume - ConvexHull(pts[i][mask[i]]).volume) < 1e-12 * ref.volume
+
+
 @pytest.mark.parametrize("name", ["base", "panel_bearing", "motor", "bearing", "shaft"])
 def test_pruned_cut_gives_the_same_grasp_and_push_as_the_unpruned_path(name, monkeypatch):
     """The core-hull reduction and the skipping of deep material (bounding-box pre-filter, per-plane triangle

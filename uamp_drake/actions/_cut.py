@@ -25,7 +25,9 @@ crossing on a *flat* edge (its two triangles coplanar, :func:`flat_edges`) lies 
 the plane cuts their planar facet, between points that are in the set (crossings of the facet's boundary edges, or
 corners where another plane clips it), so unless it lies on another plane (where it is such a clip point) it is
 redundant (:func:`cut`), and edges strictly inside the other planes for every particle are not even examined when
-the redundant points are left out. When only
+the redundant points are left out. A plane that is the same for every particle, bit for bit, crosses an edge
+whose ends are strictly inside the other planes for every particle at one point that is in every particle's cut:
+such crossings join the core, computed once (:func:`_core_crossings`). When only
 the hull of the projection along a common view matters (``drop_redundant``), the polygon of the core's projection
 does that job instead, in 2-D (:func:`_core_lines`): what projects deep inside it is left out. The
 per-particle work is a compiled kernel (numba) over the particles and the remaining candidates; its output is

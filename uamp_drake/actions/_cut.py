@@ -380,26 +380,35 @@ def cut_checked(
         vertex_keep, edge_keep, parallel = _checked_outline(None, len(vertices), len(edges), planes.shape[1])
     else:
         vertex_keep, edge_keep, parallel = (_read_only(np.ascontiguousarray(m)) for m in outline)
+    has_view = view is not None
     view = _checked_view(view)
     flat = _read_only(np.zeros(len(edges), dtype=bool) if flat is None else np.ascontiguousarray(flat))
     if len(planes) == 0:
         return Cut(np.zeros((0, 1, 3)), np.zeros((0, 1), dtype=bool), np.zeros((0, 1), dtype=bool))
     chunks = row_chunks(len(planes)) if chunks is None else chunks
     dmin, dmax = _distance_ranges(vertices, planes, chunks)
-    always = _always_inside(dmin)
-    core = np.flatnonzero(always & vertex_keep)
-    if drop_redundant and tie > 0.0 and view.any():
+    always, core, line = _core_and_lines(dmin, vertex_keep, planes, view, tie)
+    if drop_redundant and tie > 0.0 and has_view:
         # Only the projection's hull matters: the polygon of the core's projection leaves out what is inside it
         # (_cut_kernel), which covers what the 3-D reduction would drop.
         deep = np.zeros(len(vertices), dtype=bool)
     else:
         core, deep = _reduce_core(vertices, core)
-    # Planes parallel to the view for every particle: their candidates project onto a line.
-    line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=bool)
     return Cut(*_cut_kernel(
-        vertices, edges, faces, planes, dmin, dmax, np.asarray(core, dtype=np.int64), deep, always,
-        vertex_keep, edge_keep, parallel, flat, view, line, tie, drop_redundant, chunks,
+        vertices, edges, faces, planes, dmin, dmax, core, deep, always, vertex_keep, edge_keep, parallel, flat, view,
+        line, tie, drop_redundant, chunks,
     ))  # fmt: skip
+
+
+@numba.njit(cache=True)
+def _core_and_lines(dmin, vertex_keep, planes, view, tie) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``always (V,)`` (:func:`_always_inside`), the core ``(C,)``: the kept vertices among them, and ``line
+    (P,)``: the planes parallel to the view for every particle, whose candidates project onto a line
+    (:func:`_line_planes`; none without a tie)."""
+    always = _always_inside(dmin)
+    core = np.flatnonzero(always & vertex_keep)
+    line = _line_planes(planes, view) if tie > 0.0 else np.zeros(planes.shape[1], dtype=np.bool_)
+    return always, core, line
 
 
 @numba.njit(cache=True)

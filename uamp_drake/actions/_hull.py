@@ -74,11 +74,18 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int | None = N
     tie = float(tie)
     if not np.isfinite(tie) or tie < 0.0:
         raise ValueError(f"tie must be a finite length >= 0, got {tie}")
+    return hull_2d_checked(np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(mask), tie,
+                           row_chunks(len(mask)) if chunks is None else chunks)
+
+
+def hull_2d_checked(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`hull_2d` without its input checks, for the actions' per-update calls: C-contiguous float64 ``xy (N,
+    M, D >= 2)`` and bool ``mask (N, M)``, ``tie`` >= 0, ``chunks`` >= 1 blocks of rows (a non-finite masked point
+    is still a ValueError)."""
     n, m = mask.shape
     index = np.zeros((n, max(m, 1)), dtype=np.int64)
     count = np.zeros(n, dtype=np.int64)
-    bad = _hull_chunks(np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(mask), tie, index, count,
-                       row_chunks(n) if chunks is None else chunks)
+    bad = _hull_chunks(xy, mask, tie, index, count, chunks)
     if bad >= 0:
         raise ValueError(f"xy row {bad} has a non-finite point where mask is True")
     h = max(int(count.max(initial=0)), 1)

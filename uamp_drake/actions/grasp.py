@@ -65,7 +65,7 @@ import numpy as np
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_checked
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
-from uamp_drake.actions._hull import _hull_rows, hull_2d
+from uamp_drake.actions._hull import _hull_rows, hull_2d_checked
 from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
 from uamp_drake.actions.result import ActionResult
@@ -565,7 +565,7 @@ def grasp_poses(
         u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
-    hidx, hn = hull_2d(u, hull_mask, tol.tie, chunks)
+    hidx, hn = hull_2d_checked(u, np.ascontiguousarray(hull_mask), tol.tie, chunks)
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)
     idx = np.zeros((n, 2, 7), dtype=np.int64)

@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numba
 import numpy as np
@@ -40,7 +41,7 @@ import numpy as np
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions._cut import cut_checked, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
-from uamp_drake.actions._hull import hull_2d
+from uamp_drake.actions._hull import hull_2d_checked
 from uamp_drake.actions._parallel import block, row_chunks
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
@@ -83,12 +84,20 @@ def _heading_frame(X_WG, axis, out) -> bool:
 def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
     """Object-frame half-spaces ``(N, P, 4)`` for gripper-frame bounds ``lo <= p_G[axis] <= hi`` (per bound, the
     upper plane first; infinite bounds give none)."""
-    sides = [(axis, sign, limit) for axis, lo, hi in bounds for sign, limit in ((-1.0, hi), (1.0, lo))
-             if math.isfinite(limit)]
+    sides = _sides(tuple(bounds))
     planes = np.empty((len(X_GO), len(sides), 4))
-    _region_planes(np.ascontiguousarray(X_GO, dtype=np.float64), np.array(sides, dtype=np.float64).reshape(-1, 3),
-                   planes)
+    _region_planes(np.ascontiguousarray(X_GO, dtype=np.float64), sides, planes)
     return planes
+
+
+@lru_cache(maxsize=64)
+def _sides(bounds: tuple[tuple[int, float, float], ...]) -> np.ndarray:
+    """The (axis, sign, limit) rows ``(S, 3)`` of :func:`region_planes` for ``bounds`` (read-only, one per gripper
+    region)."""
+    sides = np.array([(axis, sign, limit) for axis, lo, hi in bounds for sign, limit in ((-1.0, hi), (1.0, lo))
+                      if math.isfinite(limit)], dtype=np.float64).reshape(-1, 3)
+    sides.setflags(write=False)
+    return sides
 
 
 @numba.njit(**_JIT)
@@ -309,7 +318,7 @@ def push_poses(
     _cog_rows(X_GO, C, np.ascontiguousarray(geom.cog, dtype=np.float64), mask, float(gripper.pad_thickness), center_y,
               c2, bad)
 
-    hidx, hn = hull_2d(u, mask, tol.tie, chunks)
+    hidx, hn = hull_2d_checked(u, mask, tol.tie, chunks)
     x_face = G_W[0, 3] + gripper.half_width
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)

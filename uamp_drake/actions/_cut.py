@@ -210,10 +210,9 @@ def silhouette_candidates(
 
     Returns (vertex_keep (V,), edge_keep (E,)) bool masks.
     """
-    mean, spread = _view_spread(np.ascontiguousarray(view_O, dtype=np.float64))
     return _silhouette(np.ascontiguousarray(vertices, dtype=np.float64), np.ascontiguousarray(edges, dtype=np.int64),
                        np.ascontiguousarray(faces, dtype=np.int64), np.ascontiguousarray(adjacency, dtype=np.int64),
-                       mean, spread)
+                       np.ascontiguousarray(view_O, dtype=np.float64))
 
 
 @numba.njit(cache=True)
@@ -235,10 +234,12 @@ def _view_spread(view: np.ndarray) -> tuple[np.ndarray, float]:
 
 
 @numba.njit(cache=True)
-def _silhouette(vertices, edges, faces, adjacency, mean, spread) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`silhouette_candidates` for the mean view ``mean`` (unit) and the sine ``spread`` of the largest
-    deviation from it: a triangle faces the view (+1), away (-1) or neither (0: within ``spread`` + 1e-9 of
-    edge-on, or degenerate); an edge between two triangles facing the same way (not 0) is skipped."""
+def _silhouette(vertices, edges, faces, adjacency, view) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`silhouette_candidates` for the views ``view (N, 3)``, by their mean (unit) and the sine ``spread`` of
+    the largest deviation from it (:func:`_view_spread`): a triangle faces the view (+1), away (-1) or neither (0:
+    within ``spread`` + 1e-9 of edge-on, or degenerate); an edge between two triangles facing the same way (not 0)
+    is skipped."""
+    mean, spread = _view_spread(view)
     sign = np.zeros(faces.shape[0], dtype=np.int64)
     for f in range(faces.shape[0]):
         a, b, c = vertices[faces[f, 0]], vertices[faces[f, 1]], vertices[faces[f, 2]]

@@ -319,6 +319,15 @@ def _transform_chunks(X, p, out, chunks: int) -> None:
         _transform_rows(X[lo:hi], p[lo:hi], out[lo:hi])
 
 
+@numba.njit(**_JIT)
+def chosen_codes(code: np.ndarray, slot: np.ndarray) -> np.ndarray:
+    """``code[n, slot[n]]`` per row of ``code (N, S)`` (the outcome of each particle's chosen sense slot)."""
+    out = np.empty(code.shape[0], dtype=code.dtype)
+    for n in range(code.shape[0]):
+        out[n] = code[n, slot[n]]
+    return out
+
+
 def common_row(X: np.ndarray, i: int, tol: float = 1e-14) -> np.ndarray | None:
     """Row ``i`` of the rotations of the poses ``X (N, 4, 4)`` (e.g. a world axis in the object frames) if it is
     the same for all of them (to ``tol``), else None."""

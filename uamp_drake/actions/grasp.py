@@ -580,14 +580,14 @@ def grasp_poses(
     # A balanced start that does not end flat in either sense: if both senses lead to equivalent poses (a round
     # or symmetric part), the choice is immaterial: take the smaller turn. Otherwise the outcome is undetermined.
     slot = np.zeros(n, dtype=np.int64)
-    bal = np.flatnonzero(need_alt)
-    if len(bal):
+    if need_alt.any():
+        bal = np.flatnonzero(need_alt)
         flat_alt = (idx[bal, 1, _WALK_OK] == 1) & (val[bal, 1, _ANGLE] < tol.flat_angle)
         use_alt = geo.resolve_balanced(geom, G_W, C, bal, code, motion, val[bal, :, _ANGLE], flat_alt, tol,
                                        on_balance, split_coins, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
 
-    chosen = code[np.arange(n), slot]
+    chosen = geo.chosen_codes(code, slot)
     out = geo.moved_rows(G_W, motion, slot, C, X_GO, chosen != _OK)
     return out, _REASONS[chosen], FixedContacts(pts, idx, val, slot, low1, geom.hull_vertices, G_W)
 

@@ -331,17 +331,18 @@ def push_poses(
     # Balanced: keep a sense in which an edge already lies flat on the face; else, if both senses end in
     # equivalent poses (a round part), take the smaller turn; otherwise the outcome is undetermined.
     slot = np.zeros(n, dtype=np.int64)
-    bal = np.flatnonzero(need_alt)
-    if len(bal):
+    if need_alt.any():
+        bal = np.flatnonzero(need_alt)
         flat_alt = (code[bal, 1] == _OK) & (val[bal, 1, 1] < tol.flat_angle)
         use_alt = geo.resolve_balanced(geom, G_W, C, bal, code, motion, val[bal, :, 1], flat_alt, tol, on_balance,
                                        split_coins, ok=_OK, balanced=_BALANCED)
         slot[bal[use_alt]] = 1
-    chosen = code[np.arange(n), slot]
+    chosen = geo.chosen_codes(code, slot)
     reasons = _REASONS[chosen]
     failed = bad | (chosen != _OK)
-    for i in np.flatnonzero(bad):
-        reasons[i] = cannot_push(float(center_y[i]))
+    if bad.any():
+        for i in np.flatnonzero(bad):
+            reasons[i] = cannot_push(float(center_y[i]))
     return geo.moved_rows(G_W, motion, slot, C, X_GO, failed), reasons, _PushContacts(pts, t, val, slot)
 
 

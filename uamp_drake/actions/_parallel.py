@@ -58,8 +58,15 @@ def row_chunks(n_rows: int) -> int:
         return 1
     if not _layer_is_fast():
         return 1
-    threads = min(numba.get_num_threads(), _cpus())
+    threads = min(_num_threads(), _cpus())
     return max(1, min(threads, n_rows // MIN_ROWS))
+
+
+@numba.njit  # not cached: numba cannot cache a call into the threading layer
+def _num_threads() -> int:
+    """``numba.get_num_threads()`` from compiled code: the same value, without the Python-level launch locks
+    (the threading layer is started by :func:`_layer_is_fast` first)."""
+    return numba.get_num_threads()
 
 
 def _cpus() -> int:

@@ -618,12 +618,11 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
     depth = _depths(vertices, view, lines)  # per vertex (-inf without a polygon)
     margin = _tie_margin(tie, vertices) if lines.shape[0] else np.inf
     skip = depth > margin if drop_redundant else np.zeros(vertices.shape[0], dtype=np.bool_)
-    selected = _select(
+    (xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, edge_flat, group_local, depth_local,
+     core_cross, core_along, core_span, core_flat) = _select(
         vertices, edges, faces, dmin, dmax, deep, always, vertex_keep, edge_keep, parallel, flat, drop_redundant,
         _common_planes(planes) & ~line, view, group, _meeting_pairs(planes), skip, depth,
     )
-    xyz, some, edge_loc, n_edge, face_loc, n_face, edge_along, edge_span, edge_flat, group_local, depth_local = (
-        selected[:11])
     # The core's redundant points are the same for every particle: twins, and those deep inside the polygon.
     core_group = group[core]
     core_twin = depth[core] > margin
@@ -635,8 +634,8 @@ def _cut_kernel(vertices, edges, faces, planes, dmin, dmax, core, deep, always, 
         keep = ~core_twin
         core, core_group, core_twin = core[keep], core_group[keep], core_twin[keep]
     core_xyz, core_twin, core_stamp = _core_crossings(planes[0], vertices[core], core_group, core_twin, xyz,
-                                                      depth_local, group_local, *selected[11:], tie, drop_redundant,
-                                                      vertices.shape[0])
+                                                      depth_local, group_local, core_cross, core_along, core_span,
+                                                      core_flat, tie, drop_redundant, vertices.shape[0])
     return _evaluate_chunks(planes, core_xyz, core_stamp, core_twin, xyz, some, edge_loc, n_edge, face_loc,
                             n_face, edge_along, edge_span, edge_flat, depth_local, group_local, view, line, tie,
                             drop_redundant, vertices.shape[0], chunks)

@@ -37,7 +37,7 @@ _PRUNE_MIN = 16
 _EPS = np.finfo(np.float64).eps
 
 
-def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int | None = None) -> tuple[np.ndarray, np.ndarray]:
+def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float) -> tuple[np.ndarray, np.ndarray]:
     """Counter-clockwise convex hulls of the masked 2-D points of each batch row.
 
     Parameters
@@ -49,8 +49,6 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int | None = N
         Which points exist (rows with no point give an empty hull). Masked points must be finite.
     tie : float
         Length [m], >= 0, below which points coincide and turns count as straight.
-    chunks : int, optional
-        Blocks of rows built in parallel threads (default :func:`._parallel.row_chunks` of N).
 
     Returns
     -------
@@ -75,7 +73,7 @@ def hull_2d(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int | None = N
     if not np.isfinite(tie) or tie < 0.0:
         raise ValueError(f"tie must be a finite length >= 0, got {tie}")
     return hull_2d_checked(np.ascontiguousarray(xy, dtype=np.float64), np.ascontiguousarray(mask), tie,
-                           row_chunks(len(mask)) if chunks is None else chunks)
+                           row_chunks(len(mask)))
 
 
 def hull_2d_checked(xy: np.ndarray, mask: np.ndarray, tie: float, chunks: int) -> tuple[np.ndarray, np.ndarray]:

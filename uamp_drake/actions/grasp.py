@@ -565,7 +565,7 @@ def grasp_poses(
         u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
-    hidx, hn = hull_2d_checked(u, np.ascontiguousarray(hull_mask), tol.tie, chunks)
+    hidx, hn = hull_2d_checked(u, hull_mask, tol.tie, chunks)
     code = np.empty((n, 2), dtype=np.int64)
     need_alt = np.empty(n, dtype=np.bool_)
     idx = np.zeros((n, 2, 7), dtype=np.int64)

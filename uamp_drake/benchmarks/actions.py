@@ -19,12 +19,19 @@ median wall time over ``--repeats`` of one update with 100 particles and in line
 median process CPU time, ``*_cpu_ms``, summed over the threads), plus the failing particle fraction (a failing
 action is still timed: the planner pays for it too) and ``threads``, how many threads a 100-particle batch kernel
 ran on (:func:`uamp_drake.actions._parallel.row_chunks`; ``--threads 1`` times the serial kernels).
+
+Target (issue 3): each particle-mode update at most 1/5 of the authors' C++ time for the same mesh. The issue gives
+that time at two meshes per action (:data:`CPP_MS`); between them it is interpolated linearly in the vertex count,
+and below the smaller mesh it is the smaller mesh's time (:func:`target_ms`). Each row also carries
+``{action}_target_ms``, and the table marks the updates over it. The target is wall time on the authors' machine:
+on a slower CPU the same code misses more cells, so the table's header names the CPU.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import platform
 import time
 from pathlib import Path
 
@@ -39,6 +46,40 @@ from uamp_drake.actions.place import place_update
 from uamp_drake.actions.push import push_update
 from uamp_drake.belief import PoseBelief
 from uamp_drake.gripper import GripperModel
+
+#: The authors' C++ time per update with 100 particles [ms] at two meshes, ``{action: ((vertices, ms), ...)}``
+#: (issue 3: place shaft 2.9 to motor 42, grasp shaft 4.4 to motor 83, push idler pin 3.1 to motor 69).
+CPP_MS = {
+    "place": ((174, 2.9), (4934, 42.0)),
+    "grasp": ((174, 4.4), (4934, 83.0)),
+    "push": ((180, 3.1), (4934, 69.0)),
+}
+#: The target is this fraction of the C++ time.
+TARGET_FRACTION = 0.2
+
+
+def target_ms(action: str, vertices: int) -> float:
+    """Target wall time [ms] of a 100-particle ``action`` update of a mesh of ``vertices`` vertices: 1/5 of the
+    C++ time, interpolated linearly in the vertex count between the two meshes of :data:`CPP_MS` (and clamped to
+    their range)."""
+    if action not in CPP_MS:
+        raise ValueError(f"no target for action {action!r}; known: {sorted(CPP_MS)}")
+    (v0, t0), (v1, t1) = CPP_MS[action]
+    v = min(max(float(vertices), v0), v1)
+    return TARGET_FRACTION * (t0 + (v - v0) / (v1 - v0) * (t1 - t0))
+
+
+def cpu_name() -> str:
+    """The CPU's model name and clock (Linux ``/proc/cpuinfo``; else :func:`platform.processor`), for the figures'
+    header."""
+    try:
+        info = dict(line.split(":", 1) for line in Path("/proc/cpuinfo").read_text().splitlines() if ":" in line)
+        info = {k.strip(): v.strip() for k, v in info.items()}
+    except OSError:
+        info = {}
+    name = info.get("model name") or platform.processor() or "unknown CPU"
+    return f"{name} at {float(info['cpu MHz']):.0f} MHz" if "cpu MHz" in info else name
+
 
 #: Top-down gripper: x_G = −z_W (approach), y_G = +y_W (closing), z_G = +x_W (pad width / push direction).
 R_TOP_DOWN = np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]])
@@ -131,17 +172,22 @@ def time_part(part, repeats: int, seed: int = 0) -> dict[str, float]:
             row[key.replace("_ms", "_cpu_ms")] = 1e3 * float(np.median(cpu))
             if mode == "particles":
                 row[f"{action}_failed"] = result.failure_fraction
+        row[f"{action}_target_ms"] = target_ms(action, len(part.vertices))
     return row
 
 
 def _run(args: argparse.Namespace) -> int:
     from uamp_drake.parts import PART_NAMES, get_part
 
-    sets = {"built-in": {name: get_part(name) for name in PART_NAMES}}
+    names = PART_NAMES if args.parts is None else args.parts
+    unknown = sorted(set(names) - set(PART_NAMES))
+    if unknown:
+        raise SystemExit(f"unknown part(s) {', '.join(unknown)}; known: {', '.join(PART_NAMES)}")
+    sets = {"built-in": {name: get_part(name) for name in names}}
     if args.cad is not None:
         from uamp_drake.part import load_wrs_parts
 
-        sets["cad"] = load_wrs_parts(Path(args.cad))
+        sets["cad"] = {k: v for k, v in load_wrs_parts(Path(args.cad)).items() if k in names}
     if args.threads is not None:
         if args.threads < 1:
             raise SystemExit(f"--threads must be >= 1, got {args.threads}")
@@ -156,12 +202,20 @@ def _run(args: argparse.Namespace) -> int:
         print(json.dumps(results, indent=1))
         return 0
     heap = "freed heap kept (glibc thresholds fixed)" if allocator.applied else "allocator defaults"
-    print(f"batch kernels on {threads} thread(s); {heap}")
+    print(f"{cpu_name()}; batch kernels on {threads} thread(s); {heap}")
     cols = ["place_ms", "grasp_ms", "push_ms", "place_linear_ms", "grasp_linear_ms", "push_linear_ms"]
     print(f"{'part':24s} {'V':>6s} " + " ".join(f"{c:>15s}" for c in cols) + "  failed(pl/gr/pu)")
+    met = 0
     for key, row in results.items():
-        fails = "/".join(f"{row[f'{a}_failed']:.2f}" for a in ("place", "grasp", "push"))
-        print(f"{key:24s} {row['vertices']:6d} " + " ".join(f"{row[c]:15.2f}" for c in cols) + f"  {fails}")
+        fails = "/".join(f"{row[f'{a}_failed']:.2f}" for a in CPP_MS)
+        cells = []
+        for c in cols:
+            over = c.removesuffix("_ms") in CPP_MS and row[c] > row[c.replace("_ms", "_target_ms")]
+            met += c.removesuffix("_ms") in CPP_MS and not over
+            cells.append(f"{row[c]:14.2f}" + ("*" if over else " "))
+        print(f"{key:24s} {row['vertices']:6d} " + " ".join(cells) + f"  {fails}")
+    print(f"{met} of {len(CPP_MS) * len(results)} particle-mode updates within the target (1/5 of the authors' C++ "
+          "time, interpolated in the vertex count); * marks those over it")
     return 0
 
 
@@ -169,6 +223,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("actions", help="time Place/Grasp/Push updates per part")
     parser.add_argument("--cad", type=str, default=None, help="WRS2020 CAD folder (e.g. ../shared/wrs2020)")
     parser.add_argument("--json", action="store_true", help="print {part: {place_ms, ...}} as JSON")
+    parser.add_argument("--parts", nargs="+", default=None, metavar="NAME",
+                        help="only these parts (default: all 13; with --cad, their CAD meshes too)")
     parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (median)")
     parser.add_argument("--threads", type=int, default=None,
                         help="threads for the batch kernels (default: numba's, at most the usable CPUs)")

@@ -1,0 +1,51 @@
+"""``uamp bench actions``: the issue-3 target per mesh and the command's output."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from uamp_drake.benchmarks.actions import CPP_MS, target_ms
+from uamp_drake.cli import main
+
+
+@pytest.mark.parametrize(
+    "action, vertices, cpp_ms",
+    [("place", 174, 2.9), ("place", 4934, 42.0), ("grasp", 174, 4.4), ("grasp", 4934, 83.0), ("push", 180, 3.1),
+     ("push", 4934, 69.0)],
+)
+def test_target_is_a_fifth_of_the_issue_figures_at_their_meshes(action, vertices, cpp_ms):
+    assert target_ms(action, vertices) == pytest.approx(cpp_ms / 5, rel=1e-12)
+
+
+def test_target_interpolates_in_the_vertex_count_and_clamps_outside():
+    (v0, t0), (v1, t1) = CPP_MS["grasp"]
+    assert target_ms("grasp", (v0 + v1) / 2) == pytest.approx((t0 + t1) / 10, rel=1e-12)
+    assert target_ms("grasp", 10) == target_ms("grasp", v0)
+    assert target_ms("grasp", 10 * v1) == target_ms("grasp", v1)
+    with pytest.raises(ValueError, match="no target for action 'touch'"):
+        target_ms("touch", 100)
+
+
+def test_bench_actions_json_for_one_part(capsys):
+    assert main(["bench", "actions", "--parts", "shaft", "--repeats", "1", "--json"]) == 0
+    rows = json.loads(capsys.readouterr().out)
+    assert list(rows) == ["shaft"]
+    row = rows["shaft"]
+    for action in CPP_MS:
+        assert row[f"{action}_ms"] > 0 and row[f"{action}_linear_ms"] > 0
+        assert 0.0 <= row[f"{action}_failed"] <= 1.0
+        assert row[f"{action}_target_ms"] == target_ms(action, row["vertices"])
+
+
+def test_bench_actions_table_counts_the_updates_within_the_target(capsys):
+    assert main(["bench", "actions", "--parts", "idler_pin", "--repeats", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "batch kernels on" in out and "idler_pin" in out
+    assert "of 3 particle-mode updates within the target" in out
+
+
+def test_bench_actions_rejects_an_unknown_part():
+    with pytest.raises(SystemExit, match="unknown part.*nope"):
+        main(["bench", "actions", "--parts", "nope"])

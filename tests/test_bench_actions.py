@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from uamp_drake.benchmarks.actions import CPP_MS, target_ms
+from uamp_drake.benchmarks.actions import CPP_MS, comparison, target_ms
 from uamp_drake.cli import main
 
 
@@ -49,3 +49,29 @@ def test_bench_actions_table_counts_the_updates_within_the_target(capsys):
 def test_bench_actions_rejects_an_unknown_part():
     with pytest.raises(SystemExit, match="unknown part.*nope"):
         main(["bench", "actions", "--parts", "nope"])
+
+
+def test_comparison_reports_the_geometric_mean_ratio_and_the_outliers():
+    reference = {"a": {"place_ms": 1.0, "grasp_ms": 2.0}, "b": {"place_ms": 4.0, "grasp_ms": 1.0}}
+    results = {"a": {"place_ms": 2.0, "grasp_ms": 2.0}, "b": {"place_ms": 2.0, "grasp_ms": 1.05},
+               "c": {"place_ms": 1.0, "grasp_ms": 1.0}}
+    place, grasp = comparison(results, reference)
+    assert place.startswith("place: time / reference, geometric mean 1.000 over 2 cells")
+    assert "> 1.1: a 2.00;" in place and "< 1/1.1: b 0.50" in place
+    assert "geometric mean 1.025 over 2 cells" in grasp and "> 1.1: none; < 1/1.1: none" in grasp
+    assert comparison(results, {"x": {"push_ms": 1.0}}) == ["no cell in common with the reference"]
+
+
+def test_bench_actions_runs_and_compare(tmp_path, capsys):
+    assert main(["bench", "actions", "--parts", "idler_pin", "--repeats", "1", "--runs", "2", "--json"]) == 0
+    saved = tmp_path / "ref.json"
+    saved.write_text(capsys.readouterr().out)
+    assert main(["bench", "actions", "--parts", "idler_pin", "--repeats", "1", "--compare", str(saved)]) == 0
+    out = capsys.readouterr().out
+    assert f"against {saved}:" in out and "push: time / reference, geometric mean" in out
+    bad = tmp_path / "bad.json"
+    bad.write_text("[1, 2]")
+    with pytest.raises(SystemExit, match="not the output of `uamp bench actions --json`"):
+        main(["bench", "actions", "--parts", "idler_pin", "--compare", str(bad)])
+    with pytest.raises(SystemExit, match="--repeats and --runs must be >= 1"):
+        main(["bench", "actions", "--parts", "idler_pin", "--runs", "0"])

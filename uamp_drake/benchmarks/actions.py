@@ -25,6 +25,10 @@ that time at two meshes per action (:data:`CPP_MS`); between them it is interpol
 and below the smaller mesh it is the smaller mesh's time (:func:`target_ms`). Each row also carries
 ``{action}_target_ms``, and the table marks the updates over it. The target is wall time on the authors' machine:
 on a slower CPU the same code misses more cells, so the table's header names the CPU.
+
+The machine's speed drifts from minute to minute: ``--runs K`` takes each figure as the median over K rounds through
+all the parts, and ``--compare FILE.json`` prints, per action, the geometric mean ratio of the particle-mode times to
+an earlier ``--json`` output and the cells more than 10 % slower or faster (:func:`comparison`).
 """
 
 from __future__ import annotations
@@ -176,6 +180,45 @@ def time_part(part, repeats: int, seed: int = 0) -> dict[str, float]:
     return row
 
 
+def measure(parts: dict[str, object], repeats: int, runs: int = 1) -> dict[str, dict[str, float]]:
+    """``{key: row}`` of :func:`time_part` for ``parts`` (``{key: part}``), per figure the median over ``runs``
+    rounds through all the parts (so that a slow phase of the machine touches every part alike)."""
+    if repeats < 1 or runs < 1:
+        raise ValueError(f"repeats and runs must be >= 1, got {repeats} and {runs}")
+    rounds = [{key: time_part(part, repeats) for key, part in parts.items()} for _ in range(runs)]
+    return {key: {field: float(np.median([r[key][field] for r in rounds])) for field in rounds[0][key]}
+            for key in parts}
+
+
+def comparison(results: dict[str, dict[str, float]], reference: dict[str, dict[str, float]]) -> list[str]:
+    """Lines comparing the particle-mode times of ``results`` with a ``reference`` of the same form (an earlier
+    ``--json`` output): per action, the geometric mean of the ratios over the cells in both, and the cells more than
+    10 % slower or faster."""
+    lines = []
+    for action in CPP_MS:
+        key = f"{action}_ms"
+        ratios = {part: row[key] / reference[part][key] for part, row in results.items()
+                  if key in reference.get(part, {}) and reference[part][key] > 0}
+        if not ratios:
+            continue
+        geomean = float(np.exp(np.mean(np.log(list(ratios.values())))))
+        slower = ", ".join(f"{p} {r:.2f}" for p, r in ratios.items() if r > 1.1) or "none"
+        faster = ", ".join(f"{p} {r:.2f}" for p, r in ratios.items() if r < 1 / 1.1) or "none"
+        lines.append(f"{action}: time / reference, geometric mean {geomean:.3f} over {len(ratios)} cells; "
+                     f"> 1.1: {slower}; < 1/1.1: {faster}")
+    return lines or ["no cell in common with the reference"]
+
+
+def _load_reference(path: str) -> dict[str, dict[str, float]]:
+    try:
+        reference = json.loads(Path(path).read_text())
+    except (OSError, ValueError) as err:
+        raise SystemExit(f"--compare {path}: cannot read a bench JSON ({err})") from None
+    if not isinstance(reference, dict) or not all(isinstance(row, dict) for row in reference.values()):
+        raise SystemExit(f"--compare {path}: not the output of `uamp bench actions --json` ({{part: {{...}}}})")
+    return reference
+
+
 def _run(args: argparse.Namespace) -> int:
     from uamp_drake.parts import PART_NAMES, get_part
 
@@ -183,21 +226,21 @@ def _run(args: argparse.Namespace) -> int:
     unknown = sorted(set(names) - set(PART_NAMES))
     if unknown:
         raise SystemExit(f"unknown part(s) {', '.join(unknown)}; known: {', '.join(PART_NAMES)}")
-    sets = {"built-in": {name: get_part(name) for name in names}}
+    if args.repeats < 1 or args.runs < 1:
+        raise SystemExit(f"--repeats and --runs must be >= 1, got {args.repeats} and {args.runs}")
+    reference = _load_reference(args.compare) if args.compare is not None else None
+    parts = {name: get_part(name) for name in names}
     if args.cad is not None:
         from uamp_drake.part import load_wrs_parts
 
-        sets["cad"] = {k: v for k, v in load_wrs_parts(Path(args.cad)).items() if k in names}
+        parts |= {f"cad:{k}": v for k, v in load_wrs_parts(Path(args.cad)).items() if k in names}
     if args.threads is not None:
         if args.threads < 1:
             raise SystemExit(f"--threads must be >= 1, got {args.threads}")
         numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     threads = row_chunks(100)
-    results: dict[str, dict[str, float]] = {}
-    for label, parts in sets.items():
-        for name, part in parts.items():
-            key = name if label == "built-in" else f"cad:{name}"
-            results[key] = time_part(part, args.repeats) | {"vertices": len(part.vertices), "threads": threads}
+    results = {key: row | {"vertices": len(parts[key].vertices), "threads": threads}
+               for key, row in measure(parts, args.repeats, args.runs).items()}
     if args.json:
         print(json.dumps(results, indent=1))
         return 0
@@ -216,6 +259,10 @@ def _run(args: argparse.Namespace) -> int:
         print(f"{key:24s} {row['vertices']:6d} " + " ".join(cells) + f"  {fails}")
     print(f"{met} of {len(CPP_MS) * len(results)} particle-mode updates within the target (1/5 of the authors' C++ "
           "time, interpolated in the vertex count); * marks those over it")
+    if reference is not None:
+        print(f"against {args.compare}:")
+        for line in comparison(results, reference):
+            print(f"  {line}")
     return 0
 
 
@@ -226,6 +273,10 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--parts", nargs="+", default=None, metavar="NAME",
                         help="only these parts (default: all 13; with --cad, their CAD meshes too)")
     parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (median)")
+    parser.add_argument("--runs", type=int, default=1,
+                        help="rounds through all the parts; each figure is the median over the rounds")
+    parser.add_argument("--compare", type=str, default=None, metavar="FILE.json",
+                        help="compare the particle-mode times with an earlier --json output")
     parser.add_argument("--threads", type=int, default=None,
                         help="threads for the batch kernels (default: numba's, at most the usable CPUs)")
     parser.set_defaults(func=_run)

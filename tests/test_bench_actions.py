@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from uamp_drake.benchmarks.actions import CPP_MS, comparison, target_ms
+from uamp_drake.benchmarks.actions import CPP_MS, comparison, cpu_name, target_ms
 from uamp_drake.cli import main
 
 
@@ -26,6 +26,15 @@ def test_target_interpolates_in_the_vertex_count_and_clamps_outside():
     assert target_ms("grasp", 10 * v1) == target_ms("grasp", v1)
     with pytest.raises(ValueError, match="no target for action 'touch'"):
         target_ms("touch", 100)
+
+
+def test_cpu_name_gives_the_model_its_family_numbers_and_clock(tmp_path):
+    cpuinfo = tmp_path / "cpuinfo"
+    cpuinfo.write_text("cpu family\t: 26\nmodel\t\t: 2\nmodel name\t: AMD EPYC\ncpu MHz\t\t: 2596.124\n")
+    assert cpu_name(cpuinfo) == "AMD EPYC (family 26, model 2) at 2596 MHz"
+    cpuinfo.write_text("model name\t: Some CPU\n")
+    assert cpu_name(cpuinfo) == "Some CPU"
+    assert cpu_name(tmp_path / "missing")  # falls back to platform.processor() or "unknown CPU"
 
 
 def test_bench_actions_json_for_one_part(capsys):

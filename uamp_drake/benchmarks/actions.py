@@ -73,15 +73,18 @@ def target_ms(action: str, vertices: int) -> float:
     return TARGET_FRACTION * (t0 + (v - v0) / (v1 - v0) * (t1 - t0))
 
 
-def cpu_name() -> str:
-    """The CPU's model name and clock (Linux ``/proc/cpuinfo``; else :func:`platform.processor`), for the figures'
-    header."""
+def cpu_name(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The CPU's model name, family / model numbers and clock (Linux ``/proc/cpuinfo``; else
+    :func:`platform.processor`), for the figures' header: a VM's model name alone ("AMD EPYC") does not tell its CPU
+    generation."""
     try:
-        info = dict(line.split(":", 1) for line in Path("/proc/cpuinfo").read_text().splitlines() if ":" in line)
+        info = dict(line.split(":", 1) for line in cpuinfo.read_text().splitlines() if ":" in line)
         info = {k.strip(): v.strip() for k, v in info.items()}
     except OSError:
         info = {}
     name = info.get("model name") or platform.processor() or "unknown CPU"
+    if "cpu family" in info and "model" in info:
+        name += f" (family {info['cpu family']}, model {info['model']})"
     return f"{name} at {float(info['cpu MHz']):.0f} MHz" if "cpu MHz" in info else name
 
 

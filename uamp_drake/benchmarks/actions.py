@@ -256,8 +256,9 @@ def _run(args: argparse.Namespace) -> int:
         fails = "/".join(f"{row[f'{a}_failed']:.2f}" for a in CPP_MS)
         cells = []
         for c in cols:
-            over = c.removesuffix("_ms") in CPP_MS and row[c] > row[c.replace("_ms", "_target_ms")]
-            met += c.removesuffix("_ms") in CPP_MS and not over
+            targeted = c.removesuffix("_ms") in CPP_MS  # a particle-mode column
+            over = targeted and row[c] > row[c.replace("_ms", "_target_ms")]
+            met += targeted and not over
             cells.append(f"{row[c]:14.2f}" + ("*" if over else " "))
         print(f"{key:24s} {row['vertices']:6d} " + " ".join(cells) + f"  {fails}")
     print(f"{met} of {len(CPP_MS) * len(results)} particle-mode updates within the target (1/5 of the authors' C++ "

@@ -1,0 +1,206 @@
+"""The package's import graph: no cycle, and every module imports only from its own layer or the ones below.
+
+Module-level imports run when a module is imported; function-level ones when the function first runs. Both are
+read from the sources with :mod:`ast` (nothing is imported). ``python tests/test_layers.py`` prints the graph,
+its cycles and the function-level imports of the package's own modules.
+"""
+
+from __future__ import annotations
+
+import ast
+import sys
+from dataclasses import dataclass
+from fnmatch import fnmatchcase
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+#: Package name → source folder (``uamp_drake.systems`` lives in ``systems/``, see pyproject.toml).
+SOURCES: dict[str, Path] = {"uamp_drake": ROOT / "uamp_drake", "uamp_drake.systems": ROOT / "systems"}
+
+#: Layers from the bottom up; a module may import modules of its own layer and of the layers below it.
+#: Patterns are matched in order, the first match names the module's layer.
+LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
+    ("package", ("uamp_drake",)),
+    ("se3", ("uamp_drake.se3",)),
+    ("belief", ("uamp_drake.belief",)),
+    ("parts", ("uamp_drake.part", "uamp_drake.parts", "uamp_drake.parts.*", "uamp_drake.gripper",
+               "uamp_drake.camera", "uamp_drake.scene_query", "uamp_drake.feasibility")),
+    ("actions", ("uamp_drake.actions", "uamp_drake.actions.*")),
+    ("planner", ("uamp_drake.candidates", "uamp_drake.planner", "uamp_drake.plotting", "uamp_drake.setup")),
+    ("systems", ("uamp_drake.systems", "uamp_drake.systems.*")),
+    ("experiments", ("uamp_drake.experiments", "uamp_drake.experiments.*", "uamp_drake.benchmarks",
+                     "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*",
+                     "uamp_drake.physics_check")),
+    ("commands", ("uamp_drake.commands", "uamp_drake.commands.*", "uamp_drake.cli", "uamp_drake._discovery")),
+)
+
+
+@dataclass(frozen=True)
+class Import:
+    """One import statement of a package module that names another package module."""
+
+    source: str
+    target: str
+    line: int
+    function_level: bool  # inside a function body (runs on the first call, not at import)
+
+
+def package_modules() -> dict[str, Path]:
+    """Every module of the package: dotted name → file (a package's name maps to its ``__init__.py``)."""
+    found: dict[str, Path] = {}
+    for package, folder in SOURCES.items():
+        for path in sorted(folder.rglob("*.py")):
+            rel = path.relative_to(folder).with_suffix("")
+            parts = [p for p in rel.parts if p != "__init__"]
+            if any(p == "__pycache__" for p in rel.parts):
+                continue
+            found[".".join([package, *parts])] = path
+    return found
+
+
+def _resolve(dotted: str, modules: dict[str, Path]) -> str | None:
+    """The longest prefix of ``dotted`` that is a package module (None outside the package)."""
+    parts = dotted.split(".")
+    for n in range(len(parts), 0, -1):
+        name = ".".join(parts[:n])
+        if name in modules:
+            return name
+    return None
+
+
+def _targets(node: ast.Import | ast.ImportFrom, source: str, modules: dict[str, Path]) -> list[str]:
+    """Package modules named by one import statement of module ``source``."""
+    if isinstance(node, ast.Import):
+        names = [alias.name for alias in node.names]
+    else:
+        base = node.module or ""
+        if node.level:  # relative: resolved against the importing module's package
+            package = source if modules[source].name == "__init__.py" else source.rpartition(".")[0]
+            anchor = package.split(".")[: len(package.split(".")) - (node.level - 1)]
+            base = ".".join(anchor + ([base] if base else []))
+        # ``from P import m`` imports the module P.m when there is one, else a name defined in P.
+        names = [f"{base}.{alias.name}" if f"{base}.{alias.name}" in modules else base for alias in node.names]
+    return sorted({t for t in (_resolve(n, modules) for n in names) if t is not None and t != source})
+
+
+def module_imports(source: str, modules: dict[str, Path]) -> list[Import]:
+    """The imports of package modules in ``source``, module- and function-level."""
+    tree = ast.parse(modules[source].read_text(), filename=str(modules[source]))
+    found: list[Import] = []
+
+    def visit(node: ast.AST, in_function: bool) -> None:
+        for child in ast.iter_child_nodes(node):
+            if isinstance(child, ast.Import | ast.ImportFrom):
+                found.extend(Import(source, t, child.lineno, in_function) for t in _targets(child, source, modules))
+            visit(child, in_function or isinstance(child, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda))
+
+    visit(tree, False)
+    return found
+
+
+def all_imports() -> list[Import]:
+    modules = package_modules()
+    return [imp for name in modules for imp in module_imports(name, modules)]
+
+
+def layer_of(module: str) -> int:
+    for index, (_, patterns) in enumerate(LAYERS):
+        if any(fnmatchcase(module, p) for p in patterns):
+            return index
+    raise LookupError(f"module {module} is in no layer of LAYERS; add it")
+
+
+def cycles(edges: list[tuple[str, str]]) -> list[list[str]]:
+    """Strongly connected components with more than one module (Tarjan), each sorted, largest first."""
+    graph: dict[str, set[str]] = {}
+    for a, b in edges:
+        graph.setdefault(a, set()).add(b)
+        graph.setdefault(b, set())
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def strongconnect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                strongconnect(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                found.append(sorted(component))
+
+    sys.setrecursionlimit(max(sys.getrecursionlimit(), 10 * len(graph) + 100))
+    for v in sorted(graph):
+        if v not in index:
+            strongconnect(v)
+    return sorted(found, key=lambda c: (-len(c), c))
+
+
+def test_every_module_is_in_a_layer():
+    for name in package_modules():
+        layer_of(name)
+
+
+def test_no_cycle_among_module_level_imports():
+    edges = [(i.source, i.target) for i in all_imports() if not i.function_level]
+    assert cycles(edges) == []
+
+
+@pytest.mark.xfail(strict=True, reason="3 cycles through function-level imports: removed in the next commits")
+def test_no_cycle_among_all_imports():
+    """Function-level imports hide no cycle either."""
+    assert cycles([(i.source, i.target) for i in all_imports()]) == []
+
+
+def test_imports_go_down_the_layers():
+    upward = [f"{i.source}:{i.line} imports {i.target} ({LAYERS[layer_of(i.target)][0]} is above "
+              f"{LAYERS[layer_of(i.source)][0]})" for i in all_imports() if layer_of(i.target) > layer_of(i.source)]
+    assert upward == []
+
+
+def test_the_graph_reader_sees_a_cycle():
+    assert cycles([("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]) == [["a", "b", "c"]]
+    modules = package_modules()
+    assert "uamp_drake.systems.ik" in modules and modules["uamp_drake.parts"].name == "__init__.py"
+
+
+def main() -> None:
+    """Print the graph (module-level edges, then function-level ones), its cycles and the layer violations."""
+    imports = all_imports()
+    for level, label in ((False, "module-level"), (True, "function-level")):
+        chosen = [i for i in imports if i.function_level is level]
+        print(f"## {label} imports of package modules: {len(chosen)} statements, "
+              f"{len({(i.source, i.target) for i in chosen})} edges")
+        for source in sorted({i.source for i in chosen}):
+            targets = sorted({i.target for i in chosen if i.source == source})
+            print(f"{source} -> {', '.join(targets)}")
+    for label, edges in (("module-level", [(i.source, i.target) for i in imports if not i.function_level]),
+                         ("all", [(i.source, i.target) for i in imports])):
+        found = cycles(edges)
+        print(f"## cycles among {label} imports: {len(found)}")
+        for component in found:
+            print("  " + " <-> ".join(component))
+    upward = [i for i in imports if layer_of(i.target) > layer_of(i.source)]
+    print(f"## imports up the layers: {len(upward)}")
+    for i in upward:
+        print(f"  {i.source}:{i.line} -> {i.target}{' (function-level)' if i.function_level else ''}")
+
+
+if __name__ == "__main__":
+    main()

@@ -37,6 +37,8 @@ from uamp_drake.systems.models import (
 from uamp_drake.systems.scenario import Scenario
 from uamp_drake.systems.station import xyzrpy_to_transform
 
+from uamp_drake.feasibility import grasp_pads_clear, push_tips_part, resting_tipping_angle
+
 
 class PlanningError(RuntimeError):
     """IK or a trajectory could not be planned (unreachable pose, collision with the table)."""
@@ -345,10 +347,10 @@ def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenari
     the pre-grasp 8 cm back along x_G; place — the release pose with closed fingers and 8 cm above it; push — the
     end pose and the stroke start ``push_travel`` back along −z_G, closed fingers, pads 2 mm above the table;
     touch, look — the action pose. With ``part`` (and a released part's belief mean in ``state``) also: grasps
-    whose open pads would enter the part on the approach (`uamp_drake.systems.actions.grasp_pads_clear`) and
-    pushes that would tip it over (`uamp_drake.systems.actions.push_tips_part`) are invalid, and so are places
+    whose open pads would enter the part on the approach (`uamp_drake.feasibility.grasp_pads_clear`) and
+    pushes that would tip it over (`uamp_drake.feasibility.push_tips_part`) are invalid, and so are places
     (of a held part's belief mean) whose rest can tilt less than ``min_tipping_angle`` radians before it topples
-    (`uamp_drake.systems.actions.resting_tipping_angle`): the action model calls any rest with the CoG over the
+    (`uamp_drake.feasibility.resting_tipping_angle`): the action model calls any rest with the CoG over the
     support stable, but releasing the pads disturbs the part and a narrow-edge rest falls over. Plug into
     ``uamp_drake.planner.Planner(..., validity=...)``.
     """
@@ -356,12 +358,6 @@ def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenari
         raise ValueError(f"min_tipping_angle must be a non-negative angle [rad], got {min_tipping_angle}")
     planner = arm_planner if arm_planner is not None else ArmPlanner(scenario or Scenario())
     z_table = float(planner.scenario.table_xyzrpy[2])
-    from uamp_drake.systems.actions import (  # (actions imports this module)
-        grasp_pads_clear,
-        push_tips_part,
-        resting_tipping_angle,
-    )
-
     def above(X: RigidTransform, dz: float) -> RigidTransform:
         return RigidTransform(X.rotation(), X.translation() + [0.0, 0.0, dz])
 

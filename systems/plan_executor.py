@@ -45,7 +45,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.geometry import Mesh, Meshcat, Rgba
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import Context, LeafSystem
-from uamp_drake.systems.actions import FINGER_CLOSED, ExecutableAction, push_travel
+from uamp_drake.systems.actions import FINGER_CLOSED, ExecutableAction
 from uamp_drake.systems.estimator import (
     KINDS,
     NEEDS_HELD,
@@ -62,6 +62,7 @@ from uamp_drake.systems.station import Station
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
+from uamp_drake.feasibility import push_travel
 
 #: Pad extent in the gripper frame (m): x_G in [-PAD_LENGTH, 0], |z_G| <= PAD_HALF_WIDTH (models/gripper).
 PAD_LENGTH = 0.03

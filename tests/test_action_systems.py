@@ -100,9 +100,8 @@ def test_grasp_on_nothing_fails(execution) -> None:
 
 
 def test_points_inside_mesh_and_push_travel() -> None:
-    from uamp_drake.systems.actions import points_inside_mesh, push_travel
-
     from uamp_drake.belief import PoseBelief
+    from uamp_drake.feasibility import points_inside_mesh, push_travel
 
     box = trimesh.creation.box((0.02, 0.04, 0.06))
     pts = np.random.default_rng(1).uniform(-0.04, 0.04, (500, 3))
@@ -132,8 +131,7 @@ def _rest_pose(part, normal: np.ndarray) -> np.ndarray:
 
 
 def test_resting_tipping_angle_of_a_box() -> None:
-    from uamp_drake.systems.actions import resting_tipping_angle
-
+    from uamp_drake.feasibility import resting_tipping_angle
     from uamp_drake.part import Part
 
     part = Part.from_mesh(trimesh.creation.box((0.02, 0.1, 0.06)), units="m", name="slab")
@@ -162,11 +160,11 @@ class _ReachAll:
 
 
 def test_validity_rejects_places_on_narrow_edges() -> None:
-    from uamp_drake.systems.actions import resting_tipping_angle
     from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE, make_reachability_validity
 
     from uamp_drake import se3
     from uamp_drake.belief import PoseBelief
+    from uamp_drake.feasibility import resting_tipping_angle
     from uamp_drake.parts import get_part
     from uamp_drake.planner import PlannerState
 
@@ -186,8 +184,7 @@ def test_validity_rejects_places_on_narrow_edges() -> None:
 
 
 def test_push_on_a_standing_plate_tips_it_with_the_safety_margin() -> None:
-    from uamp_drake.systems.actions import push_tips_part
-
+    from uamp_drake.feasibility import push_tips_part
     from uamp_drake.parts import get_part
 
     part = get_part("panel_bearing")

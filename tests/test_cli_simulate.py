@@ -6,11 +6,11 @@ import re
 
 import numpy as np
 import pytest
-from uamp_drake.systems.actions import grasp_pads_clear, push_tips_part
 
 from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.cli import build_parser, main
+from uamp_drake.feasibility import grasp_pads_clear, push_tips_part
 from uamp_drake.parts import get_part
 from uamp_drake.simulations.plan import (
     initial_belief,

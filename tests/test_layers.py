@@ -26,9 +26,9 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
     ("se3", ("uamp_drake.se3",)),
     ("belief", ("uamp_drake.belief",)),
     ("parts", ("uamp_drake.part", "uamp_drake.parts", "uamp_drake.parts.*", "uamp_drake.gripper",
-               "uamp_drake.camera", "uamp_drake.scene_query", "uamp_drake.feasibility")),
+               "uamp_drake.camera", "uamp_drake.scene_query")),
     ("actions", ("uamp_drake.actions", "uamp_drake.actions.*")),
-    ("planner", ("uamp_drake.candidates", "uamp_drake.planner", "uamp_drake.plotting", "uamp_drake.setup")),
+    ("planner", ("uamp_drake.candidates", "uamp_drake.feasibility", "uamp_drake.planner", "uamp_drake.plotting", "uamp_drake.setup")),
     ("systems", ("uamp_drake.systems", "uamp_drake.systems.*")),
     ("experiments", ("uamp_drake.experiments", "uamp_drake.experiments.*", "uamp_drake.benchmarks",
                      "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*",
@@ -162,7 +162,7 @@ def test_no_cycle_among_module_level_imports():
     assert cycles(edges) == []
 
 
-@pytest.mark.xfail(strict=True, reason="3 cycles through function-level imports: removed in the next commits")
+@pytest.mark.xfail(strict=True, reason="cycles through function-level imports: removed in the next commits")
 def test_no_cycle_among_all_imports():
     """Function-level imports hide no cycle either."""
     assert cycles([(i.source, i.target) for i in all_imports()]) == []

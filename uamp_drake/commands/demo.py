@@ -20,7 +20,7 @@ the wall (about 32 mrad for panel_bearing, the same in every trial) while the gr
 so a held final belief would be confidently wrong. Earlier versions placed the plate standing on its 25 mm edge
 (tipping angle about 0.09 rad; it fell over on release) and then pushed the standing plate, which passed the
 quasi-static tipping check by 0.9 µm and turned over; the place-stability validity and the push check's safety
-margin (`uamp_drake.systems.actions.push_tips_part`) now each reject that plan. The §V start (plate flat on the
+margin (`uamp_drake.feasibility.push_tips_part`) now each reject that plan. The §V start (plate flat on the
 table, x/y/yaw uncertainty) is ``uamp simulate bearing-plate``; the demo shows the planner's harder case.
 
 Report folder: ``plan.json``, ``belief_plan.png`` (predicted beliefs), ``belief_executed.png`` (the estimator's
@@ -99,7 +99,7 @@ def stability_cost(part, *, weight: float = 0.1) -> Callable:
     Placing a plate on its narrow edge is "stable" for the action model (the CoG projects inside the face) but
     topples in simulation at the slightest disturbance; this prefers low, wide rests.
     """
-    from uamp_drake.systems.actions import resting_tipping_angle
+    from uamp_drake.feasibility import resting_tipping_angle
 
     def cost(state, action) -> float:
         if action.kind != "place":

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from test_planner import LOOK_AT, fake_models, lplate_part  # noqa: I001
 
-from uamp_drake import se3
+from uamp_drake import planner_setup, se3
 from uamp_drake.cli import main
 from uamp_drake.experiments import table1 as t1
 from uamp_drake.planner import Planner
@@ -25,7 +25,8 @@ def test_paper_table_is_complete_and_consistent():
         assert sets["extrinsic"][1] is None
     assert t1.PAPER_TABLE1["motor"]["extrinsic"][2:] == [None, None]
     assert t1.PAPER_TABLE1["base"]["all"][3] == pytest.approx(0.0035)
-    assert t1.initial_grasp_name("panel_motor") == "default_grasp" and t1.initial_grasp_name("shaft") == "grasp_1"
+    assert planner_setup.initial_grasp_name("panel_motor") == "default_grasp"
+    assert planner_setup.initial_grasp_name("shaft") == "grasp_1"
 
 
 def test_initial_state_is_the_grasp_of_the_prior_in_the_gripper_frame():
@@ -36,13 +37,22 @@ def test_initial_state_is_the_grasp_of_the_prior_in_the_gripper_frame():
         seen["belief"], seen["X_WG"] = belief, X_WG
         return fake_models()["grasp"](belief, X_WG, rng)
 
-    state, failed = t1.initial_state(part, grasp, np.random.default_rng(0), grasp_name="plate")
+    state, failed = planner_setup.initial_state(part, grasp, np.random.default_rng(0), grasp_name="plate")
     assert state.grasped and state.belief.frame == "G" and failed == 0.0
     np.testing.assert_allclose(seen["belief"].mean, se3.inverse(part.grasps["plate"]))
-    np.testing.assert_allclose(seen["belief"].cov, t1.SIGMA0)
+    np.testing.assert_allclose(seen["belief"].cov, planner_setup.SIGMA0)
     np.testing.assert_allclose(seen["X_WG"][:3, 0], [0, 0, -1], atol=1e-12)  # pointing down
     with pytest.raises(KeyError, match="no grasp"):
-        t1.initial_state(part, grasp, np.random.default_rng(0), grasp_name="default_grasp")
+        planner_setup.initial_state(part, grasp, np.random.default_rng(0), grasp_name="default_grasp")
+
+
+def test_load_part_loads_each_part_once():
+    from uamp_drake.part import PartError
+    from uamp_drake.parts import get_part
+
+    assert planner_setup.load_part("shaft") is planner_setup.load_part("shaft", None) is get_part("shaft")
+    with pytest.raises(PartError, match="unknown part 'nothing'"):
+        planner_setup.load_part("nothing")
 
 
 def _fake_result(part, seed: int) -> t1.PartResult:
@@ -152,7 +162,7 @@ def test_lplate_known_good_sequence_is_found_with_real_models():
     flange.apply_translation([0.058, 0.0025, 0.0125])
     mesh = trimesh.boolean.union([plate, flange], engine="manifold")
     part = Part.from_mesh(mesh, units="m", name="lplate", grasps={"flange": top_down([0.058, 0.0025, 0.015])})
-    models, _, half_width, validity = t1.standard_setup(part)
+    models, _, half_width, validity = planner_setup.standard_setup(part)
     extrinsic = {k: v for k, v in models.items() if k in ("place", "grasp", "push")}
     planner = Planner(part, extrinsic, seed=0, pusher_half_width=half_width, validity=validity)
     # resting on its plate: 2 mm in x and y, 32 mrad in yaw
@@ -178,18 +188,19 @@ def test_harness_gripper_admits_the_base_default_grasp_and_round_parts_get_end_f
     from uamp_drake.planner import default_action_models
 
     grasp_of = {name: default_action_models(parts["base"], gripper=g, kinds=("grasp",))["grasp"]
-                for name, g in (("physical", GripperModel()), ("harness", t1.table1_gripper()))}
+                for name, g in (("physical", GripperModel()), ("harness", planner_setup.table1_gripper()))}
     with pytest.raises(RuntimeError, match="every particle"):
-        t1.initial_state(parts["base"], grasp_of["physical"], np.random.default_rng(0))
-    root, failed = t1.initial_state(parts["base"], grasp_of["harness"], np.random.default_rng(0))
+        planner_setup.initial_state(parts["base"], grasp_of["physical"], np.random.default_rng(0))
+    root, failed = planner_setup.initial_state(parts["base"], grasp_of["harness"], np.random.default_rng(0))
     assert root.grasped and failed < 0.5
-    assert t1.table1_gripper().max_opening == t1.TABLE1_MAX_OPENING > GripperModel().max_opening
+    assert planner_setup.table1_gripper().max_opening == planner_setup.TABLE1_MAX_OPENING > GripperModel().max_opening
 
     bearing = parts["bearing"]
-    models, looked_point, half_width, validity = t1.standard_setup(bearing, gripper=t1.table1_gripper())
+    models, looked_point, half_width, validity = planner_setup.standard_setup(
+        bearing, gripper=planner_setup.table1_gripper())
     planner = Planner(bearing, models, looked_point=looked_point, validity=validity, pusher_half_width=half_width)
     for seed in range(3):
-        root, _ = t1.initial_state(bearing, models["grasp"], np.random.default_rng([seed, 7]))
+        root, _ = planner_setup.initial_state(bearing, models["grasp"], np.random.default_rng([seed, 7]))
         places = [a for a in planner.candidates(root) if a.kind == "place"]
         assert len(places) >= 1
         assert all(abs(a.X_WG[2, 1]) <= 0.02 for a in places)

@@ -87,7 +87,7 @@ def demo_root_state(part, grasp_model, rng: np.random.Generator, X_WG0: np.ndarr
 
     Returns the :class:`uamp_drake.planner.PlannerState` and the fraction of prior particles whose grasp failed.
     """
-    from uamp_drake.experiments.table1 import initial_state
+    from uamp_drake.planner_setup import initial_state
 
     X_WG0 = demo_gripper_pose() if X_WG0 is None else X_WG0
     return initial_state(part, grasp_model, rng, X_WG0=X_WG0)
@@ -121,8 +121,8 @@ def plan_demo(part, *, seed: int = 0, action_set: str = "extrinsic", depth: int 
     """
     if end not in END_STATES:
         raise ValueError(f"end must be one of {END_STATES}, got {end!r}")
-    from uamp_drake.experiments.table1 import standard_setup
     from uamp_drake.planner import Planner
+    from uamp_drake.planner_setup import standard_setup
     from uamp_drake.systems.ik import make_reachability_validity
 
     models, looked_point, half_width, table_check = standard_setup(part)

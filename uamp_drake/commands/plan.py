@@ -52,7 +52,7 @@ def plan_to_json(plan: Plan | None, depth: int) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.experiments.table1 import _load_part, initial_state, standard_setup, table1_gripper
+    from uamp_drake.planner_setup import initial_state, load_part, standard_setup, table1_gripper
 
     if args.depth < 0:
         print("error: --depth must be >= 0", file=sys.stderr)
@@ -66,7 +66,7 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        part = _load_part(args.part, args.cad)
+        part = load_part(args.part, args.cad)
     models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check,
                                                                 gripper=table1_gripper())
     from uamp_drake.planner import Planner

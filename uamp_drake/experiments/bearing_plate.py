@@ -30,6 +30,7 @@ from uamp_drake.experiments import _trials
 from uamp_drake.experiments.calibration import calibration_table
 from uamp_drake.feasibility import resting_tipping_angle
 from uamp_drake.planner import Action, Planner, PlannerState, pose_goal
+from uamp_drake.planner_setup import standard_setup
 
 PART = "panel_bearing"
 PRIOR_COV = np.diag([1e-4, 1e-4, 0.0, 0.0, 0.0, 1e-4])
@@ -85,8 +86,6 @@ def extrinsic_planner(part, seed: int = 0, n_push: int | None = 10, *,
     ``min_tipping_angle`` [rad]: if given, places whose predicted rest (held belief mean) topples at a smaller tilt
     (`uamp_drake.feasibility.resting_tipping_angle`) are invalid too — a narrow rest falls when the pads open.
     """
-    from uamp_drake.experiments.table1 import standard_setup
-
     models, _, half_width, validity = standard_setup(part)
     models = {k: v for k, v in models.items() if k in ("grasp", "place", "push")}
     if min_tipping_angle is not None:

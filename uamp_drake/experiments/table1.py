@@ -1,10 +1,9 @@
 """Table I of the paper (§IV): remaining uncertainty after 0–3 actions for 13 parts and 3 action sets.
 
-Setup (paper §IV-A, ALGORITHMS.md §7.2): the gripper points straight down (``G₀ = Ry(π/2)`` at the origin), the
-part is nominally held at its initial grasp (``default_grasp`` for base and both panels, ``grasp_1`` otherwise),
-``Σ₀ = diag(1e-5 ×3, 1e-3 ×3)`` in the gripper frame, and the part is then grasped: the initial belief is the
-grasp update of that prior, with failed particles dropped (not fatal). The planner then enumerates every sequence
-of up to 3 actions and keeps, for each length, the best score among sequences that end with the part held.
+Setup (paper §IV-A, :mod:`uamp_drake.planner_setup`): the part held at its initial grasp by a gripper pointing
+down, the initial belief being the grasp update of the paper's prior (failed particles dropped, not fatal). The
+planner then enumerates every sequence of up to 3 actions and keeps, for each length, the best score among
+sequences that end with the part held.
 
 The paper's table is one stochastic run of an unreleased configuration (ALGORITHMS.md §7.5), so the comparison is
 qualitative: a dash vs a number, ≈0 (≤ 1e-3) vs not. Every such difference gets a reason string.
@@ -15,15 +14,24 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
+import warnings
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from uamp_drake import se3
-from uamp_drake.belief import PoseBelief
-from uamp_drake.planner import Plan, Planner, PlannerState, default_action_models
+from uamp_drake.planner import Plan, Planner
+from uamp_drake.planner_setup import (
+    LOOK_SCALE,
+    TABLE1_MAX_OPENING,
+    TOUCH_PARTICLES,
+    initial_grasp_name,
+    initial_state,
+    load_part,
+    standard_setup,
+    table1_gripper,
+)
 
 PART_ORDER: tuple[str, ...] = (
     "base", "panel_motor", "panel_bearing", "motor", "motor_pulley", "bearing", "shaft", "end_cap",
@@ -57,41 +65,6 @@ for _col, _name in enumerate(PART_ORDER):
 
 ZERO = 1e-3
 """A score at or below this counts as "uncertainty eliminated" (the paper prints 0.0000 .. 0.0013)."""
-SIGMA0 = np.diag([1e-5] * 3 + [1e-3] * 3)
-"""Initial covariance in the gripper frame [m², rad²] (paper §IV-A)."""
-
-
-def initial_grasp_name(part_name: str) -> str:
-    """The grasp the part is initially held at (ALGORITHMS.md §7.3)."""
-    return "default_grasp" if part_name in ("base", "panel_motor", "panel_bearing") else "grasp_1"
-
-
-def gripper_pointing_down() -> np.ndarray:
-    """``G₀ = Ry(π/2)`` at the world origin: x_G (approach) points down, y_G = +y_W, z_G = +x_W."""
-    X = np.eye(4)
-    X[:3, :3] = se3.rot_y(np.pi / 2)
-    return X
-
-
-def initial_state(
-    part, grasp_model, rng: np.random.Generator, *, grasp_name: str | None = None, X_WG0: np.ndarray | None = None
-) -> tuple[PlannerState, float]:
-    """Held state after the initial grasp: prior ``(X_OG⁻¹, Σ₀)`` in G, grasped at ``X_WG0``, failures dropped.
-
-    ``grasp_model(belief_GO, X_WG, rng) -> ActionResult`` is the grasp update with its parameters bound;
-    ``X_WG0`` defaults to :func:`gripper_pointing_down` (``G₀``). Returns the state and the fraction of prior
-    particles whose grasp failed.
-    """
-    grasp_name = grasp_name or initial_grasp_name(part.name)
-    if grasp_name not in part.grasps:
-        raise KeyError(f"part {part.name!r} has no grasp {grasp_name!r}; grasps are {list(part.grasps)}")
-    G0 = gripper_pointing_down() if X_WG0 is None else np.asarray(X_WG0, dtype=float)
-    prior = PoseBelief(se3.inverse(part.grasps[grasp_name]), SIGMA0, "G")
-    result = grasp_model(prior, G0, rng)
-    if result.belief is None:
-        raise RuntimeError(f"{part.name}: every particle of the initial grasp {grasp_name!r} failed "
-                           f"({', '.join(result.reasons)})")
-    return PlannerState(result.belief, G0, True), result.failure_fraction
 
 
 @dataclass
@@ -160,113 +133,14 @@ def run_part(
     return PartResult(part.name, seed, scores, seqs, labels, root_failure, diag, time.perf_counter() - t0)
 
 
-class HullProxy:
-    """The convex hull of a part as a triangle mesh (``vertices``, ``faces``, ``hull_vertices``, ``cog``), for
-    rendering Look silhouettes quickly while planning."""
-
-    def __init__(self, part) -> None:
-        import trimesh
-
-        hull = trimesh.convex.convex_hull(np.asarray(part.hull_vertices, dtype=float))
-        self.name = part.name
-        self.vertices = np.asarray(hull.vertices, dtype=float)
-        self.faces = np.asarray(hull.faces, dtype=np.int64)
-        self.hull_vertices = part.hull_vertices
-        self.cog = part.cog
-
-
-#: Touch particles while planning: with the reference's 10, a binary 2 mm contact band keeps ~2 particles, so the
-#: refitted covariance is a starvation artefact (ALGORITHMS.md §10.1 item 5); 50 keep ~10.
-TOUCH_PARTICLES = 50
-#: Look renders at this fraction of the camera resolution while planning (1920x1080 -> 480x270)
-LOOK_SCALE = 0.25
-
-
-#: Largest pad opening of the Table I harness [m]. The reference has no opening limit; our physical default
-#: (:class:`uamp_drake.gripper.GripperModel`, 85 mm) cannot close across the base's 120 mm ``default_grasp``, so
-#: the harness admits the paper's grasps with a 150 mm opening (a deliberate setting of the experiment only).
-TABLE1_MAX_OPENING = 0.15
-
-
-def table1_gripper():
-    """The gripper of the Table I harness: :class:`uamp_drake.gripper.GripperModel` with
-    :data:`TABLE1_MAX_OPENING` (pads, reach and widths are the defaults)."""
-    from uamp_drake.gripper import GripperModel
-
-    return GripperModel(max_opening=TABLE1_MAX_OPENING)
-
-
-def standard_setup(part, *, validity: Callable | None = None, collision_check: bool = True, gripper=None):
-    """The action models, look point, pusher half width and validity check used for Table I.
-
-    Gripper: ``gripper``, default :class:`uamp_drake.gripper.GripperModel` defaults (the physical 85 mm opening;
-    :func:`run_table1` and ``uamp plan`` pass :func:`table1_gripper`). Touch: a table whose top is the support plane
-    ``z = 0`` (exact numpy distance, the part's hull against the table), :data:`TOUCH_PARTICLES` particles. Look:
-    :func:`uamp_drake.camera.default_camera` at a quarter of its resolution rendering the part's convex hull,
-    parts presented at its look target. Validity: the gripper pads at the action pose must not penetrate the
-    table (Drake SceneGraph query), unless ``collision_check`` is False.
-    """
-    from uamp_drake.camera import DEFAULT_LOOK_TARGET_W, default_camera
-    from uamp_drake.gripper import GripperModel
-    from uamp_drake.scene_query import Environment
-
-    gripper = GripperModel() if gripper is None else gripper
-    environment = Environment.table(0.0)
-    models = default_action_models(
-        part, gripper=gripper, support_z=0.0, environment=environment,
-        camera=default_camera().scaled(LOOK_SCALE), touch_options={"backend": "numpy"}, n_touch=TOUCH_PARTICLES,
-        look_part=HullProxy(part),
-    )
-    if validity is None and collision_check:
-        validity = table_collision_check(part, gripper, environment)
-    return models, DEFAULT_LOOK_TARGET_W, gripper_half_width(gripper), validity
-
-
-def gripper_half_width(gripper) -> float:
-    """Distance from the gripper frame to the pushing face along z_G: half the pad width [m]."""
-    return float(gripper.half_width)
-
-
-def table_collision_check(part, gripper, environment) -> Callable:
-    """Validity check: False when the gripper pads at ``action.X_WG`` penetrate the table (Drake query)."""
-    from uamp_drake.scene_query import SceneQuery, gripper_pad_boxes
-
-    pad_width = 2.0 * gripper_half_width(gripper)
-    query = SceneQuery(part, environment, pad_boxes=gripper_pad_boxes(0.0, pad_width=pad_width))
-
-    def valid(state, action) -> bool:
-        return not query.gripper_collides(action.X_WG, None)
-
-    return valid
-
-
 # ----------------------------------------------------------------------------------------------------------
 # the whole table, in parallel
 # ----------------------------------------------------------------------------------------------------------
-_WORKER_PARTS: dict = {}
-
-
-def _load_part(name: str, cad: str | None):
-    key = (name, cad)
-    if key not in _WORKER_PARTS:
-        if cad is None:
-            from uamp_drake.parts import get_part
-
-            _WORKER_PARTS[key] = get_part(name)
-        else:
-            from uamp_drake.part import load_wrs_parts
-
-            _WORKER_PARTS[key] = load_wrs_parts(cad, (name,))[name]
-    return _WORKER_PARTS[key]
-
-
 def _task(args: tuple[str, str | None, int, int, bool]) -> PartResult:
-    import warnings
-
     name, cad, seed, depth, collision_check = args
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
-        part = _load_part(name, cad)
+        part = load_part(name, cad)
     models, looked_point, half_width, validity = standard_setup(part, collision_check=collision_check,
                                                                 gripper=table1_gripper())
     return run_part(part, seed=seed, depth=depth, models=models, validity=validity, looked_point=looked_point,

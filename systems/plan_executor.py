@@ -41,17 +41,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from pydrake.common.value import AbstractValue
-from pydrake.geometry import Mesh, Meshcat, Rgba
+from pydrake.geometry import Meshcat
 from pydrake.math import RigidTransform
-from pydrake.systems.framework import Context, LeafSystem
 from uamp_drake.systems.actions import FINGER_CLOSED, ExecutableAction
 from uamp_drake.systems.estimator import (
     KINDS,
     NEEDS_HELD,
     BeliefEstimator,
     BeliefUpdate,
-    EstimatorState,
     SensingSetup,
 )
 from uamp_drake.systems.executor import ExecutionDiagram, build_execution_diagram, run_action
@@ -59,6 +56,7 @@ from uamp_drake.systems.ik import FLIP_X
 from uamp_drake.systems.models import ARM_JOINTS, FINGER_JOINTS
 from uamp_drake.systems.scenario import PartSpec, Scenario
 from uamp_drake.systems.station import Station
+from uamp_drake.systems.visualization import BeliefVisualizer
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
@@ -69,7 +67,6 @@ PAD_LENGTH = 0.03
 PAD_HALF_WIDTH = 0.0085
 
 
-_FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 #: Area-weighted surface samples for the initial finger opening of a held part.
 SURFACE_SAMPLES = 20000
 
@@ -204,73 +201,6 @@ def roll_free_error(X_mean: np.ndarray, X_true: np.ndarray) -> np.ndarray:
     untwist = np.eye(4)
     untwist[:3, :3] = se3.rot_x(-theta)
     return se3.log(X_err @ untwist)
-
-
-class BeliefVisualizer(LeafSystem):
-    """Draws the estimator's belief in Meshcat: mean (translucent part + triad) and particle ghosts.
-
-    Periodic publish (``period`` s) reading the ``estimate`` input and the gripper body pose (for a held belief);
-    ghosts are resampled only when the estimate changes. Poses are recorded when the Meshcat is recording.
-    """
-
-    def __init__(self, meshcat: Meshcat, mesh_file: str | Path, station: Station, *, n_ghosts: int = 8,
-                 period: float = 1 / 32, prefix: str = "belief", seed: int = 0) -> None:
-        super().__init__()
-        self.set_name("belief_visualizer")
-        self.meshcat, self.prefix, self.n_ghosts, self.seed = meshcat, prefix, int(n_ghosts), seed
-        plant = station.plant
-        tip = station.tip_frame
-        self._gripper_body_index = int(tip.body().index())
-        self._X_BG = tip.GetFixedPoseInBodyFrame().GetAsMatrix4()
-        self._estimate = self.DeclareAbstractInputPort("estimate", AbstractValue.Make(
-            EstimatorState(PoseBelief(np.eye(4), np.eye(6) * 1e-6, "W"), np.eye(4), False)))
-        self._body_poses = self.DeclareAbstractInputPort("body_poses", AbstractValue.Make([RigidTransform()]))
-        del plant
-        shape = Mesh(str(mesh_file))
-        meshcat.SetObject(f"{prefix}/mean/part", shape, Rgba(1.0, 0.55, 0.0, 0.55))
-        from pydrake.geometry import Cylinder
-
-        for axis, rgba, X in (
-            ("x", Rgba(1, 0, 0, 1), RigidTransform(_rot(1, np.pi / 2), [0.02, 0, 0])),
-            ("y", Rgba(0, 1, 0, 1), RigidTransform(_rot(0, -np.pi / 2), [0, 0.02, 0])),
-            ("z", Rgba(0, 0, 1, 1), RigidTransform([0, 0, 0.02])),
-        ):
-            meshcat.SetObject(f"{prefix}/mean/triad/{axis}", Cylinder(0.0015, 0.04), rgba)
-            meshcat.SetTransform(f"{prefix}/mean/triad/{axis}", X)
-        for i in range(self.n_ghosts):
-            meshcat.SetObject(f"{prefix}/ghosts/{i}/part", shape, Rgba(1.0, 0.55, 0.0, 0.12))
-        self._cache: tuple[int, np.ndarray] | None = None  # (id of the estimate, (n_ghosts, 4,4) relative poses)
-        self._recording = False
-        self.flip = False  # the held part's grasp was executed rolled 180° about x_G (set by the executor)
-        self.DeclarePeriodicPublishEvent(period, 0.0, self._publish)
-        self.DeclareForcedPublishEvent(self._publish)
-
-    def _publish(self, context: Context) -> None:
-        estimate: EstimatorState = self._estimate.Eval(context)
-        if self._cache is None or self._cache[0] != id(estimate):
-            rng = np.random.default_rng([self.seed, len(estimate.updates)])
-            samples = estimate.belief.sample(self.n_ghosts, rng) if self.n_ghosts else np.zeros((0, 4, 4))
-            self._cache = (id(estimate), samples)
-            self._estimate_ref = estimate  # keep the object alive so that its id stays unique
-        samples = self._cache[1]
-        X_frame = np.eye(4)
-        if estimate.grasped:
-            X_WB = self._body_poses.Eval(context)[self._gripper_body_index].GetAsMatrix4()
-            X_frame = X_WB @ self._X_BG @ (_FLIP if self.flip else np.eye(4))
-        when = context.get_time() if self._recording else None
-        self.meshcat.SetTransform(f"{self.prefix}/mean", RigidTransform(X_frame @ estimate.belief.mean), when)
-        for i, X in enumerate(samples):
-            self.meshcat.SetTransform(f"{self.prefix}/ghosts/{i}", RigidTransform(X_frame @ X), when)
-
-    def set_recording(self, on: bool) -> None:
-        """Pass ``time_in_recording`` to Meshcat (sim time) while the Meshcat records."""
-        self._recording = bool(on)
-
-
-def _rot(axis: int, angle: float):
-    from pydrake.math import RotationMatrix
-
-    return [RotationMatrix.MakeXRotation, RotationMatrix.MakeYRotation, RotationMatrix.MakeZRotation][axis](angle)
 
 
 class PlanExecutor:

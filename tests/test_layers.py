@@ -32,8 +32,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                  "uamp_drake.planner_setup")),
     ("systems", ("uamp_drake.systems", "uamp_drake.systems.*")),
     ("experiments", ("uamp_drake.experiments", "uamp_drake.experiments.*", "uamp_drake.benchmarks",
-                     "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*",
-                     "uamp_drake.physics_check")),
+                     "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*")),
     ("commands", ("uamp_drake.commands", "uamp_drake.commands.*", "uamp_drake.cli", "uamp_drake._discovery")),
 )
 

@@ -23,8 +23,8 @@ import manifold3d as m3
 import numpy as np
 import pytest
 import trimesh
+from uamp_drake.systems import physics_check as pc
 
-from uamp_drake import physics_check as pc
 from uamp_drake import se3
 from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions.place import place_poses

@@ -1,6 +1,6 @@
 """``uamp bench physics``: agreement of the frictionless quasi-static Place / Grasp / Push models with Drake.
 
-For each part and action it runs seeded trials of :mod:`uamp_drake.physics_check` and prints the distribution
+For each part and action it runs seeded trials of :mod:`uamp_drake.systems.physics_check` and prints the distribution
 of the disagreement between the model's prediction and the simulated outcome: median and 95th percentile of the
 rotation error (mrad; about the symmetry axis ignored for ``symmetric_x`` parts), of the CoG position error
 (mm) and, for Grasp/Push, of its components in the gripper frame (y_G closing axis / push-lateral, z_G along
@@ -16,8 +16,8 @@ import time
 
 import numpy as np
 
-from uamp_drake import physics_check as pc
 from uamp_drake.parts import get_part
+from uamp_drake.systems import physics_check as pc
 
 DEFAULT_PARTS = ("panel_bearing", "panel_motor", "bearing", "end_cap", "motor")
 ACTIONS = ("place", "grasp", "push")

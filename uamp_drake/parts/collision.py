@@ -4,7 +4,7 @@ A part's visual mesh makes a poor hydroelastic collision geometry: the bottom-fa
 screw holes gave a ~720-polygon contact patch with the compliant table and cut the station's real-time factor
 from ~26 (no part) to 0.7. The pieces here are convex hulls of slabs of the mesh — an L-panel's plate and wall
 (boxes without holes), slabs along the axis of a round part — registered as ``Convex`` shapes
-(`uamp_drake.parts.export`) and used by `uamp_drake.physics_check`.
+(`uamp_drake.parts.export`) and used by `uamp_drake.systems.physics_check`.
 """
 
 from __future__ import annotations

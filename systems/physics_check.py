@@ -66,11 +66,22 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
+from scipy.optimize import linprog
+from scipy.spatial import ConvexHull
 
+from uamp_drake.actions import _geometry as geo
+from uamp_drake.actions.grasp import grasp_poses
+from uamp_drake.actions.place import place_poses
+from uamp_drake.actions.push import push_poses
+from uamp_drake.belief import PoseBelief
+from uamp_drake.candidates import grasp_poses as grasp_candidates
+from uamp_drake.candidates import push_poses as push_candidates
+from uamp_drake.candidates import rotation_to_down, stable_faces
 from uamp_drake.gripper import GripperModel
 from uamp_drake.part import PartError
 from uamp_drake.parts.collision import default_pieces  # noqa: F401  (re-exported)
 from uamp_drake.parts.collision import split_pieces as _split_pieces
+from uamp_drake.se3 import inverse
 
 TABLE_SIZE = (1.0, 1.0, 0.1)  # m; top face at z = 0
 PART_FRICTION = 1.0  # the part's own coefficient; pair values are set through the partner
@@ -627,8 +638,6 @@ class TrialRecord:
 
 
 def _tolerances(part: object):
-    from uamp_drake.actions import _geometry as geo
-
     geom = geo.part_geometry(part)
     return geom, geo.Tolerances.for_size(geom.size)
 
@@ -636,8 +645,6 @@ def _tolerances(part: object):
 def resting_pose(part: object, normal_O: np.ndarray, yaw: float, p_xy: np.ndarray) -> np.ndarray:
     """``X_WO`` with the hull face of outward normal ``normal_O`` on the table (z = 0), yawed by ``yaw`` about
     the vertical and the CoG above ``p_xy`` [m]."""
-    from uamp_drake.candidates import rotation_to_down
-
     R = _rot_z(yaw) @ rotation_to_down(np.asarray(normal_O, dtype=float))
     X = np.eye(4)
     X[:3, :3] = R
@@ -654,8 +661,6 @@ def _rot_z(angle: float) -> np.ndarray:
 
 def largest_stable_faces(part: object, k: int) -> list[np.ndarray]:
     """Outward normals (object frame) of the ``k`` largest-area stable hull faces."""
-    from uamp_drake.candidates import stable_faces
-
     faces = sorted(stable_faces(part), key=lambda f: -part.hull_faces[f.index].area)
     return [np.asarray(f.normal, dtype=float) for f in faces[:k]]
 
@@ -689,10 +694,6 @@ def place_trials(
     """Place cross-check: the part held by a gripper frame G at its CoG, resting-face-down on average, with a
     gripper-frame belief of rotation std ``tilt_std`` [rad] (about G = the CoG); each sampled ``X_GO`` is placed
     by the model and dropped in Drake. Trials cycle over the ``n_faces`` largest stable faces with random yaw."""
-    from uamp_drake.actions.place import place_poses
-    from uamp_drake.belief import PoseBelief
-    from uamp_drake.se3 import inverse
-
     geom, tol = _tolerances(part)
     scene = PlaceScene(part, config)
     normals = largest_stable_faces(part, n_faces)
@@ -716,14 +717,10 @@ def place_trials(
 def _grasp_candidate(part: object, gripper: GripperModel, n_faces: int):
     """(X_WO resting, X_WG) of the first top-down-ish grasp (approach within 60° of straight down) that the
     model accepts, on one of the ``n_faces`` largest stable faces; None if there is none."""
-    from uamp_drake.actions.grasp import grasp_poses
-    from uamp_drake.candidates import grasp_poses as candidates
-    from uamp_drake.se3 import inverse
-
     geom, tol = _tolerances(part)
     for normal in largest_stable_faces(part, n_faces):
         X_WO = resting_pose(part, normal, 0.0, np.zeros(2))
-        for _, X_WG in candidates(part, X_WO):
+        for _, X_WG in grasp_candidates(part, X_WO):
             if X_WG[2, 0] > -0.5:
                 continue
             _, reason, _ = grasp_poses(geom, X_WG, (inverse(X_WG) @ X_WO)[None], gripper, tol)
@@ -736,9 +733,6 @@ def _extreme(pieces: list[np.ndarray], X_GO: np.ndarray, lo: np.ndarray, hi: np.
              sign: float) -> float | None:
     """max of ``sign · p[axis]`` over the convex pieces (posed by ``X_GO``) inside the box ``lo ≤ p ≤ hi`` (an
     LP per piece; None when no piece reaches into the box)."""
-    from scipy.optimize import linprog
-    from scipy.spatial import ConvexHull
-
     bounds = list(zip(np.where(np.isfinite(lo), lo, None), np.where(np.isfinite(hi), hi, None), strict=True))
     c = np.zeros(3)
     c[axis] = -sign
@@ -788,9 +782,6 @@ def grasp_trials(
 ) -> list[TrialRecord]:
     """Grasp cross-check: the part resting on a stable face, jittered in the table plane (``std_xy`` [m],
     ``std_yaw`` [rad]); a fixed top-down grasp of the part's metadata closes two pads on it."""
-    from uamp_drake.actions.grasp import grasp_poses
-    from uamp_drake.se3 import inverse
-
     gripper = gripper or GripperModel()
     found = _grasp_candidate(part, gripper, n_faces)
     if found is None:
@@ -830,14 +821,10 @@ def push_trials(
     """Push cross-check: the part resting on its largest stable face, jittered in the table plane; the closed
     fingers push it along a planner push candidate (an edge of its projected hull that the CoG projects onto,
     ending 4σ inside the nominal edge)."""
-    from uamp_drake.actions.push import push_poses
-    from uamp_drake.candidates import push_poses as candidates
-    from uamp_drake.se3 import inverse
-
     gripper = gripper or GripperModel()
     X_WO0 = resting_pose(part, largest_stable_faces(part, 1)[0], 0.0, np.zeros(2))
     cov = np.diag([std_xy**2, std_xy**2, 0.0, 0.0, 0.0, std_yaw**2])
-    options = candidates(part, X_WO0, cov, np.random.default_rng(0), pusher_half_width=gripper.half_width,
+    options = push_candidates(part, X_WO0, cov, np.random.default_rng(0), pusher_half_width=gripper.half_width,
                          n_candidates=64)
     if not options:
         raise PhysicsCheckError(f"{part.name}: no push candidate")

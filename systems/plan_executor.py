@@ -61,11 +61,7 @@ from uamp_drake.systems.visualization import BeliefVisualizer
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
 from uamp_drake.feasibility import push_travel
-
-#: Pad extent in the gripper frame (m): x_G in [-PAD_LENGTH, 0], |z_G| <= PAD_HALF_WIDTH (models/gripper).
-PAD_LENGTH = 0.03
-PAD_HALF_WIDTH = 0.0085
-
+from uamp_drake.gripper import DEFAULT_GRIPPER
 
 #: Area-weighted surface samples for the initial finger opening of a held part.
 SURFACE_SAMPLES = 20000
@@ -234,7 +230,7 @@ class PlanExecutor:
         self.scenario = scenario
         self.meshcat = meshcat
         self.estimator_period = estimator_period
-        self.pusher_half_width = PAD_HALF_WIDTH
+        self.pusher_half_width = DEFAULT_GRIPPER.half_width
         self._flip = False  # the held part's grasp was executed rolled by FLIP_X
         self.visualizer: BeliefVisualizer | None = None
         self._surface: np.ndarray | None = None  # (S,3) surface points of the part (O, m), made on first use
@@ -316,15 +312,16 @@ class PlanExecutor:
         """Finger opening (m) just outside the part between the pads at the true pose (fingers then close).
 
         The part's extent ``max |y_G|`` over its surface points (`surface_points`: vertices plus area-weighted
-        samples) inside the pad region ``x_G ∈ [-PAD_LENGTH, 0]``, ``|z_G| ≤ PAD_HALF_WIDTH``, plus 0.5 mm; a plate
-        gripped mid-face has no mesh vertex between the pads, but samples of the gripped faces. All points if
-        none lies between the pads; at most the fully open 45 mm.
+        samples) inside the region of the station's pads (`DEFAULT_GRIPPER`) ``x_G ∈ [-physical_pad_length, 0]``,
+        ``|z_G| ≤ half_width``, plus 0.5 mm; a plate gripped mid-face has no mesh vertex between the pads, but
+        samples of the gripped faces. All points if none lies between the pads; at most the fully open 45 mm.
         """
         if self._surface is None:
             self._surface = surface_points(self.part, SURFACE_SAMPLES, np.random.default_rng(0))
         X_GO = se3.inverse(np.asarray(X_WG, float)) @ np.asarray(X_WO, float)
         p_G = self._surface @ X_GO[:3, :3].T + X_GO[:3, 3]
-        between = (p_G[:, 0] >= -PAD_LENGTH) & (p_G[:, 0] <= 0.0) & (np.abs(p_G[:, 2]) <= PAD_HALF_WIDTH)
+        between = ((p_G[:, 0] >= -DEFAULT_GRIPPER.physical_pad_length) & (p_G[:, 0] <= 0.0)
+                   & (np.abs(p_G[:, 2]) <= DEFAULT_GRIPPER.half_width))
         pts = p_G[between] if np.any(between) else p_G
         return float(min(np.abs(pts[:, 1]).max() + 5e-4, 0.045))
 

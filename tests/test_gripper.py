@@ -18,7 +18,7 @@ def test_reference_parameters():
     assert g.reach == pytest.approx(-0.0081) and g.pad_width == pytest.approx(0.017999)
 
 
-@pytest.mark.parametrize("field", ["pad_width", "pad_thickness", "max_opening", "pad_length"])
+@pytest.mark.parametrize("field", ["pad_width", "pad_thickness", "max_opening", "pad_length", "physical_pad_length"])
 def test_rejects_non_positive(field):
     with pytest.raises(ValueError, match=field):
         GripperModel(**{field: 0.0})

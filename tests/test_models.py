@@ -15,6 +15,8 @@ from uamp_drake.systems.models import (
     make_parser,
 )
 
+from uamp_drake.gripper import GripperModel
+
 DH_UR5E = [  # (d, a, alpha), the published UR5e table
     (0.1625, 0.0, np.pi / 2),
     (0.0, -0.425, 0.0),
@@ -109,6 +111,8 @@ def test_pads_are_17mm_by_6mm_and_end_at_the_tip(robot) -> None:
         X_GP = X_WG.inverse() @ body.EvalPoseInWorld(context) @ inspector.GetPoseInFrame(gid)
         p, R = X_GP.translation(), X_GP.rotation().matrix()
         half = np.abs(R) @ (0.5 * np.array([box.width(), box.depth(), box.height()]))  # extents along G axes
+        g = GripperModel()  # the gripper model's pad constants are the station's
+        np.testing.assert_allclose(2 * half, [g.physical_pad_length, g.pad_thickness, g.pad_width], atol=1e-12)
         np.testing.assert_allclose(2 * half, [0.030, 0.006, 0.017], atol=1e-12)  # x_G, y_G, z_G
         assert p[0] + half[0] == pytest.approx(0.0, abs=1e-12)  # the pad ends at the tip plane x_G = 0
         assert sign * p[1] - half[1] == pytest.approx(opening, abs=1e-12)  # inner face at y_G = ±q

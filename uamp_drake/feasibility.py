@@ -15,10 +15,12 @@ import numpy as np
 
 from uamp_drake.belief import PoseBelief
 from uamp_drake.candidates import convex_hull_2d
+from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.part import Part
 
 
-def push_travel(part: Part, belief_W: PoseBelief, X_WG: np.ndarray, *, pusher_half_width: float = 0.0085,
+def push_travel(part: Part, belief_W: PoseBelief, X_WG: np.ndarray, *,
+                pusher_half_width: float = DEFAULT_GRIPPER.half_width,
                 n_sigma: float = 4.0, clearance: float = 0.01, minimum: float = 0.02) -> float:
     """Stroke length (m) of a push ending at ``X_WG`` so that it starts clear of the part under ``belief_W``.
 
@@ -88,16 +90,16 @@ def points_inside_mesh(vertices: np.ndarray, faces: np.ndarray, points: np.ndarr
 
 
 def grasp_pads_clear(part: Part, X_WO: np.ndarray, X_WG: np.ndarray, *, opening: float = 0.04,
-                     approach: float = 0.08, pad: tuple[float, float, float] = (0.03, 0.006, 0.017),
+                     approach: float = 0.08, gripper: GripperModel = DEFAULT_GRIPPER,
                      n: tuple[int, int, int] = (12, 2, 4)) -> bool:
     """Whether the open pads can approach ``X_WG`` along x_G (from ``approach`` m back) without entering the part.
 
-    The volume swept by both pads (``pad`` = length along x_G, thickness along y_G, width along z_G, m; inner
-    faces at ±``opening``) is sampled on an ``n`` grid and tested against the part mesh at ``X_WO``. A tilted
-    grasp whose lower pad cuts through a plate beside the grasped wall fails here (the grasp model would then
-    squeeze the plate instead of the wall).
+    The volume swept by both pads (the ``gripper``'s physical pads: ``physical_pad_length`` along x_G,
+    ``pad_thickness`` along y_G, ``pad_width`` along z_G; inner faces at ±``opening``) is sampled on an ``n`` grid
+    and tested against the part mesh at ``X_WO``. A tilted grasp whose lower pad cuts through a plate beside the
+    grasped wall fails here (the grasp model would then squeeze the plate instead of the wall).
     """
-    length, thick, width = pad
+    length, thick, width = gripper.physical_pad_length, gripper.pad_thickness, gripper.pad_width
     xs = np.linspace(-length - approach, 0.0, n[0])
     ys = np.linspace(opening, opening + thick, n[1])
     zs = np.linspace(-width / 2, width / 2, n[2])
@@ -108,13 +110,15 @@ def grasp_pads_clear(part: Part, X_WO: np.ndarray, X_WG: np.ndarray, *, opening:
     return not bool(np.any(points_inside_mesh(part.vertices, part.faces, p_O)))
 
 
-def push_tips_part(part: Part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 3, pad_length: float = 0.03,
-                   pad_clearance: float = 0.002, safety: float = 1.5, support_z: float = 0.0) -> bool:
+def push_tips_part(part: Part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float = 2 / 3,
+                   gripper: GripperModel = DEFAULT_GRIPPER, pad_clearance: float = 0.002, safety: float = 1.5,
+                   support_z: float = 0.0) -> bool:
     """Whether a push ending at ``X_WG`` (push direction z_G) would tip the part resting at ``X_WO`` over.
 
     Quasi-static: the sliding part resists with friction ``mu · m g`` at the support (Drake's combined μ of the
-    part's 0.5 and the table's 1.0); the pusher acts at most ``h = min(part height, pad_clearance + pad_length)``
-    above the support (the executed pads end ``pad_clearance`` above the table). The part tips about the leading
+    part's 0.5 and the table's 1.0); the pusher acts at most ``h = min(part height, pad_clearance + pad length)``
+    above the support (the executed pads, ``gripper.physical_pad_length`` long, end ``pad_clearance`` above the
+    table). The part tips about the leading
     edge of its support polygon when ``safety · mu · h`` reaches the horizontal distance ``lead`` from the CoG to
     that edge along the push. ``safety`` > 1 keeps a margin for what the quasi-static balance leaves out (the
     part accelerated from rest, a contact force off the pads' centre): a plate standing on its 25 mm edge with
@@ -130,7 +134,7 @@ def push_tips_part(part: Part, X_WO: np.ndarray, X_WG: np.ndarray, *, mu: float 
     if len(base) == 0:
         return True
     lead = float(np.max((base - c_W) @ d))
-    height = min(float(p_W[:, 2].max()) - support_z, pad_clearance + pad_length)
+    height = min(float(p_W[:, 2].max()) - support_z, pad_clearance + gripper.physical_pad_length)
     return safety * mu * height >= lead
 
 

@@ -40,6 +40,10 @@ class GripperModel:
         region.
     max_opening : float
         Largest distance between the open pads [m]; a part wider than this along y_G cannot be grasped.
+    physical_pad_length : float
+        Length along −x_G from the tips of the Drake station's pads [m] (models/gripper: 17 × 6 × 30 mm pads).
+        The checks of executed actions (`uamp_drake.feasibility`, the plan executor) use it; the action models
+        use ``pad_length``.
     """
 
     pad_width: float = 0.017
@@ -47,9 +51,10 @@ class GripperModel:
     reach: float = 0.0
     pad_length: float = math.inf
     max_opening: float = 0.085
+    physical_pad_length: float = 0.03
 
     def __post_init__(self) -> None:
-        for name in ("pad_width", "pad_thickness", "pad_length", "max_opening"):
+        for name in ("pad_width", "pad_thickness", "pad_length", "max_opening", "physical_pad_length"):
             value = getattr(self, name)
             if not (value > 0.0) or math.isnan(value):
                 raise ValueError(f"GripperModel.{name} must be positive, got {value}")

@@ -113,18 +113,12 @@ def standard_setup(part: Part, *, validity: Callable | None = None, collision_ch
     )
     if validity is None and collision_check:
         validity = table_collision_check(part, gripper, environment)
-    return models, DEFAULT_LOOK_TARGET_W, gripper_half_width(gripper), validity
-
-
-def gripper_half_width(gripper: GripperModel) -> float:
-    """Distance from the gripper frame to the pushing face along z_G: half the pad width [m]."""
-    return float(gripper.half_width)
+    return models, DEFAULT_LOOK_TARGET_W, float(gripper.half_width), validity
 
 
 def table_collision_check(part: Part, gripper: GripperModel, environment: Environment) -> Callable:
     """Validity check: False when the gripper pads at ``action.X_WG`` penetrate the table (Drake query)."""
-    pad_width = 2.0 * gripper_half_width(gripper)
-    query = SceneQuery(part, environment, pad_boxes=gripper_pad_boxes(0.0, pad_width=pad_width))
+    query = SceneQuery(part, environment, pad_boxes=gripper_pad_boxes(0.0, gripper=gripper))
 
     def valid(state, action) -> bool:
         return not query.gripper_collides(action.X_WG, None)

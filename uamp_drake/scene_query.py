@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.parts.collision import split_mesh
 
 __all__ = [
@@ -141,20 +142,19 @@ class Environment:
 def gripper_pad_boxes(
     opening: float,
     *,
-    pad_width: float = 0.017,
-    pad_thickness: float = 0.006,
+    gripper: GripperModel = DEFAULT_GRIPPER,
     finger_length: float = 0.04,
 ) -> tuple[EnvironmentBox, EnvironmentBox]:
     """The two flat pads of the parallel gripper as boxes posed in the gripper tip frame G.
 
     x_G is the approach axis (out of the fingers), y_G the closing direction, z_G along the pad width.
-    The pads reach from the tip (x_G = 0) back to x_G = -finger_length; their inner faces are at
-    y_G = ±opening/2.
+    The pads (``gripper.pad_thickness`` along y_G, ``gripper.pad_width`` along z_G) reach from the tip (x_G = 0)
+    back to x_G = -finger_length; their inner faces are at y_G = ±opening/2.
     """
     if not opening >= 0:
         raise ValueError(f"gripper opening must be >= 0, got {opening}")
-    size = (finger_length, pad_thickness, pad_width)
-    y = opening / 2 + pad_thickness / 2
+    size = (finger_length, gripper.pad_thickness, gripper.pad_width)
+    y = opening / 2 + gripper.pad_thickness / 2
     return (
         EnvironmentBox.axis_aligned("pad_left", size, (-finger_length / 2, y, 0.0)),
         EnvironmentBox.axis_aligned("pad_right", size, (-finger_length / 2, -y, 0.0)),

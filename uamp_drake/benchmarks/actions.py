@@ -152,7 +152,8 @@ def scenes(part) -> dict[str, tuple]:
         lengths = [np.linalg.norm(hull[(i + 1) % len(hull)] - hull[i]) for i, _ in pushes]
         X_WG = pushes[int(np.argmax(lengths))][1]
     else:  # no edge with the CoG over it: push 5 mm past the nearest point
-        X_WG = se3.make_pose(R_TOP_DOWN, np.array([float(p_W[:, 0].min()) + 0.005 - 0.0085, 0.0, 0.0]))
+        x_end = float(p_W[:, 0].min()) + 0.005 - GripperModel().half_width
+        X_WG = se3.make_pose(R_TOP_DOWN, np.array([x_end, 0.0, 0.0]))
     out["push"] = (push_update, PoseBelief(X_WO, cov_w, "W"), X_WG, {})
     tilt = se3.make_pose(se3.rot_x(min(0.1, 0.5 * tip)), np.array([0.0, 0.0, 0.02]))
     X_WG = se3.make_pose(R_TOP_DOWN, np.array([0.0, 0.0, height + 0.02]))

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from uamp_drake.gripper import DEFAULT_GRIPPER
 from uamp_drake.planner import Plan, Planner
 from uamp_drake.planner_setup import (
     LOOK_SCALE,
@@ -113,7 +114,7 @@ def run_part(
                            "invalid_reasons": {str(err): 1}, "rejected_by_validity": 0},
                           time.perf_counter() - t0)
     planner = Planner(part, models, seed=seed, looked_point=looked_point, validity=validity,
-                      pusher_half_width=0.0085 if pusher_half_width is None else pusher_half_width)
+                      pusher_half_width=DEFAULT_GRIPPER.half_width if pusher_half_width is None else pusher_half_width)
     scores, seqs, labels = {}, {}, {}
     # extrinsic and static first: "all" then reuses their memoised evaluations
     for name in sorted(sets, key=lambda s: s == "all"):

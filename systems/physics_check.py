@@ -73,7 +73,7 @@ from uamp_drake.actions import _geometry as geo
 from uamp_drake.actions.grasp import grasp_poses
 from uamp_drake.actions.place import place_poses
 from uamp_drake.actions.push import push_poses
-from uamp_drake.belief import PoseBelief
+from uamp_drake.belief import PoseBelief, validate_pose
 from uamp_drake.candidates import grasp_poses as grasp_candidates
 from uamp_drake.candidates import push_poses as push_candidates
 from uamp_drake.candidates import rotation_to_down, stable_faces
@@ -326,16 +326,6 @@ def _finish(builder, plant, part_body, sources: list[tuple[object, PiecewisePoly
 # --------------------------------------------------------------------------------------------- runs
 
 
-def _check_pose(X: np.ndarray, name: str) -> np.ndarray:
-    X = np.asarray(X, dtype=float)
-    if X.shape != (4, 4) or not np.all(np.isfinite(X)):
-        raise PhysicsCheckError(f"{name} must be a finite (4, 4) pose, got shape {X.shape}")
-    R = X[:3, :3]
-    if np.abs(R.T @ R - np.eye(3)).max() > 1e-6 or np.linalg.det(R) < 0:
-        raise PhysicsCheckError(f"{name} has no proper rotation block")
-    return X
-
-
 def _orthonormal(X: np.ndarray) -> np.ndarray:
     u, _, vt = np.linalg.svd(X[:3, :3])
     out = X.copy()
@@ -401,7 +391,7 @@ class PlaceScene:
     def run(self, X_WO: np.ndarray, drop_height: float = 0.002) -> TrialResult:
         """Release the part from rest at ``X_WO`` lifted so that its lowest vertex is ``drop_height`` [m] above
         the table (a vertical shift leaves the place model's outcome unchanged) and simulate until settled."""
-        X = _check_pose(X_WO, "X_WO").copy()
+        X = validate_pose(X_WO, "X_WO", error=PhysicsCheckError).copy()
         if not (math.isfinite(drop_height) and drop_height >= 0.0):
             raise PhysicsCheckError(f"drop_height must be >= 0, got {drop_height}")
         X[2, 3] += drop_height - lowest_height(self.part, X)
@@ -432,7 +422,7 @@ class GraspScene:
         self.part = part
         self.gripper = gripper or GripperModel()
         self.config = config or PhysicsConfig()
-        self.X_WG = _check_pose(X_WG, "X_WG")
+        self.X_WG = validate_pose(X_WG, "X_WG", error=PhysicsCheckError)
         g = self.gripper
         self.opening = float(g.max_opening if opening is None else opening)
         if not 0.0 < self.opening <= g.max_opening + 1e-12:
@@ -469,7 +459,7 @@ class GraspScene:
 
         Returns the final ``X_WO``; the pose in the gripper frame is ``inverse(X_WG) @ X_WO``.
         """
-        X = _check_pose(X_WO, "X_WO")
+        X = validate_pose(X_WO, "X_WO", error=PhysicsCheckError)
         return _run(self._scene, X, self.config, min_time=self._scene.end_time)
 
     def pad_gap(self) -> float:
@@ -501,7 +491,7 @@ class PushScene:
         self.part = part
         self.gripper = gripper or GripperModel()
         self.config = config or PhysicsConfig.for_push()
-        self.X_WG = _check_pose(X_WG, "X_WG")
+        self.X_WG = validate_pose(X_WG, "X_WG", error=PhysicsCheckError)
         if not (math.isfinite(travel) and travel > 0.0):
             raise PhysicsCheckError(f"push travel must be positive, got {travel}")
         self.travel = float(travel)
@@ -531,7 +521,7 @@ class PushScene:
 
     def run(self, X_WO: np.ndarray) -> TrialResult:
         """Start with the part at rest at ``X_WO`` on the table, push, settle; returns the final ``X_WO``."""
-        X = _check_pose(X_WO, "X_WO")
+        X = validate_pose(X_WO, "X_WO", error=PhysicsCheckError)
         return _run(self._scene, X, self.config, min_time=self._scene.end_time)
 
 

@@ -59,7 +59,7 @@ from uamp_drake.systems.station import Station
 from uamp_drake.systems.visualization import BeliefVisualizer
 
 from uamp_drake import se3
-from uamp_drake.belief import PoseBelief
+from uamp_drake.belief import PoseBelief, validate_pose
 from uamp_drake.feasibility import push_travel
 from uamp_drake.gripper import DEFAULT_GRIPPER
 
@@ -262,7 +262,7 @@ class PlanExecutor:
     def reset(self, initial_belief: PoseBelief, X_WO_true: np.ndarray, *, initially_grasped: bool,
               X_WG_initial: np.ndarray | None = None, seed: int = 0) -> None:
         """Default context at time 0, part at ``X_WO_true``, robot home (or holding the part), estimator reset."""
-        X_WO_true = _pose(X_WO_true, "X_WO_true")
+        X_WO_true = validate_pose(X_WO_true, "X_WO_true", error=ExecutionError)
         if not isinstance(initial_belief, PoseBelief):
             raise TypeError(f"initial_belief must be a PoseBelief, got {type(initial_belief).__name__}")
         expected = "G" if initially_grasped else "W"
@@ -281,7 +281,7 @@ class PlanExecutor:
         if initially_grasped:
             if X_WG_initial is None:
                 raise ExecutionError("initially_grasped=True needs X_WG_initial (the gripper pose holding the part)")
-            X_WG_initial = _pose(X_WG_initial, "X_WG_initial")
+            X_WG_initial = validate_pose(X_WG_initial, "X_WG_initial", error=ExecutionError)
             from uamp_drake.systems.ik import PlanningError
 
             try:
@@ -420,13 +420,6 @@ class PlanExecutor:
         return StepLog(index, action.kind, getattr(action, "label", ""), np.asarray(action.X_WG, float),
                        update.X_WG_measured, update.belief, belief_W, update.grasped, ex.X_WO(), self.X_WG(), status,
                        reason, update.failure_fraction, ex.context.get_time() - t0, time.perf_counter() - w0)
-
-
-def _pose(X: np.ndarray, name: str) -> np.ndarray:
-    X = np.asarray(X, dtype=float)
-    if X.shape != (4, 4) or not np.all(np.isfinite(X)):
-        raise ExecutionError(f"{name} must be a finite 4x4 pose, got shape {X.shape}")
-    return X
 
 
 def execute_plan(part, plan_actions, initial_belief: PoseBelief, X_WO_true: np.ndarray, *, initially_grasped: bool,

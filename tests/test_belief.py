@@ -19,6 +19,7 @@ from uamp_drake.belief import (
     belief_lie_to_rpy,
     belief_rpy_to_lie,
     fit_belief,
+    validate_pose,
 )
 
 
@@ -269,6 +270,23 @@ def test_fit_rejects_bad_iteration_bounds_and_reflections():
         fit_belief(mirrored, initial_mean=mirrored[0])
     with pytest.raises(BeliefError, match="fitted belief mean rotation is not orthonormal with determinant"):
         fit_belief(mirrored)  # starts at a particle: the fit itself must not return a reflection
+
+
+def test_validate_pose_names_the_argument_and_raises_the_callers_error():
+    class CallerError(RuntimeError):
+        pass
+
+    X = se3.xyzrpy_to_matrix([0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
+    assert validate_pose(X, "X_WG", error=CallerError) is X
+    skewed = X.copy()
+    skewed[0, 1] += 1e-3
+    for bad, problem in ((np.eye(3), "X_WG must be a 4x4 homogeneous transform"),
+                         (np.full((4, 4), np.nan), "X_WG contains NaN"),
+                         (skewed, "X_WG rotation is not orthonormal")):
+        with pytest.raises(CallerError, match=problem):
+            validate_pose(bad, "X_WG", error=CallerError)
+    with pytest.raises(BeliefError, match="pose rotation"):
+        validate_pose(skewed)
 
 
 def test_invalid_last_row_is_named():

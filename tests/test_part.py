@@ -116,9 +116,9 @@ def test_grasps_and_subframes_are_validated_and_read_only():
         part.vertices[0, 0] = 1.0
     bad = np.eye(4)
     bad[0, 0] = 2.0
-    with pytest.raises(PartError, match="not a rigid transform"):
+    with pytest.raises(PartError, match="grasp .g. rotation is not orthonormal"):
         Part.from_mesh(unit_cube(0.05), units="m", name="c", grasps={"g": bad})
-    with pytest.raises(PartError, match="4x4"):
+    with pytest.raises(PartError, match="subframe .f. must be a 4x4"):
         Part.from_mesh(unit_cube(0.05), units="m", name="c", subframes={"f": np.eye(3)})
 
 

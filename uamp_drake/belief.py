@@ -80,18 +80,22 @@ class MeanNotFoundError(BeliefError):
         )
 
 
-def validate_pose(pose: np.ndarray, name: str = "pose") -> np.ndarray:
-    """Return ``pose`` as a float (4, 4) array or raise :class:`BeliefError` naming the problem."""
+def validate_pose(pose: np.ndarray, name: str = "pose", *, error: type[Exception] = BeliefError) -> np.ndarray:
+    """Return ``pose`` as a float (4, 4) array or raise ``error`` naming ``name`` and the problem.
+
+    A pose is a rigid transform: finite, last row [0, 0, 0, 1] and a rotation block in SO(3) within 1e-6. Every
+    module checks its input poses here; ``error`` is the module's own exception type (e.g. ``PartError``).
+    """
     pose = np.asarray(pose, dtype=float)
     if pose.shape != (4, 4):
-        raise BeliefError(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
+        raise error(f"{name} must be a 4x4 homogeneous transform, got shape {pose.shape}")
     defect = _pose_defect(np.ascontiguousarray(pose))
     if defect == _NOT_FINITE:
-        raise BeliefError(f"{name} contains NaN or infinite entries")
+        raise error(f"{name} contains NaN or infinite entries")
     if defect == _BAD_LAST_ROW:
-        raise BeliefError(f"{name} has a last row {pose[3]} instead of [0, 0, 0, 1]")
+        raise error(f"{name} has a last row {pose[3]} instead of [0, 0, 0, 1]")
     if defect == _NOT_ROTATION:
-        raise BeliefError(f"{name} rotation is not orthonormal with determinant +1")
+        raise error(f"{name} rotation is not orthonormal with determinant +1")
     return pose
 
 

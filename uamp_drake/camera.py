@@ -20,6 +20,8 @@ import numpy as np
 from scipy.optimize import brentq, least_squares
 from scipy.spatial.transform import Rotation
 
+from uamp_drake.belief import validate_pose
+
 __all__ = [
     "CalibrationError",
     "PinholeCamera",
@@ -31,18 +33,6 @@ __all__ = [
 
 class CalibrationError(ValueError):
     """The camera extrinsics cannot be determined (uniquely) from the given correspondences."""
-
-
-def _check_pose(X: np.ndarray, name: str) -> np.ndarray:
-    X = np.asarray(X, dtype=float)
-    if X.shape != (4, 4) or not np.all(np.isfinite(X)):
-        raise ValueError(f"{name} must be a finite (4,4) homogeneous transform, got shape {X.shape}")
-    R = X[:3, :3]
-    if not np.allclose(R @ R.T, np.eye(3), atol=1e-6) or np.linalg.det(R) < 0:
-        raise ValueError(f"{name} has a rotation block that is not a proper rotation")
-    if not np.allclose(X[3], [0, 0, 0, 1]):
-        raise ValueError(f"{name} must have a last row (0, 0, 0, 1)")
-    return X
 
 
 @dataclass(frozen=True)
@@ -71,7 +61,7 @@ class PinholeCamera:
             raise ValueError(f"image size must be positive, got {self.width}x{self.height}")
         object.__setattr__(self, "width", int(self.width))
         object.__setattr__(self, "height", int(self.height))
-        X = _check_pose(self.X_WC, "X_WC").copy()
+        X = validate_pose(self.X_WC, "X_WC", error=ValueError).copy()
         X.setflags(write=False)
         object.__setattr__(self, "X_WC", X)
 
@@ -232,7 +222,7 @@ class PinholeCamera:
             raise ValueError(f"intrinsics lack {sorted(missing)}")
         cam = cls(**{k: intrinsics[k] for k in ("fx", "fy", "cx", "cy", "width", "height")})
         if initial_guess is not None:
-            initial_guess = _check_pose(initial_guess, "initial_guess")
+            initial_guess = validate_pose(initial_guess, "initial_guess", error=ValueError)
 
         candidates = p3p_candidates(P[:3], uv[:3], cam.K)
         if not candidates:

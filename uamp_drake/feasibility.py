@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from uamp_drake.belief import PoseBelief
+from uamp_drake.belief import PoseBelief, validate_pose
 from uamp_drake.candidates import convex_hull_2d
 from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.part import Part
@@ -42,9 +42,7 @@ def push_travel(part: Part, belief_W: PoseBelief, X_WG: np.ndarray, *,
     # onto SO(3) as the push system executing the stroke projects it (`uamp_drake.systems.ik.as_transform`).
     from pydrake.math import RigidTransform, RotationMatrix
 
-    X_WG = np.asarray(X_WG, dtype=float)
-    if X_WG.shape != (4, 4) or not np.all(np.isfinite(X_WG)):
-        raise ValueError(f"X_WG must be a finite 4x4 pose, got shape {X_WG.shape}")
+    X_WG = validate_pose(X_WG, "X_WG", error=ValueError)
     X_WG = RigidTransform(RotationMatrix.ProjectToRotationMatrix(X_WG[:3, :3]), X_WG[:3, 3]).GetAsMatrix4()
     d = X_WG[:3, 2]
     if abs(d[2]) > 1e-3:
@@ -147,9 +145,7 @@ def resting_tipping_angle(part: Part, X_WO: np.ndarray, *, tol: float = 1e-3) ->
     about its x axis (``part.symmetric_x``) lying with x_O horizontal, edges parallel to x_O are ignored: tipping
     over them is a roll about the symmetry axis onto the next facet, not a topple.
     """
-    X_WO = np.asarray(X_WO, dtype=float)
-    if X_WO.shape != (4, 4):
-        raise ValueError(f"X_WO must be a (4, 4) pose, got shape {X_WO.shape}")
+    X_WO = validate_pose(X_WO, "X_WO", error=ValueError)
     p = np.asarray(part.hull_vertices, dtype=float) @ X_WO[:3, :3].T + X_WO[:3, 3]
     cog = X_WO[:3, :3] @ np.asarray(part.cog, dtype=float) + X_WO[:3, 3]
     z0 = p[:, 2].min()

@@ -27,7 +27,8 @@ import trimesh
 import yaml
 from scipy.spatial import ConvexHull, QhullError
 
-from uamp_drake.se3 import inverse, is_rotation, xyzrpy_to_matrix
+from uamp_drake.belief import validate_pose
+from uamp_drake.se3 import inverse, xyzrpy_to_matrix
 
 __all__ = [
     "DEFAULT_DENSITY",
@@ -121,12 +122,9 @@ def parse_pose_xyzrpy(values: Any) -> np.ndarray:
     return xyzrpy_to_matrix(np.array([_eval_number(v) for v in values]))
 
 
-def _check_pose(name: str, kind: str, pose: Any) -> np.ndarray:
-    arr = np.array(pose, dtype=float)
-    if arr.shape != (4, 4) or not np.all(np.isfinite(arr)):
-        raise PartError(f"{kind} {name!r} must be a finite 4x4 matrix, got shape {arr.shape}")
-    if not np.allclose(arr[3], [0, 0, 0, 1]) or not is_rotation(arr[:3, :3], tol=1e-6):
-        raise PartError(f"{kind} {name!r} is not a rigid transform (bad rotation block or last row)")
+def _frozen_pose(name: str, kind: str, pose: Any) -> np.ndarray:
+    """A read-only copy of the ``kind`` (grasp, subframe) pose ``name``, checked by `validate_pose`."""
+    arr = np.array(validate_pose(pose, f"{kind} {name!r}", error=PartError))
     arr.setflags(write=False)
     return arr
 
@@ -397,8 +395,8 @@ class Part:
         self.extents = self.bounds[1] - self.bounds[0]
         self.hull_normals = np.array([f.normal for f in self.hull_faces])
         self.hull_offsets = np.array([f.offset for f in self.hull_faces])
-        self.grasps = {str(k): _check_pose(k, "grasp", v) for k, v in (grasps or {}).items()}
-        self.subframes = {str(k): _check_pose(k, "subframe", v) for k, v in (subframes or {}).items()}
+        self.grasps = {str(k): _frozen_pose(k, "grasp", v) for k, v in (grasps or {}).items()}
+        self.subframes = {str(k): _frozen_pose(k, "subframe", v) for k, v in (subframes or {}).items()}
         self.symmetric_x = bool(symmetric_x)
         for arr in (self.vertices, self.faces, self.cog, self.inertia, self.bounds, self.extents,
                     self.hull_vertices, self.hull_normals, self.hull_offsets):

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from uamp_drake.belief import validate_pose
 from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.parts.collision import split_mesh
 
@@ -39,12 +40,8 @@ __all__ = [
 
 
 def _pose(X: np.ndarray | None, name: str) -> np.ndarray:
-    if X is None:
-        return np.eye(4)
-    X = np.asarray(X, dtype=float)
-    if X.shape != (4, 4) or not np.all(np.isfinite(X)):
-        raise ValueError(f"{name} must be a finite (4,4) transform, got shape {X.shape}")
-    return X
+    """``X`` checked by `validate_pose`; None is the identity."""
+    return np.eye(4) if X is None else validate_pose(X, name, error=ValueError)
 
 
 @dataclass(frozen=True)

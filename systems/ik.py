@@ -37,7 +37,12 @@ from uamp_drake.systems.models import (
 from uamp_drake.systems.scenario import Scenario
 from uamp_drake.systems.station import xyzrpy_to_transform
 
-from uamp_drake.feasibility import grasp_pads_clear, push_tips_part, resting_tipping_angle
+from uamp_drake.feasibility import (
+    MIN_PLACE_TIPPING_ANGLE,
+    grasp_pads_clear,
+    push_tips_part,
+    resting_tipping_angle,
+)
 
 
 class PlanningError(RuntimeError):
@@ -331,11 +336,6 @@ class ArmPlanner:
 
 #: The gripper's roll symmetry: 180° about x_G (swaps the fingers and flips y_G, z_G).
 FLIP_X = RigidTransform(RotationMatrix.MakeXRotation(np.pi))
-
-
-#: minimum tipping angle [rad] of an executable place (`make_reachability_validity`): a plate standing on its
-#: 25 mm edge (about 0.09 rad) topples in simulation when the pads open; flat rests and rolled cylinders are above.
-MIN_PLACE_TIPPING_ANGLE = 0.2
 
 
 def make_reachability_validity(arm_planner: ArmPlanner | None = None, *, scenario: Scenario | None = None,

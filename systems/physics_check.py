@@ -36,6 +36,7 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
+import trimesh
 from pydrake.common import MemoryFile
 from pydrake.geometry import (
     AddCompliantHydroelasticProperties,
@@ -212,8 +213,6 @@ def split_pieces(part: object, axis: int, cuts: list[float] | np.ndarray) -> lis
 
 
 def _hull_obj(points: np.ndarray, label: str) -> str:
-    import trimesh
-
     hull = trimesh.convex.convex_hull(np.asarray(points, dtype=float))
     if not hull.volume > 0.0:
         raise PhysicsCheckError(f"convex piece {label} spans no volume")

@@ -52,7 +52,7 @@ from uamp_drake.systems.estimator import (
     SensingSetup,
 )
 from uamp_drake.systems.executor import ExecutionDiagram, build_execution_diagram, run_action
-from uamp_drake.systems.ik import FLIP_X
+from uamp_drake.systems.ik import FLIP_X, PlanningError
 from uamp_drake.systems.models import ARM_JOINTS, FINGER_JOINTS
 from uamp_drake.systems.scenario import PartSpec, Scenario
 from uamp_drake.systems.station import Station
@@ -282,8 +282,6 @@ class PlanExecutor:
             if X_WG_initial is None:
                 raise ExecutionError("initially_grasped=True needs X_WG_initial (the gripper pose holding the part)")
             X_WG_initial = validate_pose(X_WG_initial, "X_WG_initial", error=ExecutionError)
-            from uamp_drake.systems.ik import PlanningError
-
             try:
                 q = ex.planner.solve(X_WG_initial, q_seed=np.asarray(self.scenario.q0), finger=FINGER_CLOSED)
             except PlanningError as err:

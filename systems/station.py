@@ -17,6 +17,7 @@ from typing import Any
 import numpy as np
 import trimesh
 from pydrake.geometry import (
+    AddCompliantHydroelasticProperties,
     AddContactMaterial,
     AddRigidHydroelasticProperties,
     CollisionFilterDeclaration,
@@ -50,6 +51,9 @@ from uamp_drake.systems.models import (
     make_parser,
 )
 from uamp_drake.systems.scenario import ContactSpec, PartSpec, Scenario, ScenarioError
+
+from uamp_drake.part import Part
+from uamp_drake.parts import export_part_models, get_part
 
 PART_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "uamp_drake" / "part_meshes"
 
@@ -87,8 +91,6 @@ def xyzrpy_to_transform(xyzrpy: list[float] | np.ndarray) -> RigidTransform:
 
 def _as_part(part: Any, spec: PartSpec) -> Any:
     """A `uamp_drake.part.Part` from a Part (returned as is) or a trimesh in metres (``spec.density``)."""
-    from uamp_drake.part import Part
-
     if isinstance(part, Part):
         return part
     if isinstance(part, trimesh.Trimesh):
@@ -98,11 +100,7 @@ def _as_part(part: Any, spec: PartSpec) -> Any:
 
 def _load_part(spec: PartSpec) -> Any:
     if spec.name:
-        from uamp_drake.parts import get_part  # lazily: the part library is optional for the builder
-
         return get_part(spec.name)
-    from uamp_drake.part import Part
-
     return Part.from_mesh(spec.mesh_file, units=spec.units, density=spec.density)
 
 
@@ -121,8 +119,6 @@ def _contact_properties(spec: ContactSpec) -> ProximityProperties:
     if spec.hydroelastic_modulus is None:
         AddRigidHydroelasticProperties(spec.resolution_hint, props)
     else:
-        from pydrake.geometry import AddCompliantHydroelasticProperties
-
         AddCompliantHydroelasticProperties(spec.resolution_hint, spec.hydroelastic_modulus, props)
     AddContactMaterial(spec.dissipation, None, CoulombFriction(spec.mu, spec.mu), props)
     return props
@@ -141,8 +137,6 @@ def _set_proximity(plant: MultibodyPlant, scene_graph: SceneGraph, bodies, spec:
 
 def _add_part(plant: MultibodyPlant, parser, spec: PartSpec, part: Any) -> tuple:
     """Parse the part's SDF (`uamp_drake.parts.export_part_models`: OBJ with normals, mass and inertia)."""
-    from uamp_drake.parts import export_part_models
-
     part = _as_part(part, spec)
     if not part.mesh.is_watertight or part.mesh.volume <= 0:
         raise ScenarioError(f"part mesh {part.name!r} must be watertight with positive volume")

@@ -160,11 +160,11 @@ class _ReachAll:
 
 
 def test_validity_rejects_places_on_narrow_edges() -> None:
-    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE, make_reachability_validity
+    from uamp_drake.systems.ik import make_reachability_validity
 
     from uamp_drake import se3
     from uamp_drake.belief import PoseBelief
-    from uamp_drake.feasibility import resting_tipping_angle
+    from uamp_drake.feasibility import MIN_PLACE_TIPPING_ANGLE, resting_tipping_angle
     from uamp_drake.parts import get_part
     from uamp_drake.planner import PlannerState
 

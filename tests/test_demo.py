@@ -71,9 +71,7 @@ def test_tipping_angle_prefers_the_flat_rest() -> None:
 
 def test_default_plan_places_only_on_stable_rests_and_ends_released() -> None:
     """The default demo plan must be executable: no place on a narrow edge (it topples in simulation)."""
-    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE
-
-    from uamp_drake.feasibility import resting_tipping_angle
+    from uamp_drake.feasibility import MIN_PLACE_TIPPING_ANGLE, resting_tipping_angle
 
     part = get_part("panel_bearing")
     planner, root, plan, how = demo.plan_demo(part)

@@ -204,10 +204,8 @@ def test_round_part_on_its_side_rolls_rather_than_topples() -> None:
 def test_shaft_plan_ends_with_a_valid_place_at_the_target() -> None:
     """Regression: the shaft's plan used to end held from the top (shaft standing on its 10 mm end, which topples)
     and the target place (lying down) then put the pads into the table."""
-    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE
-
     from uamp_drake.experiments import pick_place as pp
-    from uamp_drake.feasibility import resting_tipping_angle
+    from uamp_drake.feasibility import MIN_PLACE_TIPPING_ANGLE, resting_tipping_angle
     from uamp_drake.parts import get_part
 
     part = get_part("shaft")

@@ -13,8 +13,6 @@ from dataclasses import dataclass
 from fnmatch import fnmatchcase
 from pathlib import Path
 
-import pytest
-
 ROOT = Path(__file__).resolve().parents[1]
 #: Package name → source folder (``uamp_drake.systems`` lives in ``systems/``, see pyproject.toml).
 SOURCES: dict[str, Path] = {"uamp_drake": ROOT / "uamp_drake", "uamp_drake.systems": ROOT / "systems"}
@@ -35,6 +33,18 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                      "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*")),
     ("commands", ("uamp_drake.commands", "uamp_drake.commands.*", "uamp_drake.cli", "uamp_drake._discovery")),
 )
+
+#: Modules that import package modules inside functions on purpose: Drake (pydrake, about a second) loads when a
+#: simulation runs, not when ``uamp simulate`` registers its sub-commands (these modules).
+LAZY_BY_DESIGN: frozenset[str] = frozenset({"uamp_drake.experiments._trials", "uamp_drake.simulations.plan"})
+#: Modules that other work of issue 21 is reshaping (action kernels, estimator, planner, CLI commands); their
+#: function-level imports go with that work. Remove an entry when its module has none left.
+LEFT_TO_OWNERS: frozenset[str] = frozenset({
+    "uamp_drake.actions._geometry", "uamp_drake.planner", "uamp_drake.systems.estimator",
+    "uamp_drake.commands.demo", "uamp_drake.commands.parts", "uamp_drake.commands.plan", "uamp_drake.commands.table1",
+})
+#: The one cycle through function-level imports, in the action kernels (``_geometry`` imports ``_cut`` lazily).
+LEFT_CYCLES: list[list[str]] = [["uamp_drake.actions._cut", "uamp_drake.actions._geometry"]]
 
 
 @dataclass(frozen=True)
@@ -162,10 +172,15 @@ def test_no_cycle_among_module_level_imports():
     assert cycles(edges) == []
 
 
-@pytest.mark.xfail(strict=True, reason="cycles through function-level imports: removed in the next commits")
 def test_no_cycle_among_all_imports():
-    """Function-level imports hide no cycle either."""
-    assert cycles([(i.source, i.target) for i in all_imports()]) == []
+    """Function-level imports hide no cycle either (but the one left to the action kernels' owners)."""
+    assert cycles([(i.source, i.target) for i in all_imports()]) == LEFT_CYCLES
+
+
+def test_package_modules_are_imported_at_module_top():
+    """Only the modules listed here import package modules inside functions (the list is exact both ways)."""
+    lazy = {i.source for i in all_imports() if i.function_level}
+    assert lazy == LAZY_BY_DESIGN | LEFT_TO_OWNERS
 
 
 def test_imports_go_down_the_layers():

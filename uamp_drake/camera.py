@@ -17,6 +17,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
+import yaml
 from scipy.optimize import brentq, least_squares
 from scipy.spatial.transform import Rotation
 
@@ -396,8 +397,6 @@ def reference_camera(config: Mapping | str | Path | None = None) -> PinholeCamer
     if config is None:
         config = _REFERENCE_CONFIG
     elif isinstance(config, str | Path):
-        import yaml
-
         config = yaml.safe_load(Path(config).read_text())
     return PinholeCamera.from_calibration_points(
         np.asarray(config["calibration_object_points"], float),

@@ -18,6 +18,11 @@ from uamp_drake.candidates import convex_hull_2d
 from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.part import Part
 
+#: Minimum tipping angle [rad] of an executable place (`uamp_drake.systems.ik.make_reachability_validity`): a plate
+#: standing on its 25 mm edge (about 0.09 rad) topples in simulation when the pads open; flat rests and rolled
+#: cylinders are above.
+MIN_PLACE_TIPPING_ANGLE = 0.2
+
 
 def push_travel(part: Part, belief_W: PoseBelief, X_WG: np.ndarray, *,
                 pusher_half_width: float = DEFAULT_GRIPPER.half_width,

@@ -239,6 +239,7 @@ class SceneQuery:
         convex_pieces: Iterable[np.ndarray] | None = None,
         pad_boxes: Sequence[EnvironmentBox] = (),
     ) -> None:
+        # pydrake is imported here, not at the top: the numpy distance functions above run without Drake
         from pydrake.geometry import Box, Convex, SceneGraph
         from pydrake.math import RigidTransform
         from pydrake.multibody.plant import AddMultibodyPlantSceneGraph, CoulombFriction

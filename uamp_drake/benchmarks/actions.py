@@ -41,6 +41,7 @@ from pathlib import Path
 
 import numba
 import numpy as np
+from scipy.spatial import ConvexHull
 
 from uamp_drake import se3
 from uamp_drake.actions import _allocator as allocator
@@ -49,7 +50,10 @@ from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
 from uamp_drake.actions.push import push_update
 from uamp_drake.belief import PoseBelief
+from uamp_drake.candidates import convex_hull_2d, push_poses, stable_faces
 from uamp_drake.gripper import GripperModel
+from uamp_drake.part import load_wrs_parts
+from uamp_drake.parts import PART_NAMES, get_part
 
 #: The authors' C++ time per update with 100 particles [ms] at two meshes, ``{action: ((vertices, ms), ...)}``
 #: (issue 3: place shaft 2.9 to motor 42, grasp shaft 4.4 to motor 83, push idler pin 3.1 to motor 69).
@@ -104,8 +108,6 @@ def _down_rotation(normal: np.ndarray) -> np.ndarray:
 
 def tipping_angle(part, normal: np.ndarray) -> float:
     """Tilt [rad] at which the part resting on the hull face of outward ``normal`` topples over its nearest edge."""
-    from scipy.spatial import ConvexHull
-
     rot = _down_rotation(normal)
     p = part.hull_vertices @ rot.T
     c = rot @ part.cog
@@ -123,8 +125,6 @@ def tipping_angle(part, normal: np.ndarray) -> float:
 def resting_pose(part) -> tuple[np.ndarray, float]:
     """``X_WO`` of the part on its most stable hull face, CoG above the world origin, and that face's tipping
     angle [rad]."""
-    from uamp_drake.candidates import stable_faces
-
     normals = [f.normal for f in stable_faces(part)] or [max(part.hull_faces, key=lambda f: f.area).normal]
     angles = [tipping_angle(part, n) for n in normals]
     best = int(np.argmax(angles))
@@ -136,8 +136,6 @@ def resting_pose(part) -> tuple[np.ndarray, float]:
 
 def scenes(part) -> dict[str, tuple]:
     """``{action: (update, belief_GO, X_WG, kwargs)}`` for one part."""
-    from uamp_drake.candidates import convex_hull_2d, push_poses
-
     X_WO, tip = resting_pose(part)
     p_W = part.hull_vertices @ X_WO[:3, :3].T + X_WO[:3, 3]
     height = float(p_W[:, 2].max())
@@ -224,8 +222,6 @@ def _load_reference(path: str) -> dict[str, dict[str, float]]:
 
 
 def _run(args: argparse.Namespace) -> int:
-    from uamp_drake.parts import PART_NAMES, get_part
-
     names = PART_NAMES if args.parts is None else args.parts
     unknown = sorted(set(names) - set(PART_NAMES))
     if unknown:
@@ -235,8 +231,6 @@ def _run(args: argparse.Namespace) -> int:
     reference = _load_reference(args.compare) if args.compare is not None else None
     parts = {name: get_part(name) for name in names}
     if args.cad is not None:
-        from uamp_drake.part import load_wrs_parts
-
         parts |= {f"cad:{k}": v for k, v in load_wrs_parts(Path(args.cad)).items() if k in names}
     if args.threads is not None:
         if args.threads < 1:

@@ -8,28 +8,22 @@ import time
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from uamp_drake import se3
+from uamp_drake.actions.look import look_candidates, look_update
+from uamp_drake.actions.touch import touch_candidates, touch_update
 from uamp_drake.belief import BeliefError, PoseBelief
+from uamp_drake.camera import default_camera
+from uamp_drake.part import Part
+from uamp_drake.parts import get_part
+from uamp_drake.scene_query import Environment
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 
 
 def _gearmotor():
-    from uamp_drake.part import Part
-
     return Part.from_mesh(SHARED / "reference_vectors" / "CAD" / "gearmotor.stl", units="mm", name="gearmotor")
-
-
-def _panel_bearing():
-    try:
-        from uamp_drake.parts import get_part
-
-        return get_part("panel_bearing")
-    except (ImportError, KeyError, AttributeError):
-        from uamp_drake.part import load_wrs_parts
-
-        return load_wrs_parts(SHARED / "wrs2020", names=("panel_bearing",))["panel_bearing"]
 
 
 def initial_grasp_belief(part) -> tuple[PoseBelief, np.ndarray]:
@@ -53,13 +47,6 @@ def _time(fn, repeats: int) -> tuple[float, int]:
 
 
 def run(args: argparse.Namespace) -> None:
-    from scipy.spatial.transform import Rotation
-
-    from uamp_drake.actions.look import look_candidates, look_update
-    from uamp_drake.actions.touch import touch_candidates, touch_update
-    from uamp_drake.camera import default_camera
-    from uamp_drake.scene_query import Environment
-
     rng = np.random.default_rng(args.seed)
     gear = _gearmotor()
     env = Environment.reference()
@@ -82,7 +69,7 @@ def run(args: argparse.Namespace) -> None:
             gear, belief, X_WG_look, camera=c, n_particles=args.n, rng=rng), args.repeats)
         print(f"  look  ({c.width}x{c.height}): {ms:7.2f} ms   ({fails} starved)")
 
-    part = _panel_bearing()
+    part = get_part("panel_bearing")
     b0, X_WG0 = initial_grasp_belief(part)
     coeffs = "symmetric_x" if part.symmetric_x else "full"
     s0 = b0.score(coeffs)

@@ -7,7 +7,7 @@ pads). The planner searches the cheapest sequence (at most ``--depth`` actions) 
 ``--threshold`` and that ends with the part at rest on the table (``--end released``, default) or held
 (``--end held``); candidate actions the simulation cannot reproduce are rejected by the station's execution
 validity (`uamp_drake.systems.ik.make_reachability_validity` with the part: IK at the action's key poses, clear of
-the table, no place on a rest that topples at less than `uamp_drake.systems.ik.MIN_PLACE_TIPPING_ANGLE`, no push
+the table, no place on a rest that topples at less than `uamp_drake.feasibility.MIN_PLACE_TIPPING_ANGLE`, no push
 that tips the part).
 Each trial draws a true part pose from the initial belief, executes the plan closed loop on the station
 (:class:`uamp_drake.systems.plan_executor.PlanExecutor`) and compares the final true pose with the final belief.

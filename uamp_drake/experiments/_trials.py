@@ -21,6 +21,12 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
+from tqdm import tqdm
+
+from uamp_drake.belief import PoseBelief
+from uamp_drake.experiments.calibration import Outcome
+from uamp_drake.parts import export_part_models, get_part
+from uamp_drake.planner import Action
 
 _WORKER_CORE: int | None = None  # core this worker process is pinned to (None: not pinned / main process)
 
@@ -84,8 +90,6 @@ def _call(payload: tuple[Callable, int, Any]) -> TrialResult:
 
 
 def _progress(total: int, desc: str, enabled: bool):
-    from tqdm import tqdm
-
     return tqdm(total=total, desc=desc, file=sys.stderr, disable=not enabled, unit="trial", dynamic_ncols=True)
 
 
@@ -149,7 +153,8 @@ _EXECUTORS: dict[tuple, Any] = {}  # per process: (part, options) -> PlanExecuto
 
 def prepare_part_assets(part_name: str) -> None:
     """Write the part's Drake model files (OBJ + SDF) before any worker starts, so workers never write them."""
-    from uamp_drake.parts import export_part_models, get_part
+    # Drake (the systems) loads here, not at the top: registering the `uamp simulate` sub-commands imports this
+    # module, and their parsing and --help need no Drake
     from uamp_drake.systems.scenario import PartSpec
     from uamp_drake.systems.station import part_model_dir
 
@@ -161,8 +166,7 @@ def get_executor(part_name: str, options: SimOptions):
     """This process's `PlanExecutor` for ``part_name`` (built once; `PlanExecutor.run` resets it per trial)."""
     key = (part_name, options)
     executor = _EXECUTORS.get(key)
-    if executor is None:
-        from uamp_drake.parts import get_part
+    if executor is None:  # Drake loads with the first executor, not at import (see prepare_part_assets)
         from uamp_drake.systems.plan_executor import PlanExecutor
         from uamp_drake.systems.scenario import PartSpec, Scenario
 
@@ -194,9 +198,6 @@ def execute(part_name: str, options: SimOptions, actions: Sequence, initial_beli
 
 def step_outcomes(results: Iterable[TrialResult]) -> list:
     """Calibration `Outcome` s (estimator belief after each successful step vs the true pose), all trials."""
-    from uamp_drake.belief import PoseBelief
-    from uamp_drake.experiments.calibration import Outcome
-
     out = []
     for r in results:
         if not r.ok:
@@ -221,9 +222,6 @@ _SEQUENCE_WORKER: dict = {}
 
 def init_sequence_worker(part_name: str, actions: tuple, prior: tuple[list, list], options: SimOptions) -> None:
     """Pool initializer: the part, the action sequence ``(kind, X_WG, label)`` and the world-frame prior belief."""
-    from uamp_drake.belief import PoseBelief
-    from uamp_drake.planner import Action
-
     _SEQUENCE_WORKER.update(part=part_name, actions=[Action(k, np.asarray(X), label) for k, X, label in actions],
                             prior=PoseBelief(np.asarray(prior[0]), np.asarray(prior[1]), "W"), options=options)
 

@@ -27,8 +27,9 @@ import numpy as np
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
 from uamp_drake.experiments import _trials
-from uamp_drake.experiments.calibration import calibration_table
+from uamp_drake.experiments.calibration import calibration_table, format_table
 from uamp_drake.feasibility import resting_tipping_angle
+from uamp_drake.parts import get_part
 from uamp_drake.planner import Action, Planner, PlannerState, pose_goal
 from uamp_drake.planner_setup import standard_setup
 
@@ -192,8 +193,6 @@ def _evaluate_arm(part, results: list[_trials.TrialResult], step: int, predicted
 def run(*, trials: int = 100, seed: int = 0, workers: int = 2, method: str = "planner",
         options: _trials.SimOptions | None = None, progress: bool = True) -> dict:
     """The whole §V campaign; returns the JSON-ready result dict (see :func:`format_report`)."""
-    from uamp_drake.parts import get_part
-
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     options = options or _trials.SimOptions()
@@ -245,8 +244,6 @@ def run(*, trials: int = 100, seed: int = 0, workers: int = 2, method: str = "pl
 
 def format_report(result: dict) -> str:
     """Human-readable summary of :func:`run`'s result."""
-    from uamp_drake.experiments.calibration import format_table
-
     seq = " → ".join(f"{s['kind']}({s['label']})" for s in result["sequence"])
     lines = [
         f"bearing plate (paper §V), {result['trials']} trials, seed {result['seed']}, sequence from "
@@ -267,7 +264,7 @@ def format_report(result: dict) -> str:
 
 def plot(result: dict, path: str) -> None:
     """Fig. 6-style scatter: each hole's offset from its predicted position (mm), planned blue, control red."""
-    import matplotlib
+    import matplotlib  # imported for the plot only (seconds to load): the campaign runs without it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

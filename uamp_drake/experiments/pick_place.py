@@ -27,9 +27,17 @@ from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
 from uamp_drake.experiments import _trials
-from uamp_drake.experiments.bearing_plate import ExperimentError, PlannedSequence, extrinsic_planner
-from uamp_drake.experiments.calibration import calibration_table
-from uamp_drake.planner import Action, PlannerState, pose_goal
+from uamp_drake.experiments.bearing_plate import (
+    ExperimentError,
+    PlannedSequence,
+    extrinsic_planner,
+    plan_sequence,
+    prior_belief,
+)
+from uamp_drake.experiments.calibration import calibration_table, format_table
+from uamp_drake.feasibility import MIN_PLACE_TIPPING_ANGLE
+from uamp_drake.parts import get_part
+from uamp_drake.planner import Action, PlannerState, PlanStep, pose_goal, resolve_action_set
 
 PARTS: tuple[str, ...] = ("panel_motor", "panel_bearing", "bearing", "shaft")
 KEY_POINTS: dict[str, tuple[str, ...]] = {
@@ -87,8 +95,6 @@ def planning_prior(part, P: np.ndarray) -> PoseBelief:
     For a rotationally symmetric part (``symmetric_x``) standing on its axis (x_O vertical) the yaw is a rotation
     about the symmetry axis: it changes nothing the task measures and is left out of the prior.
     """
-    from uamp_drake.experiments.bearing_plate import prior_belief
-
     yaw_var = OFFSET_YAW**2 / 3
     if getattr(part, "symmetric_x", False) and abs(P[2, 0]) > 1 - 1e-9:
         yaw_var = 0.0
@@ -106,8 +112,6 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
 
     ``method="paper"`` (plates only) builds default grasp → place → best push as `bearing_plate.plan_sequence`.
     """
-    from uamp_drake.systems.ik import MIN_PLACE_TIPPING_ANGLE
-
     t0 = time.perf_counter()
     planner = extrinsic_planner(part, seed, N_PUSH, min_tipping_angle=MIN_PLACE_TIPPING_ANGLE)
     root = PlannerState(prior, np.eye(4), False)
@@ -119,8 +123,6 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
         return planner.apply(state, place_at_target(state)).valid
 
     if method == "paper":
-        from uamp_drake.experiments.bearing_plate import plan_sequence
-
         seq = plan_sequence(part, prior, method="paper", seed=seed)  # every push edge, like N_PUSH
         actions, state = list(seq.actions), root
         states = []
@@ -179,8 +181,6 @@ def _lowest_score_steps(planner, root: PlannerState, depth: int, goal) -> tuple 
     """Exhaustive fallback when no plan reaches ``THRESHOLD``: the steps of the lowest-score sequence of
     1..``depth`` valid extrinsic actions whose final state satisfies ``goal`` (fewest actions on ties), or None.
     Cheap after a failed search: the planner memoises every transition."""
-    from uamp_drake.planner import PlanStep, resolve_action_set
-
     kinds = resolve_action_set("extrinsic")
     best: list = []
 
@@ -213,8 +213,6 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
              options: _trials.SimOptions | None = None, progress: bool = True,
              method: str = "planner") -> PartCampaign:
     """The §VI campaign of one part."""
-    from uamp_drake.parts import get_part
-
     if part_name not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part_name!r}")
     options = options or _trials.SimOptions()
@@ -317,8 +315,6 @@ def run(parts: tuple[str, ...] = PARTS, *, trials: int = 100, seed: int = 0, wor
 
 def format_report(result: dict) -> str:
     """Human-readable summary of :func:`run`."""
-    from uamp_drake.experiments.calibration import format_table
-
     lines = [f"pick and place (paper §VI), seed {result['seed']}: success (≤ 1 mm) {result['success_rate']:.1%}, "
              f"≤ 3 mm {result['within_3mm_rate']:.1%} over {result['trials']} trials"]
     for name, p in result["per_part"].items():

@@ -400,7 +400,7 @@ def format_table(report: dict) -> str:
 
 def plot_fig4(report: dict, path: str | Path) -> None:
     """Fig. 4-style box plot of the remaining uncertainty after 3 actions per action set, ours beside the paper."""
-    import matplotlib
+    import matplotlib  # imported for the plot only (seconds to load): the table runs without it
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt

@@ -12,10 +12,11 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import cache
+from pathlib import Path
 
 from uamp_drake.part import DEFAULT_DENSITY, WRS_PART_NAMES, Part, PartError
 from uamp_drake.parts import plates, round_parts
-from uamp_drake.parts.export import MODELS_PARTS_DIR, ensure_part_models, export_part_models
+from uamp_drake.parts.export import MODELS_PARTS_DIR, export_part_models
 
 __all__ = ["MODELS_PARTS_DIR", "PART_NAMES", "ensure_part_models", "export_part_models", "get_part"]
 
@@ -56,3 +57,8 @@ def get_part(name: str) -> Part:
     return Part.from_mesh(spec["mesh"], units="m", name=name, grasps=spec["grasps"],
                           subframes=spec["subframes"], symmetric_x=spec["symmetric_x"],
                           density=DENSITIES[name])
+
+
+def ensure_part_models(names: tuple[str, ...] | None = None, out_dir: str | Path = MODELS_PARTS_DIR) -> dict[str, Path]:
+    """Generate the built-in parts' model files (deterministic; unchanged files are not rewritten)."""
+    return {n: export_part_models(get_part(n), out_dir) for n in (names or PART_NAMES)}

@@ -13,6 +13,7 @@ import numpy as np
 import trimesh
 
 from uamp_drake.part import PartError
+from uamp_drake.parts.plates import PLATE_T
 
 
 def split_mesh(vertices: np.ndarray, faces: np.ndarray, axis: int, cuts: list[float] | np.ndarray) -> list[np.ndarray]:
@@ -58,8 +59,6 @@ def default_pieces(part: object, n_slabs: int = 6) -> list[np.ndarray]:
     x (follows steps and grooves), else the hull."""
     lo, hi = np.asarray(part.mesh.vertices).min(axis=0), np.asarray(part.mesh.vertices).max(axis=0)
     if part.name.startswith("panel_"):
-        from uamp_drake.parts.plates import PLATE_T
-
         # 0.2 mm into the plate: a cut exactly at the wall's inner face would put that face into both slabs.
         return split_pieces(part, 1, [PLATE_T * 1e-3 + 2e-4])
     if part.symmetric_x or part.name == "motor":

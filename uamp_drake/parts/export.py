@@ -7,7 +7,8 @@ facet (sharp edges for Drake's VTK renderer; the SDF's visual). The SDF's collis
 rigid hydroelastic — the full mesh made a ~720-polygon contact patch with the compliant table and a real-time
 factor below 1. ``<name>.sdf`` has one link with the part's mass and inertia about the CoG (inertial pose =
 CoG, axes of the part frame). Files are written atomically (temporary file + ``os.replace``) and only when
-their content changes, so concurrent processes can call :func:`ensure_part_models` safely.
+their content changes, so concurrent processes can export the same part safely
+(`uamp_drake.parts.ensure_part_models`).
 """
 
 from __future__ import annotations
@@ -111,10 +112,3 @@ def export_part_models(part: Part, out_dir: str | Path, *, friction: float = 0.5
     sdf = out_dir / f"{part.name}.sdf"
     _write_atomic(sdf, _sdf_text(part, friction, uris))
     return sdf
-
-
-def ensure_part_models(names: tuple[str, ...] | None = None, out_dir: str | Path = MODELS_PARTS_DIR) -> dict[str, Path]:
-    """Generate the built-in parts' model files (deterministic; unchanged files are not rewritten)."""
-    from uamp_drake.parts import PART_NAMES, get_part
-
-    return {n: export_part_models(get_part(n), out_dir) for n in (names or PART_NAMES)}

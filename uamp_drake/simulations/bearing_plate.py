@@ -6,6 +6,9 @@ import argparse
 import json
 import sys
 
+from uamp_drake.experiments import bearing_plate
+from uamp_drake.experiments._trials import SimOptions
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -32,9 +35,6 @@ def add_campaign_arguments(parser: argparse.ArgumentParser, *, trials: int) -> N
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.experiments import bearing_plate
-    from uamp_drake.experiments._trials import SimOptions
-
     if args.trials < 1 or args.workers < 1:
         print("error: --trials and --workers must be >= 1", file=sys.stderr)
         return 2

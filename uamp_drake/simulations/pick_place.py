@@ -6,12 +6,13 @@ import argparse
 import json
 import sys
 
+from uamp_drake.experiments import pick_place
+from uamp_drake.experiments._trials import SimOptions
+from uamp_drake.experiments.pick_place import PARTS
 from uamp_drake.simulations.bearing_plate import add_campaign_arguments
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
-    from uamp_drake.experiments.pick_place import PARTS
-
     parser = subparsers.add_parser(
         "pick-place", help="paper §VI: planned sequence, then pick and place at a target (±10 mm, ±15° starts)",
         description="Start each part at its set pose plus a uniform ±10 mm (x, y) and ±15° (yaw) offset, execute "
@@ -27,9 +28,6 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.experiments import pick_place
-    from uamp_drake.experiments._trials import SimOptions
-
     if args.trials < 1 or args.workers < 1 or args.depth < 1:
         print("error: --trials, --workers and --depth must be >= 1", file=sys.stderr)
         return 2

@@ -19,9 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
+from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
+from uamp_drake.camera import DEFAULT_LOOK_TARGET_W, default_camera
+from uamp_drake.gripper import GripperModel
+from uamp_drake.parts import PART_NAMES, get_part
 from uamp_drake.planner import ACTION_SETS, Action, Plan, Planner, PlannerState, default_action_models
+from uamp_drake.scene_query import Environment
 
 #: Where the part rests (m, world): its CoG above this point.
 REST_XY = np.array([0.45, 0.0])
@@ -31,8 +36,6 @@ SIGMA_XY, SIGMA_YAW = 0.001, 0.02
 
 def resting_pose(part, xy: np.ndarray = REST_XY, rank: int = 0, support_z: float = 0.0) -> np.ndarray:
     """X_WO (4,4) with the part on its ``rank``-th most stable face (by CoG height) and its CoG above ``xy``."""
-    from uamp_drake import candidates as cand
-
     faces = cand.stable_faces(part)
     if not faces:
         raise ValueError(f"part {part.name!r} has no stable face")
@@ -62,17 +65,13 @@ def initial_belief(X_WO: np.ndarray, cog: np.ndarray | None = None) -> PoseBelie
 
 def make_validity(part, arm_planner):
     """The execution validity of `uamp_drake.systems.ik.make_reachability_validity` with the part's checks."""
-    from uamp_drake.systems.ik import make_reachability_validity
+    from uamp_drake.systems.ik import make_reachability_validity  # Drake loads when a simulation runs (see run)
 
     return make_reachability_validity(arm_planner, part=part)
 
 
 def make_planner(part, arm_planner, *, seed: int = 0) -> Planner:
     """A `Planner` with the real action models, the default camera and the table (z = 0) as touch environment."""
-    from uamp_drake.camera import DEFAULT_LOOK_TARGET_W, default_camera
-    from uamp_drake.gripper import GripperModel
-    from uamp_drake.scene_query import Environment
-
     gripper = GripperModel()
     models = default_action_models(part, gripper=gripper, support_z=0.0, environment=Environment.table(0.0),
                                    camera=default_camera().scaled(0.25), touch_options={"backend": "numpy"})
@@ -116,7 +115,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.parts import PART_NAMES, get_part
+    # Drake (pydrake) loads here, not at the top: every `uamp simulate` command registers this module, and its
+    # parsing and --help need no Drake
+    from uamp_drake.systems.ik import make_reachability_validity
     from uamp_drake.systems.plan_executor import PlanExecutor
 
     if args.part not in PART_NAMES:
@@ -128,18 +129,14 @@ def run(args: argparse.Namespace) -> int:
     part = get_part(args.part)
     meshcat = None
     if args.record:
-        from pydrake.geometry import StartMeshcat
+        from pydrake.geometry import StartMeshcat  # Drake loads when a simulation runs (see above)
 
         meshcat = StartMeshcat()
     t0 = time.perf_counter()
     executor = PlanExecutor(part, meshcat=meshcat)
-    from uamp_drake import candidates as cand
-
     rng = np.random.default_rng([args.seed, 11])
     plan = None
     X_WG_home = executor.station.tip_frame.CalcPoseInWorld(executor.station.plant.CreateDefaultContext())
-    from uamp_drake.systems.ik import make_reachability_validity
-
     reachable = make_reachability_validity(executor.execution.planner)
     for rank in range(len(cand.stable_faces(part))):  # the most stable face first whose grasps the robot reaches
         X_WO_mean = resting_pose(part, rank=rank)

@@ -14,6 +14,7 @@ from fnmatch import fnmatchcase
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+ARCHITECTURE = ROOT / "docs" / "ARCHITECTURE.md"
 #: Package name → source folder (``uamp_drake.systems`` lives in ``systems/``, see pyproject.toml).
 SOURCES: dict[str, Path] = {"uamp_drake": ROOT / "uamp_drake", "uamp_drake.systems": ROOT / "systems"}
 
@@ -189,10 +190,38 @@ def test_imports_go_down_the_layers():
     assert upward == []
 
 
+def documented_modules(text: str) -> set[str]:
+    """Files named in the first column of the "## Modules" table of ``text``: ``a/b.py, c.py`` names a/b.py and
+    a/c.py (a short name takes the folder of the name before it)."""
+    section = text.split("\n## Modules\n", 1)[1].split("\n## ", 1)[0]
+    named: set[str] = set()
+    for line in section.splitlines():
+        if not line.startswith("| `"):
+            continue
+        folder = ""
+        for entry in line.split("|")[1].split(","):
+            path = entry.strip().strip("`")
+            folder, name = (path.rpartition("/")[0], path) if "/" in path else (folder, f"{folder}/{path}")
+            named.add(name)
+    return named
+
+
+def test_architecture_table_names_every_module():
+    """docs/ARCHITECTURE.md's module table names every module with code, and only existing files."""
+    files = {str(path.relative_to(ROOT)): path for path in package_modules().values()}
+    with_code = {rel for rel, path in files.items()
+                 if any(not (isinstance(node, ast.Expr) and isinstance(node.value, ast.Constant))
+                        for node in ast.parse(path.read_text()).body)}
+    named = documented_modules(ARCHITECTURE.read_text())
+    assert sorted(with_code - named) == [] and sorted(named - set(files)) == []
+
+
 def test_the_graph_reader_sees_a_cycle():
     assert cycles([("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]) == [["a", "b", "c"]]
     modules = package_modules()
     assert "uamp_drake.systems.ik" in modules and modules["uamp_drake.parts"].name == "__init__.py"
+    table = "intro\n## Modules\n| module | what |\n|---|---|\n| `a/b.py`, `c.py` | x |\n| `d/e.py` | y |\n## Next\n"
+    assert documented_modules(table) == {"a/b.py", "a/c.py", "d/e.py"}
 
 
 def main() -> None:

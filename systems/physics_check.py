@@ -757,6 +757,21 @@ def _opening(
     return opening
 
 
+def _trial_records(kind: str, part: object, scene: GraspScene | PushScene, X_WG: np.ndarray,
+                   starts: list[np.ndarray], pred: np.ndarray, reasons: np.ndarray) -> list[TrialRecord]:
+    """One record per start pose ``X_WO``: the model's reason, or the simulated outcome beside the prediction."""
+    records = []
+    for X, P, r in zip(starts, pred, reasons, strict=True):
+        if r:
+            records.append(TrialRecord(kind, str(r), None, None, None))
+            continue
+        result = scene.run(X)
+        X_pred = X_WG @ P
+        records.append(TrialRecord(kind, "", result, compare_poses(part, X_pred, result.X_WO),
+                                   _cog_error_G(part, X_WG, X_pred, result.X_WO)))
+    return records
+
+
 def grasp_trials(
     part: object,
     n: int,
@@ -784,16 +799,7 @@ def grasp_trials(
     scene = GraspScene(part, X_WG, gripper, config, opening=opening, pieces=pieces)
     X_GO = np.stack([inverse(X_WG) @ X for X in starts])
     pred, reasons, _ = grasp_poses(geom, X_WG, X_GO, gripper, tol)
-    records = []
-    for X, P, r in zip(starts, pred, reasons, strict=True):
-        if r:
-            records.append(TrialRecord("grasp", str(r), None, None, None))
-            continue
-        result = scene.run(X)
-        X_pred = X_WG @ P
-        records.append(TrialRecord("grasp", "", result, compare_poses(part, X_pred, result.X_WO),
-                                   _cog_error_G(part, X_WG, X_pred, result.X_WO)))
-    return records
+    return _trial_records("grasp", part, scene, X_WG, starts, pred, reasons)
 
 
 def push_trials(
@@ -814,7 +820,7 @@ def push_trials(
     X_WO0 = resting_pose(part, largest_stable_faces(part, 1)[0], 0.0, np.zeros(2))
     cov = np.diag([std_xy**2, std_xy**2, 0.0, 0.0, 0.0, std_yaw**2])
     options = push_candidates(part, X_WO0, cov, np.random.default_rng(0), pusher_half_width=gripper.half_width,
-                         n_candidates=64)
+                              n_candidates=64)
     if not options:
         raise PhysicsCheckError(f"{part.name}: no push candidate")
     X_WG = options[0][1]
@@ -832,13 +838,4 @@ def push_trials(
     travel = gripper.half_width + max(near) + 0.005  # start 5 mm clear of the nearest piece
     scene = PushScene(part, X_WG, travel, gripper, config, pieces=pieces)
     pred, reasons, _ = push_poses(geom, X_WG, X_GO, gripper, tol)
-    records = []
-    for X, P, r in zip(starts, pred, reasons, strict=True):
-        if r:
-            records.append(TrialRecord("push", str(r), None, None, None))
-            continue
-        result = scene.run(X)
-        X_pred = X_WG @ P
-        records.append(TrialRecord("push", "", result, compare_poses(part, X_pred, result.X_WO),
-                                   _cog_error_G(part, X_WG, X_pred, result.X_WO)))
-    return records
+    return _trial_records("push", part, scene, X_WG, starts, pred, reasons)

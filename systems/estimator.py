@@ -17,6 +17,12 @@ Observations come from the simulation, not from the planner's assumption:
   rendered by Drake's VTK engine (:class:`uamp_drake.actions.look.DrakeSilhouetteRenderer`) from the look camera,
   cropped to the ROI around the predicted mean.
 
+Validity: every update is judged by the planner's rules (:mod:`uamp_drake.validity`: no action error, no failed
+particle, no starvation of Touch/Look). An invalid update never replaces the belief: the estimator keeps the prior,
+and the step's `BeliefUpdate` is marked ``invalid`` with the reason (what the executor then does is its policy,
+`uamp_drake.systems.plan_executor.PlanExecutor.run`'s ``on_invalid``). A starved Touch or Look is first retried
+with twice as many fresh particles, from ``n_sensing`` up to ``max_sensing``.
+
 Ports: inputs ``<kind>_record`` (abstract `ActionRecord`, one per action kind) and ``body_poses`` (the plant's);
 output ``estimate`` (abstract `EstimatorState`, a state output port). The only event is a periodic unrestricted
 update (``period``, default 20 ms) that does nothing until a record reports a new finished action.
@@ -34,12 +40,13 @@ from pydrake.systems.framework import Context, LeafSystem, State
 from uamp_drake.systems.actions import ActionRecord
 
 from uamp_drake import se3
-from uamp_drake.belief import BeliefError, PoseBelief
+from uamp_drake.belief import PoseBelief
+from uamp_drake.planner import HOLDS_AFTER, NEEDS_HELD
+from uamp_drake.validity import SENSING, UPDATE_ERRORS, UpdateVerdict, judge_update, update_with_retries
 
 KINDS: tuple[str, ...] = ("grasp", "place", "push", "touch", "look")
-#: whether the part is held after an action of each kind (as the planner)
-HOLDS_AFTER: dict[str, bool] = {"touch": True, "look": True, "place": False, "grasp": True, "push": False}
-NEEDS_HELD: dict[str, bool] = {"touch": True, "look": True, "place": True, "grasp": False, "push": False}
+#: default ``max_sensing``: a starved Touch/Look from 10 particles is retried with 20, 40, ..., 1280
+MAX_SENSING_PARTICLES = 1280
 
 
 @dataclass(frozen=True)
@@ -47,7 +54,10 @@ class BeliefUpdate:
     """One applied (or refused) update, in the order the actions finished.
 
     ``belief_W`` is the belief of the part in the world after the action (``X_WO``; a held belief is carried by
-    the measured gripper pose). ``error`` is empty when the update succeeded.
+    the measured gripper pose). ``error`` is empty when the update succeeded; otherwise ``belief`` is the prior
+    (kept) and ``invalid`` tells whether the update ran and failed the validity rules (True) or could not be
+    applied at all (False: a failed action, the wrong hold state, no contact). ``n_particles`` and ``attempts``
+    are those of the update's last attempt (0 when it did not run).
     """
 
     kind: str
@@ -62,6 +72,9 @@ class BeliefUpdate:
     failure_fraction: float = 0.0
     reasons: tuple[str, ...] = ()
     error: str = ""
+    invalid: bool = False
+    n_particles: int = 0
+    attempts: int = 0
 
     def __deepcopy__(self, memo: dict) -> BeliefUpdate:
         return self  # immutable, see EstimatorState.__deepcopy__
@@ -129,6 +142,8 @@ class BeliefEstimator(LeafSystem):
         `uamp_drake.gripper.GripperModel` of the action models (default: its defaults).
     n_particles, n_sensing
         Particles of the extrinsic (place, grasp, push) and sensing (touch, look) updates.
+    max_sensing
+        Most particles of a retried starved sensing update (`uamp_drake.validity.update_with_retries`).
     sensing
         `SensingSetup` for Touch and Look.
     period
@@ -136,8 +151,8 @@ class BeliefEstimator(LeafSystem):
     """
 
     def __init__(self, part, part_body_index: int, *, support_z: float = 0.0, gripper=None,
-                 n_particles: int = 100, n_sensing: int = 10, sensing: SensingSetup | None = None,
-                 camera_scale: float = 0.25, period: float = 0.02) -> None:
+                 n_particles: int = 100, n_sensing: int = 10, max_sensing: int = MAX_SENSING_PARTICLES,
+                 sensing: SensingSetup | None = None, camera_scale: float = 0.25, period: float = 0.02) -> None:
         super().__init__()
         self.set_name("belief_estimator")
         from uamp_drake.gripper import GripperModel
@@ -145,7 +160,9 @@ class BeliefEstimator(LeafSystem):
         self.part = part
         self.support_z = float(support_z)
         self.gripper = GripperModel() if gripper is None else gripper
-        self.n_particles, self.n_sensing = int(n_particles), int(n_sensing)
+        self.n_particles, self.n_sensing, self.max_sensing = int(n_particles), int(n_sensing), int(max_sensing)
+        if not 2 <= self.n_sensing <= self.max_sensing:
+            raise ValueError(f"need 2 <= n_sensing <= max_sensing, got {n_sensing} and {max_sensing}")
         sensing = sensing or SensingSetup()
         if sensing.environment is None:
             from uamp_drake.scene_query import Environment
@@ -208,63 +225,78 @@ class BeliefEstimator(LeafSystem):
         rng = np.random.default_rng([current.seed, len(current.updates)])
         seen = (*current.seen, (kind, float(record.t_start)))
 
-        def refused(error: str, result=None) -> EstimatorState:
+        def refused(error: str, verdict: UpdateVerdict | None = None) -> EstimatorState:
+            v = verdict or UpdateVerdict(None, (), 1.0, attempts=0)
             log = BeliefUpdate(kind, record.t_start, record.t_end, X_cmd, X_meas, current.belief, current.belief_W,
-                               current.grasped, X_WO_true, 1.0 if result is None else result.failure_fraction,
-                               () if result is None else result.reasons, error)
+                               current.grasped, X_WO_true, v.failure_fraction, v.reasons, error,
+                               verdict is not None, v.n_particles, v.attempts)
             return replace(current, updates=(*current.updates, log), seen=seen)
 
         if record.error:
             return refused(f"action failed: {record.error}")
         if NEEDS_HELD[kind] != current.grasped:
             return refused(f"{kind} needs the part {'held' if NEEDS_HELD[kind] else 'released'}")
-        sensing = kind in ("touch", "look")
+        sensing = kind in SENSING
         X_WG = X_meas if sensing and X_meas is not None else X_cmd
         if kind == "touch" and X_meas is None:
             return refused("touch: no contact detected along the guarded move")
         belief_in = current.belief if current.grasped else current.belief.transformed(se3.inverse(X_WG), "G")
-        try:
-            result = self._update(kind, belief_in, X_WG, X_WO_true, rng)
-        except (BeliefError, ValueError, ArithmeticError, np.linalg.LinAlgError) as err:
-            return refused(f"{kind} update failed: {err}")
-        if result.belief is None:
-            return refused(f"{kind}: every particle failed ({', '.join(result.reasons)})", result)
+        verdict = self._update(kind, belief_in, X_WG, X_WO_true, rng)
+        if not verdict.valid:
+            return refused(f"{kind} update invalid: {_explain(verdict)}", verdict)
         held = HOLDS_AFTER[kind]
-        belief = result.belief if held else result.belief.transformed(X_WG, "W")
+        belief = verdict.belief if held else verdict.belief.transformed(X_WG, "W")
         nxt = EstimatorState(belief, X_WG.copy(), held, current.seed, current.updates, seen)
         log = BeliefUpdate(kind, record.t_start, record.t_end, X_cmd, X_meas, belief, nxt.belief_W, held, X_WO_true,
-                           result.failure_fraction, result.reasons)
+                           verdict.failure_fraction, verdict.reasons, n_particles=verdict.n_particles,
+                           attempts=verdict.attempts)
         return replace(nxt, updates=(*current.updates, log))
 
     def _update(self, kind: str, belief_GO: PoseBelief, X_WG: np.ndarray, X_WO_true: np.ndarray,
-                rng: np.random.Generator):
+                rng: np.random.Generator) -> UpdateVerdict:
+        """The judged update of ``kind`` (`uamp_drake.validity`); Touch and Look retried when starved."""
         part, n = self.part, self.n_particles
         if kind == "grasp":
             from uamp_drake.actions.grasp import grasp_update
 
-            return grasp_update(part, belief_GO, X_WG, gripper=self.gripper, n_particles=n, rng=rng)
+            return judge_update(kind, belief_GO, lambda: grasp_update(part, belief_GO, X_WG, gripper=self.gripper,
+                                                                      n_particles=n, rng=rng))
         if kind == "place":
             from uamp_drake.actions.place import place_update
 
-            return place_update(part, belief_GO, X_WG, support_z=self.support_z, gripper=self.gripper,
-                                n_particles=n, rng=rng)
+            return judge_update(kind, belief_GO, lambda: place_update(
+                part, belief_GO, X_WG, support_z=self.support_z, gripper=self.gripper, n_particles=n, rng=rng))
         if kind == "push":
             from uamp_drake.actions.push import push_update
 
-            return push_update(part, belief_GO, X_WG, gripper=self.gripper, n_particles=n, rng=rng)
+            return judge_update(kind, belief_GO, lambda: push_update(part, belief_GO, X_WG, gripper=self.gripper,
+                                                                     n_particles=n, rng=rng))
         if kind == "touch":
             from uamp_drake.actions.touch import touch_update
 
             environment = self.sensing.environment
             touched = self._touched_body(environment, X_WO_true)
-            return touch_update(part, belief_GO, X_WG, environment=environment, observation=touched,
-                                n_particles=self.n_sensing, rng=rng, **(self.sensing.touch_options or {}))
+            options = self.sensing.touch_options or {}
+
+            def touch(k: int):
+                return touch_update(part, belief_GO, X_WG, environment=environment, observation=touched,
+                                    n_particles=k, rng=rng, **options)
+
+            return update_with_retries(kind, belief_GO, touch, self.n_sensing, self.max_sensing)
         if kind == "look":
             from uamp_drake.actions.look import look_update
 
-            observation = self.observe_silhouette(X_WG @ belief_GO.mean, X_WO_true)
-            return look_update(part, belief_GO, X_WG, camera=self.sensing.camera, observation=observation,
-                               n_particles=self.n_sensing, rng=rng, **(self.sensing.look_options or {}))
+            try:
+                observation = self.observe_silhouette(X_WG @ belief_GO.mean, X_WO_true)
+            except UPDATE_ERRORS as err:
+                return UpdateVerdict(None, (f"no observation: {err}",), 1.0)
+            options = self.sensing.look_options or {}
+
+            def look(k: int):
+                return look_update(part, belief_GO, X_WG, camera=self.sensing.camera, observation=observation,
+                                   n_particles=k, rng=rng, **options)
+
+            return update_with_retries(kind, belief_GO, look, self.n_sensing, self.max_sensing)
         raise ValueError(f"unknown action kind {kind!r}")
 
     @staticmethod
@@ -285,3 +317,15 @@ class BeliefEstimator(LeafSystem):
             self._renderer = DrakeSilhouetteRenderer(self.part, camera)
         roi = auto_roi(self.part, X_WO_predicted, camera)
         return Silhouette(self._renderer.render(X_WO_true, roi)[0], roi)
+
+
+def _explain(verdict: UpdateVerdict) -> str:
+    """One line on why ``verdict`` is invalid: the failed particles, the starvation, or the error."""
+    if verdict.starved:
+        tried = f"{verdict.attempts} attempt{'s' if verdict.attempts > 1 else ''}, last with {verdict.n_particles}"
+        return f"{verdict.reason} ({tried} particles)"
+    result = verdict.result
+    if result is not None and np.any(result.failed):
+        k = int(np.count_nonzero(result.failed))
+        return f"{k} of {result.n_particles} particles failed ({verdict.reason})"
+    return verdict.reason

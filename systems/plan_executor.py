@@ -17,6 +17,13 @@ Build once, run many trials (the experiments run hundreds)::
 its action system until done; the `BeliefEstimator` applies the action's belief update with the simulated
 observation. Execution stops at the first failed step unless ``stop_on_failure=False``.
 
+Invalid updates (:mod:`uamp_drake.validity`: failed particles, starvation, an error of the action model) never
+replace the belief: the estimator keeps the prior and the step is logged with status "update invalid" and the
+reason. ``on_invalid`` is the policy after such a step: ``"stop"`` (default) ends the run there; ``"keep_prior"``
+continues with the prior belief (right for a sensing step, which leaves the hold state alone; after an invalid grasp
+or place the estimator's hold state lags the station's, so the next held / released action is refused too).
+Either way the run is not `PlanExecution.completed`.
+
 Execution options (`uamp_drake.systems.actions.ExecutableAction`): a push's stroke length comes from the
 estimator's belief before it (`push_travel`); a grasp executed rolled 180° about x_G (its fallback when the planned
 pose is not plannable) makes the following held actions roll too, and `PlanExecutor.X_WG` (used for the carried
@@ -48,6 +55,7 @@ from pydrake.systems.framework import Context, LeafSystem
 from uamp_drake.systems.actions import FINGER_CLOSED, ExecutableAction, push_travel
 from uamp_drake.systems.estimator import (
     KINDS,
+    MAX_SENSING_PARTICLES,
     NEEDS_HELD,
     BeliefEstimator,
     BeliefUpdate,
@@ -63,6 +71,9 @@ from uamp_drake.systems.station import Station
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
 
+#: Policies after an invalid update (`PlanExecutor.run`'s ``on_invalid``) and the status of such a step.
+ON_INVALID: tuple[str, ...] = ("stop", "keep_prior")
+INVALID = "update invalid"
 #: Pad extent in the gripper frame (m): x_G in [-PAD_LENGTH, 0], |z_G| <= PAD_HALF_WIDTH (models/gripper).
 PAD_LENGTH = 0.03
 PAD_HALF_WIDTH = 0.0085
@@ -98,8 +109,10 @@ class StepLog:
 
     Poses are (4,4) in the world, metres; ``X_WG_measured`` is the gripper pose at the action's key moment
     (None if it never got there). ``belief_W`` is the estimator's belief ``X_WO`` after the step and
-    ``X_WO_true`` the simulated part pose at that moment. ``status`` is "ok", "action failed" or "update failed"
-    (``reason`` says why). ``sim_time`` and ``wall_time`` are seconds spent on this step.
+    ``X_WO_true`` the simulated part pose at that moment. ``status`` is "ok", "action failed", "update failed" (the
+    update could not be applied: wrong hold state, no contact) or "update invalid" (it ran and failed the validity
+    rules; the belief is the prior); ``reason`` says why. ``sim_time`` and ``wall_time`` are seconds spent on this
+    step.
     """
 
     index: int
@@ -283,8 +296,9 @@ class PlanExecutor:
         Station scenario; default: `Scenario` with this part (its pose is set per trial).
     meshcat
         Optional `Meshcat` for the station and belief display (needed for ``record=True``).
-    n_particles, n_sensing
-        Particles of the estimator's extrinsic and sensing updates.
+    n_particles, n_sensing, max_sensing
+        Particles of the estimator's extrinsic and sensing updates; most particles of a retried starved sensing
+        update.
     sensing
         Touch environment / Look camera (`SensingSetup`; default: table top, default camera at 1/4 resolution).
     control_period
@@ -294,8 +308,9 @@ class PlanExecutor:
     """
 
     def __init__(self, part, scenario: Scenario | None = None, *, meshcat: Meshcat | None = None,
-                 n_particles: int = 100, n_sensing: int = 10, sensing: SensingSetup | None = None,
-                 control_period: float = 0.01, estimator_period: float = 0.02, n_ghosts: int = 8) -> None:
+                 n_particles: int = 100, n_sensing: int = 10, max_sensing: int = MAX_SENSING_PARTICLES,
+                 sensing: SensingSetup | None = None, control_period: float = 0.01, estimator_period: float = 0.02,
+                 n_ghosts: int = 8) -> None:
         self.part = part
         scenario = scenario or Scenario(part=PartSpec(mesh_file="(given)"))
         if scenario.part is None:
@@ -313,7 +328,8 @@ class PlanExecutor:
             plant = station.plant
             est = builder.AddSystem(BeliefEstimator(
                 part, int(station.part_body.index()), support_z=float(scenario.table_xyzrpy[2]),
-                n_particles=n_particles, n_sensing=n_sensing, sensing=sensing, period=estimator_period))
+                n_particles=n_particles, n_sensing=n_sensing, max_sensing=max_sensing, sensing=sensing,
+                period=estimator_period))
             for kind in KINDS:
                 builder.Connect(systems[kind].GetOutputPort("record"), est.GetInputPort(f"{kind}_record"))
             builder.Connect(plant.get_body_poses_output_port(), est.GetInputPort("body_poses"))
@@ -401,11 +417,15 @@ class PlanExecutor:
     def run(self, actions, initial_belief: PoseBelief, X_WO_true: np.ndarray, *, initially_grasped: bool,
             X_WG_initial: np.ndarray | None = None, seed: int = 0, record: bool = False,
             html_path: str | Path | None = None, settle_time: float = 0.3, timeout: float = 30.0,
-            stop_on_failure: bool = True) -> PlanExecution:
+            stop_on_failure: bool = True, on_invalid: str = "stop") -> PlanExecution:
         """Execute ``actions`` (planner `Action`\\ s: ``kind``, ``X_WG``, ``label``) from a reset state.
 
-        ``seed`` seeds the estimator's particle draws. ``record`` needs the executor's Meshcat.
+        ``seed`` seeds the estimator's particle draws. ``record`` needs the executor's Meshcat. A failed action or
+        an update that could not be applied stops the run if ``stop_on_failure``; after an invalid update the run
+        stops (``on_invalid="stop"``) or goes on with the prior belief (``"keep_prior"``; see the module notes).
         """
+        if on_invalid not in ON_INVALID:
+            raise ExecutionError(f"on_invalid must be one of {ON_INVALID}, got {on_invalid!r}")
         actions = list(actions)
         for a in actions:
             if getattr(a, "kind", None) not in KINDS:
@@ -431,7 +451,8 @@ class PlanExecutor:
                 steps.append(step)
                 sim_total += step.sim_time
                 wall_total += step.wall_time
-                if not step.ok and stop_on_failure:
+                invalid = step.status == INVALID
+                if (invalid and on_invalid == "stop") or (not step.ok and not invalid and stop_on_failure):
                     break
             if self.visualizer is not None:
                 self.visualizer.ForcedPublish(self.visualizer.GetMyContextFromRoot(ex.context))
@@ -486,7 +507,7 @@ class PlanExecutor:
         if run.failed:
             status, reason = "action failed", run.record.error
         elif update.error:
-            status, reason = "update failed", update.error
+            status, reason = (INVALID if update.invalid else "update failed"), update.error
         else:
             status, reason = "ok", ""
         return StepLog(index, action.kind, getattr(action, "label", ""), np.asarray(action.X_WG, float),

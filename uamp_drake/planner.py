@@ -12,9 +12,9 @@ Two searches are offered:
 * :meth:`Planner.search` — uniform-cost search with a depth limit and pluggable cost and goal that stops at the
   first goal state.
 
-Sensing updates (Touch, Look) are particle filters with few particles; one whose fitted covariance has a lower
-rank than the prior's (fewer surviving particles than dimensions) is treated as invalid, since its apparent
-certainty is an artefact of particle starvation, not information.
+An action is valid only when its update is (:mod:`uamp_drake.validity`, the rules the Drake estimator applies too):
+it raised no action error, no particle failed, and a sensing update (Touch, Look; particle filters with few
+particles) kept the prior's covariance rank — a lower rank is particle starvation, not information.
 
 Random numbers: the planner owns a seed. Every action evaluation and every candidate subset draws from a
 generator seeded by (seed, digest of the state[, digest of the action]), so a result depends only on *what* is
@@ -47,6 +47,7 @@ from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.belief import PoseBelief, resolve_coefficients
+from uamp_drake.validity import judge_update
 
 ACTION_KINDS: tuple[str, ...] = ("touch", "look", "place", "grasp", "push")
 ACTION_SETS: dict[str, frozenset[str]] = {
@@ -61,20 +62,8 @@ NEEDS_HELD: dict[str, bool] = {"touch": True, "look": True, "place": True, "gras
 
 #: ``model(belief_GO, X_WG, rng) -> ActionResult``: an action model with its part and parameters bound.
 ActionModel = Callable[[PoseBelief, np.ndarray, np.random.Generator], ActionResult]
-#: exceptions of an action model that make a candidate invalid instead of aborting the search
-ACTION_ERRORS: tuple[type[BaseException], ...] = (ValueError, ArithmeticError, np.linalg.LinAlgError)
-
-
-SENSING = frozenset({"touch", "look"})
 #: particles of an extrinsic update evaluated first; if one fails the action is invalid without the rest
 SCREEN_PARTICLES = 10
-STARVED = "particle starvation: the fitted covariance lost rank"
-
-
-def _rank(cov: np.ndarray, rel_tol: float = 1e-9) -> int:
-    """Numerical rank of a covariance (eigenvalues above ``rel_tol`` times the largest)."""
-    eig = np.linalg.eigvalsh(cov)
-    return int(np.sum(eig > rel_tol * max(float(eig[-1]), 1e-300)))
 
 
 class PlannerError(ValueError):
@@ -437,20 +426,16 @@ class Planner:
         self.stats.evaluations += 1
         kind = action.kind
         t0 = time.perf_counter()
+        call = getattr(model, "screened", model)
         try:
-            result = getattr(model, "screened", model)(belief_in, action.X_WG, rng)
-        except ACTION_ERRORS as err:
-            return Transition(None, np.inf, 1.0, (str(err),))
+            verdict = judge_update(kind, belief_in, lambda: call(belief_in, action.X_WG, rng))
         finally:
             st = self.stats
             st.seconds_by_kind[kind] = st.seconds_by_kind.get(kind, 0.0) + time.perf_counter() - t0
             st.evaluations_by_kind[kind] = st.evaluations_by_kind.get(kind, 0) + 1
-        if not result.valid:
-            return Transition(None, np.inf, result.failure_fraction, result.reasons)
-        belief = result.belief
-        if kind in SENSING and _rank(belief.cov) < _rank(belief_in.cov):
-            # fewer surviving particles than dimensions: the fit is singular, not informative
-            return Transition(None, np.inf, 1.0, (STARVED,))
+        if not verdict.valid:
+            return Transition(None, np.inf, verdict.failure_fraction, verdict.reasons)
+        belief = verdict.belief
         held = HOLDS_AFTER[action.kind]
         if belief.frame != "G":
             raise PlannerError(f"{action.kind} model returned a belief in frame {belief.frame!r}, expected 'G'")

@@ -1,5 +1,6 @@
-"""Experiments: calibration statistics on synthetic data with known answers, the trial pool, and smoke runs of
-``uamp simulate bearing-plate`` and ``uamp simulate pick-place`` (one or two trials each)."""
+"""Experiments: calibration statistics on synthetic data with known answers, the trial pool, and seeded small-N
+campaigns of ``uamp simulate bearing-plate`` (§V) and ``uamp simulate pick-place`` (§VI, panel_motor) whose
+thresholds follow the measured N = 100 rates, so a regression fails them."""
 
 from __future__ import annotations
 
@@ -88,6 +89,39 @@ def test_body_errors_and_helpers() -> None:
     assert "push" in text and "NEES" in text
 
 
+def test_campaign_step_logs_give_the_known_calibration_and_skip_invalid_steps() -> None:
+    """The campaigns' path (`_trials.step_outcomes` on per-step logs, then `calibration_table`): honest Gaussian
+    outcomes with a known correlated body covariance give ≈ 95.4 % within ±2σ per axis and mean NEES ≈ 6 (the dof).
+    Steps after one that is not "ok" (e.g. an invalid, over-confident update) never reach the table."""
+    rng = np.random.default_rng(5)
+    X = _mean_pose()
+    L = np.linalg.cholesky(FULL)
+    corr = np.eye(6)
+    corr[0, 4] = corr[4, 0] = corr[1, 3] = corr[3, 1] = 0.6  # x with pitch, y with roll
+    cov_body = L @ corr @ L.T
+    cov_W = se3.adjoint(X) @ cov_body @ se3.adjoint(X).T
+    truths = X @ se3.exp(rng.multivariate_normal(np.zeros(6), cov_body, size=3000))
+    tiny = (1e-6 * cov_W).tolist()  # claims 1000 times less spread: would ruin coverage if counted
+
+    def steps(T: np.ndarray) -> list[dict]:
+        ok = {"kind": "grasp", "status": "ok", "mean_W": X.tolist(), "cov_W": cov_W.tolist(), "X_WO": T.tolist()}
+        bad = {"kind": "touch", "status": "update invalid", "mean_W": X.tolist(), "cov_W": tiny, "X_WO": T.tolist()}
+        after = {**ok, "kind": "place", "cov_W": tiny}
+        return [ok, bad, after]
+
+    results = [_trials.TrialResult(i, True, {"steps": steps(T)}) for i, T in enumerate(truths)]
+    results.append(_trials.TrialResult(len(truths), False, None, "RuntimeError: raised"))
+    outcomes = _trials.step_outcomes(results)
+    assert len(outcomes) == len(truths) and {o.kind for o in outcomes} == {"grasp"}
+    row = calibration_table(outcomes)["kinds"]["grasp"]
+    se = math.sqrt(TWO_SIGMA_GAUSSIAN * (1 - TWO_SIGMA_GAUSSIAN) / len(truths))  # 0.0038
+    for axis, frac in row["within_2sigma"].items():
+        assert abs(frac - TWO_SIGMA_GAUSSIAN) < 4 * se, (axis, frac)
+    assert row["nees_n"] == len(truths)
+    assert row["nees_mean"] == pytest.approx(6.0, abs=4 * math.sqrt(12 / len(truths)))  # χ²₆: variance 12
+    np.testing.assert_allclose(list(row["predicted_sigma"].values()), np.sqrt(np.diag(cov_body)) * 1e3, rtol=1e-9)
+
+
 # ---------------------------------------------------------------------------------------------------- pool
 def _fail_on_odd(x: int) -> int:
     if x % 2:
@@ -139,34 +173,55 @@ def test_bearing_plate_prior_and_sequence() -> None:
         bp.plan_sequence(part, prior, method="guess")
 
 
-def test_simulate_bearing_plate_smoke(tmp_path) -> None:
+#: §V at N = 100 (docs/EXPERIMENTS.md): planned 100/100, control 18/100. Seeded small-N thresholds that a
+#: regression breaks: every planned trial succeeds, the control (the same grasp and place, no push) at most half.
+BEARING_PLATE_TRIALS = 6
+#: §VI panel_motor at N = 100: 100/100 within 1 mm. Small N: every trial within 1 mm.
+PICK_PLACE_TRIALS = 4
+
+
+def test_bearing_plate_planned_sequence_beats_the_control(tmp_path) -> None:
+    """Seeded §V campaign through the CLI (planner's sequence, two workers); breaking the planned sequence (e.g.
+    running the control's grasp → place as the plan) fails the planned-arm threshold."""
     from uamp_drake.cli import main
 
     out, png = tmp_path / "bp.json", tmp_path / "bp.png"
-    code = main(["simulate", "bearing-plate", "--trials", "2", "--workers", "2", "--sequence", "paper",
+    code = main(["simulate", "bearing-plate", "--trials", str(BEARING_PLATE_TRIALS), "--workers", "2",
                  "--json", str(out), "--plot", str(png), "--no-progress"])
     assert code == 0
     r = json.loads(out.read_text())
-    assert r["trials"] == 2 and 0.0 <= r["success_rate"] <= 1.0 and 0.0 <= r["control_success_rate"] <= 1.0
-    n_fail = round((1 - r["success_rate"]) * 2)
-    assert len(r["failures"]) == n_fail and all(f["reason"] for f in r["failures"])
-    assert set(r["calibration"]["kinds"]) <= {"grasp", "place", "push"}
+    assert r["trials"] == BEARING_PLATE_TRIALS and r["method"] == "planner"
+    assert [s["kind"] for s in r["sequence"]] == ["grasp", "place", "push"] and r["control_sequence"] == ["grasp",
+                                                                                                        "place"]
+    assert r["success_rate"] == 1.0 and r["failures"] == [], r["failures"]
+    assert r["control_success_rate"] <= 0.5, r["control_failures"]
+    assert len(r["control_failures"]) == round((1 - r["control_success_rate"]) * BEARING_PLATE_TRIALS)
+    assert all("exceed" in f["reason"] for f in r["control_failures"])  # the holes missed; no step failed
+    # every closed-loop step passed the estimator's validity rules and feeds the calibration table
+    assert {k: v["n"] for k, v in r["calibration"]["kinds"].items()} == dict.fromkeys(
+        ("grasp", "place", "push"), BEARING_PLATE_TRIALS)
     assert r["wall_time_s"] > 0 and r["trials_per_minute"] > 0 and r["real_time_factor"] > 0
     assert png.stat().st_size > 1000
 
 
-def test_simulate_pick_place_smoke(tmp_path) -> None:
+def test_pick_place_panel_motor_lands_every_trial_within_1_mm(tmp_path) -> None:
+    """Seeded §VI campaign of panel_motor through the CLI: planned grasp → place → push, pick, place at the target."""
     from uamp_drake.cli import main
 
     out = tmp_path / "pp.json"
-    code = main(["simulate", "pick-place", "--part", "panel_motor", "--trials", "1", "--workers", "1",
-                 "--sequence", "paper", "--json", str(out), "--no-progress"])
+    code = main(["simulate", "pick-place", "--part", "panel_motor", "--trials", str(PICK_PLACE_TRIALS),
+                 "--workers", "2", "--json", str(out), "--no-progress"])
     assert code == 0
     r = json.loads(out.read_text())
     p = r["per_part"]["panel_motor"]
-    assert p["trials"] == 1 and [s["kind"] for s in p["sequence"]] == ["grasp", "place", "push", "grasp", "place"]
-    assert len(p["failures"]) == round((1 - p["success_rate"]) * 1)
-    assert r["trials"] == 1 and "calibration" in r and r["wall_time_s"] > 0
+    assert p["trials"] == PICK_PLACE_TRIALS and p["threshold_met"]
+    assert [s["kind"] for s in p["sequence"]] == ["grasp", "place", "push", "grasp", "place"]
+    assert p["success_rate"] == 1.0 and p["failures"] == [], p["failures"]
+    assert p["error_mm"]["max"] < 1.0
+    assert r["trials"] == PICK_PLACE_TRIALS and r["wall_time_s"] > 0
+    steps = {"grasp": 2, "place": 2, "push": 1}  # per trial; every step passed the validity rules
+    assert {k: v["n"] for k, v in r["calibration"]["kinds"].items()} == {
+        k: m * PICK_PLACE_TRIALS for k, m in steps.items()}
 
 
 # ------------------------------------------------------------------------------------- place stability

@@ -268,3 +268,33 @@ def test_within_ignores_rolls_about_the_axis_of_a_symmetric_part() -> None:
     assert not _execution(X_mean, shifted, True).within()
     xi = roll_free_error(X_mean, X_mean @ se3.exp(np.array([1e-3, 0, 0, 0, 0.01, 0.0])) @ roll)
     np.testing.assert_allclose(xi, [1e-3, 0, 0, 0, 0.01, 0.0], atol=1e-12)
+
+
+WIDE_YAW = np.diag([1e-6, 1e-6, 1e-8, 1e-4, 1e-4, 0.09])  # σ_yaw 0.3 rad: ~1/6 of the particles cannot be grasped
+
+
+@pytest.mark.parametrize("policy", ["stop", "keep_prior"])
+def test_an_invalid_update_is_reported_and_the_policy_followed(executor, policy) -> None:
+    """The box at the mean of a ±0.3 rad yaw belief is grasped in the station, but the estimator's grasp update has
+    failing particles: the step is "update invalid" with the reasons and the belief stays the prior. "stop" ends
+    the run there; "keep_prior" goes on (the place runs; the estimator, still holding the released prior, refuses
+    it: the hold states no longer match)."""
+    from uamp_drake.systems.plan_executor import INVALID
+
+    prior = PoseBelief(X_WO0, WIDE_YAW, "W")
+    plan = [Action("grasp", X_GRASP), Action("place", X_PLACE)]
+    result = executor.run(plan, prior, X_WO0, initially_grasped=False, seed=3, on_invalid=policy)
+    grasp = result.steps[0]
+    assert grasp.status == INVALID and not grasp.ok and not result.completed
+    assert "grasp update invalid" in grasp.reason and "particles failed" in grasp.reason
+    assert grasp.belief is prior and not grasp.grasped and 0 < grasp.failure_fraction < 1
+    assert grasp.X_WO_true[2, 3] > 0.09  # the station did grasp and lift the part
+    if policy == "stop":
+        assert len(result.steps) == 1 and result.belief_final is prior
+    else:
+        assert [s.kind for s in result.steps] == ["grasp", "place"]
+        assert result.steps[1].status == "update failed" and "needs the part held" in result.steps[1].reason
+        assert result.X_WO_final_true[2, 3] < 0.03  # placed back on the table
+        assert result.belief_final is prior
+    with pytest.raises(ExecutionError, match="on_invalid"):
+        executor.run(plan, prior, X_WO0, initially_grasped=False, on_invalid="ignore")

@@ -28,7 +28,7 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                "uamp_drake.camera", "uamp_drake.scene_query")),
     ("actions", ("uamp_drake.actions", "uamp_drake.actions.*")),
     ("planner", ("uamp_drake.candidates", "uamp_drake.feasibility", "uamp_drake.planner", "uamp_drake.plotting",
-                 "uamp_drake.planner_setup")),
+                 "uamp_drake.planner_setup", "uamp_drake.validity")),
     ("systems", ("uamp_drake.systems", "uamp_drake.systems.*")),
     ("experiments", ("uamp_drake.experiments", "uamp_drake.experiments.*", "uamp_drake.benchmarks",
                      "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*")),

@@ -20,8 +20,10 @@ import yaml
 from pydrake.common.yaml import yaml_load_typed
 from uamp_drake.systems.models import Q_HOME
 
+from uamp_drake.errors import UampError
 
-class ScenarioError(ValueError):
+
+class ScenarioError(UampError):
     """A scenario value is invalid."""
 
 

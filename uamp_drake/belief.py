@@ -26,6 +26,7 @@ import numba
 import numpy as np
 
 from uamp_drake import se3
+from uamp_drake.errors import UampError
 from uamp_drake.se3 import (
     _IN1,
     _IN2,
@@ -52,7 +53,7 @@ _WEIGHT_EPS = 1e-9
 _NEWTON_MAX_ITERATIONS, _NEWTON_TOL = 20, 1e-9  #: defaults of fit_belief's Newton iteration
 
 
-class BeliefError(ValueError):
+class BeliefError(UampError):
     """Invalid belief input or a failed belief update."""
 
 

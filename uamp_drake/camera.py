@@ -20,6 +20,8 @@ import numpy as np
 from scipy.optimize import brentq, least_squares
 from scipy.spatial.transform import Rotation
 
+from uamp_drake.errors import UampError
+
 __all__ = [
     "CalibrationError",
     "PinholeCamera",
@@ -29,7 +31,7 @@ __all__ = [
 ]
 
 
-class CalibrationError(ValueError):
+class CalibrationError(UampError):
     """The camera extrinsics cannot be determined (uniquely) from the given correspondences."""
 
 

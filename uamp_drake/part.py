@@ -27,6 +27,7 @@ import trimesh
 import yaml
 from scipy.spatial import ConvexHull, QhullError
 
+from uamp_drake.errors import UampError
 from uamp_drake.se3 import inverse, is_rotation, xyzrpy_to_matrix
 
 __all__ = [
@@ -59,9 +60,14 @@ _MAX_EXTENT_M = 2.0  # a part larger than this in metres is almost surely a mill
 _MIN_EXTENT_MM = 1.0  # a "millimetre" mesh smaller than 1 mm is almost surely in metres
 _REL_PLANE_TOL = 1e-6  # coplanarity tolerance relative to the bounding-box diagonal
 _NORMAL_COS_TOL = 1.0 - 1e-6  # facets whose normals differ by more than ~1.4 mrad are different faces
+#: most triangles a part's mesh may have (the WRS2020 CAD has at most 9 872)
+MAX_FACES = 200_000
+#: most triangles of a part's convex hull (the WRS2020 CAD has at most 536): the planner's candidates and the
+#: action models grow with the hull, and merging its coplanar triangles is quadratic in their number
+MAX_HULL_TRIANGLES = 5_000
 
 
-class PartError(ValueError):
+class PartError(UampError):
     """Invalid part geometry, units, poses or metadata."""
 
 
@@ -216,6 +222,8 @@ def _clean_mesh(mesh: trimesh.Trimesh, label: str) -> tuple[trimesh.Trimesh, boo
     closed = bool(mesh.is_watertight and mesh.is_winding_consistent)
     if closed and _signed_volume(mesh.vertices, mesh.faces) < 0:
         mesh = trimesh.Trimesh(vertices=mesh.vertices, faces=mesh.faces[:, ::-1], process=False)
+        if not problems:
+            warnings.warn(f"{label}: mesh normals point inwards; every triangle flipped", stacklevel=3)
     if problems:
         result = "repaired" if closed else "repair failed; using the convex hull's mass properties"
         warnings.warn(f"{label}: mesh {' and '.join(problems)}; {result}", stacklevel=3)
@@ -266,6 +274,10 @@ def _hull_faces(points: np.ndarray, label: str) -> tuple[np.ndarray, list[HullFa
     except (QhullError, ValueError) as exc:
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise PartError(f"{label}: degenerate geometry, the points span no volume ({first})") from None
+    if len(hull.simplices) > MAX_HULL_TRIANGLES:
+        raise PartError(f"{label}: its convex hull has {len(hull.simplices)} triangles, more than "
+                        f"{MAX_HULL_TRIANGLES} (a finely tessellated curved surface); simplify the mesh, e.g. with "
+                        "trimesh's simplify_quadric_decimation or MeshLab")
     diag = float(np.linalg.norm(points.max(axis=0) - points.min(axis=0)))
     dist_tol = _REL_PLANE_TOL * diag
     order = np.sort(hull.vertices)
@@ -311,17 +323,29 @@ def _ccw(pts: np.ndarray, normal: np.ndarray, idx: list[int]) -> list[int]:
 
 
 # ------------------------------------------------------------------------------------------------- Part
+def _check_face_count(n_faces: int, label: str) -> None:
+    if n_faces > MAX_FACES:
+        raise PartError(f"{label}: the mesh has {n_faces} triangles, more than {MAX_FACES}; simplify it, e.g. "
+                        "with trimesh's simplify_quadric_decimation or MeshLab")
+
+
 def _load_mesh(mesh_or_path: trimesh.Trimesh | str | Path) -> tuple[trimesh.Trimesh, str]:
     if isinstance(mesh_or_path, trimesh.Trimesh):
         return mesh_or_path, "mesh"
     path = Path(mesh_or_path)
+    if not path.exists():
+        raise PartError(f"mesh file {path} does not exist; check the path")
     if not path.is_file():
-        raise PartError(f"mesh file {path} does not exist")
+        raise PartError(f"mesh file {path} is not a file; give the path of an STL, OBJ, PLY or OFF file")
     if path.suffix.lower() not in (".stl", ".obj", ".ply", ".off"):
         raise PartError(f"mesh file {path}: unsupported format {path.suffix!r} (use STL, OBJ, PLY or OFF)")
-    loaded = trimesh.load(path, force="mesh", process=False)
+    try:
+        loaded = trimesh.load(path, force="mesh", process=False)
+    except Exception as err:  # noqa: BLE001 - trimesh's readers raise anything on a corrupt file
+        raise PartError(f"mesh file {path} cannot be read as {path.suffix[1:].upper()} "
+                        f"({type(err).__name__}: {err}); export the mesh again") from err
     if not isinstance(loaded, trimesh.Trimesh) or len(loaded.faces) == 0:
-        raise PartError(f"mesh file {path} contains no triangles")
+        raise PartError(f"mesh file {path} contains no triangles; is it a mesh?")
     return loaded, path.name
 
 
@@ -373,6 +397,7 @@ class Part:
         vertices = np.asarray(mesh.vertices, dtype=float)
         if vertices.size == 0 or len(mesh.faces) == 0:
             raise PartError(f"{label}: empty mesh")
+        _check_face_count(len(mesh.faces), label)
         if not np.all(np.isfinite(vertices)):
             raise PartError(f"{label}: mesh has NaN or infinite vertex coordinates")
         if len(np.unique(vertices, axis=0)) < 4:
@@ -434,6 +459,7 @@ class Part:
         raw = np.asarray(mesh.vertices, dtype=float)
         if raw.size == 0 or len(mesh.faces) == 0:
             raise PartError(f"part {name!r}: empty mesh")
+        _check_face_count(len(mesh.faces), f"part {name!r}")
         if not np.all(np.isfinite(raw)):
             raise PartError(f"part {name!r}: mesh has NaN or infinite vertex coordinates")
         size = float((raw.max(axis=0) - raw.min(axis=0)).max())
@@ -471,10 +497,10 @@ class Part:
         name = name or yaml_path.stem
         if not yaml_path.is_file():
             raise PartError(f"metadata file {yaml_path} does not exist")
-        with yaml_path.open() as fh:
-            meta = yaml.safe_load(fh) or {}
+        meta = _read_yaml(yaml_path) or {}
         if not isinstance(meta, dict):
-            raise PartError(f"{yaml_path}: expected a mapping at the top level")
+            raise PartError(f"{yaml_path}: expected a mapping at the top level (grasp_points:, subframes:), "
+                            f"got {type(meta).__name__}")
         if symmetric_x is None:
             if name in SYMMETRIC_X_PARTS:
                 symmetric_x = True
@@ -494,6 +520,17 @@ class Part:
             subframes = {k: X_MO @ v for k, v in subframes.items()}
         return cls.from_mesh(mesh_path, units="mm", name=name, grasps=grasps, subframes=subframes,
                              symmetric_x=symmetric_x, density=density)
+
+
+def _read_yaml(path: Path) -> Any:
+    """The YAML document of ``path``; a syntax error or an unreadable file is a `PartError` naming the file."""
+    try:
+        with path.open() as fh:
+            return yaml.safe_load(fh)
+    except yaml.YAMLError as err:
+        raise PartError(f"{path} is not valid YAML ({' '.join(str(err).split())}); fix the file") from err
+    except (OSError, UnicodeDecodeError) as err:
+        raise PartError(f"cannot read {path} ({err}); check the file") from err
 
 
 def _named_poses(entries: Any, key: str, source: Path) -> dict[str, np.ndarray]:
@@ -522,11 +559,16 @@ def load_wrs_parts(cad_dir: str | Path, names: tuple[str, ...] = WRS_PART_NAMES)
     listing = cad_dir / "parts_list.yaml"
     if not listing.is_file():
         raise PartError(f"{cad_dir} has no parts_list.yaml")
-    with listing.open() as fh:
-        entries = (yaml.safe_load(fh) or {}).get("parts_list") or []
-    cad = {str(e.get("name", "")).strip(): str(e.get("cad", "")).strip() for e in entries if isinstance(e, dict)}
+    listed = _read_yaml(listing) or {}
+    entries = listed.get("parts_list") if isinstance(listed, dict) else None
+    if not isinstance(entries, list):
+        raise PartError(f"{listing}: expected a mapping with a 'parts_list' list of {{name, cad}} entries, got "
+                        f"{type(listed).__name__ if not isinstance(listed, dict) else 'no parts_list list'}")
+    cad = {str(e.get("name", "")).strip(): str(e.get("cad", "")).strip() for e in entries
+           if isinstance(e, dict) and e.get("cad")}
     missing = [n for n in names if n not in cad]
     if missing:
-        raise PartError(f"{listing} does not list {missing}")
+        raise PartError(f"{listing} does not list {missing} (with a 'cad' mesh file); listed: "
+                        f"{', '.join(cad) or 'nothing'}")
     return {n: Part.from_wrs_metadata(cad_dir / "meshes" / cad[n], cad_dir / "object_metadata" / f"{n}.yaml", n)
             for n in names}

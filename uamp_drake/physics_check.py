@@ -67,6 +67,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from uamp_drake.errors import UampError
 from uamp_drake.gripper import GripperModel
 from uamp_drake.part import PartError
 from uamp_drake.parts.collision import default_pieces  # noqa: F401  (re-exported)
@@ -76,7 +77,7 @@ TABLE_SIZE = (1.0, 1.0, 0.1)  # m; top face at z = 0
 PART_FRICTION = 1.0  # the part's own coefficient; pair values are set through the partner
 
 
-class PhysicsCheckError(ValueError):
+class PhysicsCheckError(UampError):
     """Invalid input to the physics cross-check."""
 
 

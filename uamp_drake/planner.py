@@ -38,6 +38,7 @@ import heapq
 import itertools
 import time
 import warnings
+from collections import Counter
 from collections.abc import Callable, Iterable, Mapping
 from dataclasses import dataclass, field
 
@@ -47,6 +48,7 @@ from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.belief import PoseBelief, resolve_coefficients
+from uamp_drake.errors import SearchTooLargeError, UampError
 
 ACTION_KINDS: tuple[str, ...] = ("touch", "look", "place", "grasp", "push")
 ACTION_SETS: dict[str, frozenset[str]] = {
@@ -69,6 +71,9 @@ SENSING = frozenset({"touch", "look"})
 #: particles of an extrinsic update evaluated first; if one fails the action is invalid without the rest
 SCREEN_PARTICLES = 10
 STARVED = "particle starvation: the fitted covariance lost rank"
+#: default limit of a search's estimated action evaluations (:meth:`Planner.estimate_evaluations`): minutes of
+#: planning at about 0.5 ms per evaluation (``uamp plan --depth 4`` estimates 112 455, ``--depth 5`` 2.2 million)
+DEFAULT_MAX_EVALUATIONS = 1_000_000
 
 
 def _rank(cov: np.ndarray, rel_tol: float = 1e-9) -> int:
@@ -77,7 +82,7 @@ def _rank(cov: np.ndarray, rel_tol: float = 1e-9) -> int:
     return int(np.sum(eig > rel_tol * max(float(eig[-1]), 1e-300)))
 
 
-class PlannerError(ValueError):
+class PlannerError(UampError):
     """Bad planner input (unknown action kind or set, wrong frame, missing model)."""
 
 
@@ -466,7 +471,8 @@ class Planner:
         return Plan(root, self.score(root))
 
     def best_per_depth(
-        self, root: PlannerState, depth: int = 3, action_set: str | Iterable[str] = "all", *, processes: int = 1
+        self, root: PlannerState, depth: int = 3, action_set: str | Iterable[str] = "all", *, processes: int = 1,
+        max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
     ) -> list[Plan | None]:
         """Exhaustive enumeration: the lowest-score plan ending grasped for each number of actions 0..depth.
 
@@ -478,12 +484,14 @@ class Planner:
         ``processes`` > 1 explores the subtrees of the root's actions in that many forked worker processes (POSIX
         only). The result is identical (random numbers depend on the evaluated content only, ties go to the
         earlier root action); the workers' counters are added to :attr:`stats`, their memos are not kept.
+        A search whose :meth:`estimate_evaluations` is above ``max_evaluations`` is refused before it starts.
         """
         if depth < 0:
             raise PlannerError(f"depth must be >= 0, got {depth}")
         if processes < 1:
             raise PlannerError(f"processes must be >= 1, got {processes}")
         kinds = resolve_action_set(action_set)
+        self.check_search_size(root, depth, kinds, max_evaluations, end_held=True)
         root_score = self.score(root)
         best: list[Plan | None] = [None] * (depth + 1)
         if root.grasped:
@@ -585,6 +593,126 @@ class Planner:
                     (c + step_cost, next(counter), tr.state, (*steps, PlanStep(action, tr.state, tr.score)), tr.score),
                 )
         return None
+
+    def best_plan(
+        self,
+        root: PlannerState,
+        depth: int = 3,
+        *,
+        action_set: str | Iterable[str] = "all",
+        goal: Callable[[PlannerState, float], bool] | None = None,
+        threshold: float | None = None,
+        cost: Callable[[PlannerState, Action], float] = unit_cost,
+        processes: int = 1,
+        max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
+    ) -> Plan | None:
+        """The plan of at most ``depth`` actions for a goal: the one search API of the planner's callers.
+
+        ``goal(state, score)`` says which final states count (default: the part held). With a ``threshold``,
+        the cheapest plan (by ``cost``, :meth:`search`) whose final score is below it, the root included; if no
+        plan reaches the threshold, or without one, the lowest-score plan of 1..``depth`` actions ending in a
+        goal state (exhaustive; fewest actions, then the first in candidate order, on ties; with the default
+        goal this is :meth:`best_per_depth`, in ``processes`` processes). A caller tells the two apart by
+        ``plan.score < threshold``. ``None`` when no sequence of 1..``depth`` valid actions ends in a goal
+        state. Refuses (:class:`~uamp_drake.errors.SearchTooLargeError`) a search whose
+        :meth:`estimate_evaluations` is above ``max_evaluations`` (``None``: no limit).
+        """
+        if depth < 0:
+            raise PlannerError(f"depth must be >= 0, got {depth}")
+        kinds = resolve_action_set(action_set)
+        self.check_search_size(root, depth, kinds, max_evaluations, end_held=goal is None and threshold is None)
+        if threshold is not None:
+            plan = self.search(root, action_set=kinds, max_depth=depth, threshold=threshold, goal=goal, cost=cost)
+            if plan is not None:
+                return plan
+        if goal is None:
+            plans = [p for p in self.best_per_depth(root, depth, kinds, processes=processes,
+                                                    max_evaluations=None)[1:] if p is not None]
+            return min(plans, key=lambda p: p.score) if plans else None
+        return self._lowest_score_plan(root, depth, kinds, goal, cost)
+
+    def _lowest_score_plan(self, root: PlannerState, depth: int, kinds: frozenset[str],
+                           goal: Callable[[PlannerState, float], bool],
+                           cost: Callable[[PlannerState, Action], float]) -> Plan | None:
+        """Exhaustive: the lowest-score plan of 1..``depth`` valid actions whose final state satisfies ``goal``
+        (fewest actions, then the first in depth-first candidate order, on ties). Cheap after a failed
+        :meth:`search`, whose transitions are memoised."""
+        best: list = []  # [(score, number of actions), steps, cost]
+
+        def visit(state: PlannerState, steps: tuple[PlanStep, ...], c: float) -> None:
+            if steps and goal(state, steps[-1].score):
+                key = (steps[-1].score, len(steps))
+                if not best or key < best[0]:
+                    best[:] = [key, steps, c]
+            if len(steps) == depth:
+                return
+            for action in self.candidates(state, kinds):
+                tr = self.apply(state, action)
+                if tr.valid:
+                    visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)), c + float(cost(state, action)))
+
+        visit(root, (), 0.0)
+        return Plan(root, self.score(root), best[1], best[2]) if best else None
+
+    # ----------------------------------------------------------------------------------------------------
+    # search size
+    # ----------------------------------------------------------------------------------------------------
+    def candidate_counts(self, root: PlannerState, action_set: str | Iterable[str] = "all") -> dict[str, int]:
+        """Candidate actions per kind of a state like ``root`` and of the states its first actions lead to.
+
+        The held counts (place, touch, look) and the released ones (grasp, push) are the most at ``root`` and at
+        the states after its first place or grasp candidates (their means moved by the action, nothing
+        evaluated).
+        """
+        kinds = resolve_action_set(action_set)
+        first = self.candidates(root, kinds)
+        counts = dict.fromkeys((k for k in ACTION_KINDS if k in kinds), 0)
+        counts.update(Counter(a.kind for a in first))
+        for action in first:
+            if HOLDS_AFTER[action.kind] == root.grasped:
+                continue
+            if root.grasped:  # a place: the part at rest where the gripper releases it
+                moved = PlannerState(root.belief.transformed(action.X_WG, "W"), action.X_WG, False)
+            else:  # a grasp: the part in the closed gripper
+                moved = PlannerState(root.belief.transformed(se3.inverse(action.X_WG), "G"), action.X_WG, True)
+            for kind, m in Counter(a.kind for a in self.candidates(moved, kinds)).items():
+                counts[kind] = max(counts[kind], m)
+        return counts
+
+    def estimate_evaluations(self, root: PlannerState, depth: int, action_set: str | Iterable[str] = "all", *,
+                             end_held: bool = False) -> int:
+        """Action evaluations of an exhaustive search of ``depth`` actions from ``root``, before it starts.
+
+        Every state is taken to have :meth:`candidate_counts` candidates and every action to be valid, so this is
+        an upper estimate (invalid actions and memo hits make real searches smaller: ``uamp plan``'s default
+        search, 3 actions for panel_bearing, estimates 5 783 and evaluates 3 239). ``end_held``: the search
+        skips branches that cannot end held (:meth:`best_per_depth`).
+        """
+        kinds = resolve_action_set(action_set)
+        n = self.candidate_counts(root, kinds)
+        held_held = n.get("touch", 0) + n.get("look", 0)
+        held_released, released_held, released_released = n.get("place", 0), n.get("grasp", 0), n.get("push", 0)
+        held, released = (1, 0) if root.grasped else (0, 1)
+        total = 0
+        for d in range(depth):
+            to_released = not (end_held and (d == depth - 1 or "grasp" not in kinds))
+            hr = held_released if to_released else 0
+            rr = released_released if to_released else 0
+            total += held * (held_held + hr) + released * (released_held + rr)
+            held, released = held * held_held + released * released_held, held * hr + released * rr
+        return total
+
+    def check_search_size(self, root: PlannerState, depth: int, action_set: str | Iterable[str] = "all",
+                          max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS, *, end_held: bool = False) -> int:
+        """:meth:`estimate_evaluations`, or :class:`~uamp_drake.errors.SearchTooLargeError` above the limit."""
+        estimate = self.estimate_evaluations(root, depth, action_set, end_held=end_held)
+        if max_evaluations is not None and estimate > max_evaluations:
+            counts = ", ".join(f"{k} {v}" for k, v in self.candidate_counts(root, action_set).items() if v)
+            raise SearchTooLargeError(
+                f"a search of {depth} actions could take up to {estimate:.3g} action evaluations ({counts} "
+                f"candidates per state), above the limit of {max_evaluations:,}; lower the depth, or raise the "
+                "limit with --max-evaluations N (max_evaluations= in Python) if you can wait that long")
+        return estimate
 
 
 def default_action_models(

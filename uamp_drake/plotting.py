@@ -24,13 +24,14 @@ from matplotlib.figure import Figure
 from uamp_drake import se3
 from uamp_drake.actions._geometry import transform_points
 from uamp_drake.belief import PoseBelief
+from uamp_drake.errors import UampError
 
 #: world axes (horizontal, vertical) of each view and their labels
 VIEWS: dict[str, tuple[int, int]] = {"top": (0, 1), "side": (0, 2), "front": (1, 2)}
 _AXIS_NAMES = "xyz"
 
 
-class PlottingError(ValueError):
+class PlottingError(UampError):
     """Bad input to a plotting function (unknown view, belief not in the world frame, empty list)."""
 
 

@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import sys
 import time
 import warnings
 
 import numpy as np
 
-from uamp_drake.planner import ACTION_SETS, Plan
+from uamp_drake import se3
+from uamp_drake.commands import _args as args_
+from uamp_drake.part import PartError
+from uamp_drake.planner import ACTION_SETS, DEFAULT_MAX_EVALUATIONS, Plan, Planner
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -20,24 +24,31 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "initial grasp (gripper pointing down, Σ₀ = diag(1e-5 ×3, 1e-3 ×3) in the gripper frame).",
     )
     parser.add_argument("--part", default="panel_bearing", help="part name (default panel_bearing)")
-    parser.add_argument("--cad", default=None, help="WRS2020 folder with real CAD (default: built-in parts)")
+    parser.add_argument("--cad", default=None, type=args_.directory,
+                        help="WRS2020 folder with real CAD (default: built-in parts)")
     parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="all", help="action set")
-    parser.add_argument("--depth", type=int, default=3, help="maximum number of actions (default 3)")
-    parser.add_argument("--seed", type=int, default=0, help="planner seed")
+    parser.add_argument("--depth", type=args_.integer(0), default=3, help="maximum number of actions (default 3)")
+    parser.add_argument("--seed", type=args_.seed, default=0, help="planner seed (>= 0)")
     parser.add_argument("--no-collision-check", action="store_true",
                         help="do not reject gripper poses penetrating the table")
-    parser.add_argument("--processes", type=int, default=None,
+    parser.add_argument("--processes", type=args_.integer(1), default=None,
                         help="worker processes for the search (default min(2, cpus); results are identical)")
+    add_max_evaluations_argument(parser)
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.set_defaults(func=run)
+
+
+def add_max_evaluations_argument(parser: argparse.ArgumentParser) -> None:
+    """``--max-evaluations N``: the planner refuses a search estimated to need more action evaluations."""
+    parser.add_argument("--max-evaluations", type=args_.integer(1), default=DEFAULT_MAX_EVALUATIONS, metavar="N",
+                        help="refuse a search estimated to need more action evaluations than N (default "
+                             f"{DEFAULT_MAX_EVALUATIONS:,}, minutes of planning; the estimate is an upper bound)")
 
 
 def plan_to_json(plan: Plan | None, depth: int) -> dict:
     """One entry of the ``plans`` list: depth, score (None if no plan), action kinds and per-step details."""
     if plan is None:
         return {"depth": depth, "score": None, "actions": [], "steps": []}
-    from uamp_drake import se3
-
     steps = []
     for s in plan.steps:
         b = s.state.belief
@@ -52,30 +63,31 @@ def plan_to_json(plan: Plan | None, depth: int) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.experiments.table1 import _load_part, initial_state, standard_setup, table1_gripper
-
-    if args.depth < 0:
-        print("error: --depth must be >= 0", file=sys.stderr)
-        return 2
-    if args.processes is not None and args.processes < 1:
-        print("error: --processes must be >= 1", file=sys.stderr)
-        return 2
-    import os
+    from uamp_drake.experiments.table1 import (
+        _load_part,
+        initial_grasp_name,
+        initial_state,
+        standard_setup,
+        table1_gripper,
+    )
 
     processes = args.processes or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         part = _load_part(args.part, args.cad)
+    grasp = initial_grasp_name(part.name)
+    if grasp not in part.grasps:
+        raise PartError(f"part {part.name!r} has no grasp {grasp!r} to start from (its grasps: "
+                        f"{', '.join(part.grasps) or 'none'}); add it to the part's grasp_points")
     models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check,
                                                                 gripper=table1_gripper())
-    from uamp_drake.planner import Planner
-
     root, _ = initial_state(part, models["grasp"], np.random.default_rng([args.seed, 7]))
     planner = Planner(part, models, seed=args.seed, looked_point=looked_point, validity=validity,
                       pusher_half_width=half_width)
     t_setup = time.perf_counter() - t0
-    plans = planner.best_per_depth(root, args.depth, args.actions, processes=processes)
+    plans = planner.best_per_depth(root, args.depth, args.actions, processes=processes,
+                                   max_evaluations=args.max_evaluations)
     t_total = time.perf_counter() - t0
     out = {
         "part": part.name,

@@ -26,6 +26,7 @@ import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
+from uamp_drake.errors import UampError
 from uamp_drake.experiments import _trials
 from uamp_drake.experiments.calibration import calibration_table
 from uamp_drake.planner import Action, Planner, PlannerState, pose_goal
@@ -41,7 +42,7 @@ TOLERANCE = 2e-3
 PAPER_RESULT = {"planned": 0.97, "control": 0.15}
 
 
-class ExperimentError(RuntimeError):
+class ExperimentError(UampError, RuntimeError):
     """The experiment cannot be set up (no plan, unexpected sequence)."""
 
 

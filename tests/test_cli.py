@@ -5,8 +5,6 @@ from __future__ import annotations
 import subprocess
 import sys
 
-import pytest
-
 from uamp_drake import commands
 from uamp_drake._discovery import submodule_names
 from uamp_drake.cli import build_parser, main
@@ -33,6 +31,5 @@ def test_running_a_command_does_not_import_the_others():
 
 
 def test_unknown_command_and_no_command():
-    with pytest.raises(SystemExit):
-        main(["nonsense"])
+    assert main(["nonsense"]) == 2
     assert main([]) == 2

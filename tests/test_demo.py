@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from uamp_drake.cli import main
-from uamp_drake.commands import demo
+from uamp_drake import demo
 from uamp_drake.parts import get_part
 
 
@@ -87,9 +87,10 @@ def test_default_plan_places_only_on_stable_rests_and_ends_released() -> None:
     assert "place" in plan.kinds
 
     # the fallback when no plan reaches the threshold: exhaustive, lowest score with the requested end
-    one = demo.lowest_score_plan(planner, root, 1, grasped=False)
+    one = planner.best_plan(root, 1, action_set="extrinsic", goal=lambda state, score: not state.grasped)
     places = [planner.apply(root, a) for a in planner.candidates(root, ["place"])]
     assert one.kinds == ["place"] and one.score == min(t.score for t in places if t.valid)
-    assert demo.lowest_score_plan(planner, root, 1, grasped=True) is None  # held → held takes a grasp after a place
+    held = planner.best_plan(root, 1, action_set="extrinsic", goal=lambda state, score: state.grasped)
+    assert held is None  # held → held takes a grasp after a place
     with pytest.raises(ValueError, match="end"):
         demo.plan_demo(part, end="sideways")

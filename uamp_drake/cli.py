@@ -56,7 +56,10 @@ def main(argv: list[str] | None = None) -> int:
     argv = [a for a in argv if a != "--debug"]
     first = argv[0] if argv else None  # the sub-command, when it comes first (it must precede its options)
     parser = build_parser(first if first in submodule_names(commands) else None)
-    args = parser.parse_args(argv)
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as done:  # --help, or a bad argument (already printed as one line)
+        return done.code if isinstance(done.code, int) else 2
     if not hasattr(args, "func"):
         parser.print_help()
         return 2

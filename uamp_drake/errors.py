@@ -13,7 +13,7 @@ model's ``ValueError`` into an invalid candidate) keeps working.
 
 from __future__ import annotations
 
-__all__ = ["SearchTooLargeError", "SimulationDiverged", "UampError"]
+__all__ = ["NoPlanError", "SearchTooLargeError", "SimulationDiverged", "UampError"]
 
 
 class UampError(ValueError):
@@ -22,6 +22,10 @@ class UampError(ValueError):
 
 class SearchTooLargeError(UampError):
     """A planner search whose estimated number of action evaluations is above the allowed maximum."""
+
+
+class NoPlanError(UampError):
+    """No sequence of valid actions within the allowed number reaches the goal (e.g. an unreachable target)."""
 
 
 class SimulationDiverged(UampError):

@@ -215,6 +215,16 @@ class Plan:
     def final_state(self) -> PlannerState:
         return self.steps[-1].state if self.steps else self.root
 
+    def to_json(self) -> dict:
+        """JSON-ready ``score``, action ``kinds`` and per-step gripper pose ``[x y z roll pitch yaw]`` (m, rad),
+        score and σ (mm, mrad)."""
+        steps = [{"action": s.action.kind,
+                  "gripper_pose": [float(v) for v in se3.matrix_to_xyzrpy(s.action.X_WG)],
+                  "score": float(s.score),
+                  "sigma_t_mm": [float(v) for v in s.state.belief.sigma_t_mm],
+                  "sigma_r_mrad": [float(v) for v in s.state.belief.sigma_r_mrad]} for s in self.steps]
+        return {"score": float(self.score), "actions": self.kinds, "steps": steps}
+
 
 @dataclass
 class PlannerStats:

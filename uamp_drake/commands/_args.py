@@ -53,6 +53,14 @@ def directory(text: str) -> str:
     return text
 
 
+def add_max_evaluations(parser: argparse.ArgumentParser, default: int) -> None:
+    """``--max-evaluations N``: the planner refuses a search estimated to need more action evaluations
+    (`uamp_drake.planner.Planner.estimate_evaluations`, an upper bound)."""
+    parser.add_argument("--max-evaluations", type=integer(1), default=default, metavar="N",
+                        help=f"refuse a planner search estimated to need more than N action evaluations (default "
+                             f"{default:,}, minutes of planning; the estimate is an upper bound)")
+
+
 def _range(lo: int | None, hi: int | None) -> str:
     if lo is not None and hi is not None:
         return f"between {lo} and {hi}"

@@ -11,7 +11,6 @@ import warnings
 
 import numpy as np
 
-from uamp_drake import se3
 from uamp_drake.commands import _args as args_
 from uamp_drake.part import PartError
 from uamp_drake.planner import ACTION_SETS, DEFAULT_MAX_EVALUATIONS, Plan, Planner
@@ -33,33 +32,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                         help="do not reject gripper poses penetrating the table")
     parser.add_argument("--processes", type=args_.integer(1), default=None,
                         help="worker processes for the search (default min(2, cpus); results are identical)")
-    add_max_evaluations_argument(parser)
+    args_.add_max_evaluations(parser, DEFAULT_MAX_EVALUATIONS)
     parser.add_argument("--json", action="store_true", help="print JSON instead of text")
     parser.set_defaults(func=run)
-
-
-def add_max_evaluations_argument(parser: argparse.ArgumentParser) -> None:
-    """``--max-evaluations N``: the planner refuses a search estimated to need more action evaluations."""
-    parser.add_argument("--max-evaluations", type=args_.integer(1), default=DEFAULT_MAX_EVALUATIONS, metavar="N",
-                        help="refuse a search estimated to need more action evaluations than N (default "
-                             f"{DEFAULT_MAX_EVALUATIONS:,}, minutes of planning; the estimate is an upper bound)")
 
 
 def plan_to_json(plan: Plan | None, depth: int) -> dict:
     """One entry of the ``plans`` list: depth, score (None if no plan), action kinds and per-step details."""
     if plan is None:
         return {"depth": depth, "score": None, "actions": [], "steps": []}
-    steps = []
-    for s in plan.steps:
-        b = s.state.belief
-        steps.append({
-            "action": s.action.kind,
-            "gripper_pose": [float(v) for v in se3.matrix_to_xyzrpy(s.action.X_WG)],
-            "score": float(s.score),
-            "sigma_t_mm": [float(v) for v in b.sigma_t_mm],
-            "sigma_r_mrad": [float(v) for v in b.sigma_r_mrad],
-        })
-    return {"depth": depth, "score": float(plan.score), "actions": plan.kinds, "steps": steps}
+    return {"depth": depth, **plan.to_json()}
 
 
 def run(args: argparse.Namespace) -> int:

@@ -28,6 +28,34 @@ from uamp_drake.systems.ik import ArmPlanner
 from uamp_drake.systems.scenario import Scenario
 from uamp_drake.systems.station import Station, add_station
 
+from uamp_drake.errors import SimulationDiverged
+
+#: the box (world, metres) the part's origin stays in while a trial runs: around the arm and the table, down to
+#: 0.5 m below the table top (a part that falls off the table passes it within a third of a second)
+WORKSPACE_MIN_W = np.array([-1.5, -1.5, -0.5])
+WORKSPACE_MAX_W = np.array([1.5, 1.5, 2.0])
+
+
+def divergence(state: np.ndarray, p_WO: np.ndarray | None) -> str:
+    """Why a simulation has diverged ("" if it has not): a NaN or infinite plant state (positions and velocities)
+    or the part's origin ``p_WO`` (world, m; None: no part) outside the workspace box."""
+    if not np.all(np.isfinite(state)):
+        return "the simulated state became NaN or infinite (a numerical blow-up; try a smaller plant time step)"
+    if p_WO is not None and (np.any(p_WO < WORKSPACE_MIN_W) or np.any(p_WO > WORKSPACE_MAX_W)):
+        return (f"the part left the workspace (origin at {np.round(p_WO, 3).tolist()} m; it fell off the table "
+                "or was thrown)")
+    return ""
+
+
+def check_divergence(execution: ExecutionDiagram, kind: str) -> None:
+    """Stop a trial whose simulation diverged: :class:`~uamp_drake.errors.SimulationDiverged` with the reason."""
+    station = execution.station
+    state = station.plant.GetPositionsAndVelocities(execution.plant_context)
+    p_WO = execution.X_WO()[:3, 3] if station.part_body is not None else None
+    reason = divergence(state, p_WO)
+    if reason:
+        raise SimulationDiverged(f"{kind} action at t = {execution.context.get_time():.2f} s: {reason}")
+
 
 class Selector(LeafSystem):
     """Outputs the `InputPortIndex` held in its abstract state (set between simulator advances)."""
@@ -160,7 +188,11 @@ class ActionRun:
 
 
 def run_action(execution: ExecutionDiagram, action, *, timeout: float = 30.0, chunk: float = 0.05) -> ActionRun:
-    """Start ``action`` on its system, advance the simulator until it reports done (or ``timeout`` s)."""
+    """Start ``action`` on its system, advance the simulator until it reports done (or ``timeout`` s).
+
+    After every ``chunk`` s :func:`check_divergence` stops a diverged simulation (NaN state, the part out of the
+    workspace) with :class:`~uamp_drake.errors.SimulationDiverged`; a campaign records it as the trial's reason.
+    """
     system = execution.systems[action.kind]
     previous = execution.systems[execution.active]
     arm_cmd, gripper_cmd = previous.commands(previous.GetMyContextFromRoot(execution.context))
@@ -170,6 +202,7 @@ def run_action(execution: ExecutionDiagram, action, *, timeout: float = 30.0, ch
     t0, w0 = execution.context.get_time(), time.perf_counter()
     while True:
         execution.simulator.AdvanceTo(execution.context.get_time() + chunk)
+        check_divergence(execution, action.kind)
         _, done, failed = system.status(context)
         if done:
             break

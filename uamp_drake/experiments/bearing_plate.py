@@ -120,8 +120,8 @@ def plan_sequence(part, prior: PoseBelief, *, method: str = "planner", seed: int
     root = PlannerState(prior, np.eye(4), False)
     if method == "planner":
         goal = pose_goal(prior.mean, 0.1, 0.1, grasped=False)
-        plan = planner.search(root, action_set="extrinsic", max_depth=3, threshold=1e-3, goal=goal)
-        if plan is None:
+        plan = planner.best_plan(root, 3, action_set="extrinsic", goal=goal, threshold=1e-3)
+        if plan is None or not plan.score < 1e-3:
             raise ExperimentError("the planner found no sequence of <= 3 actions that removes the uncertainty")
         actions = plan.actions
         predicted = tuple(s.state.belief for s in plan.steps)

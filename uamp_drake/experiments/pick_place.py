@@ -134,14 +134,11 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
         def goal(state: PlannerState, score: float) -> bool:
             return (state.grasped and can_place(state)) or same(state, score)
 
-        plan = planner.search(root, action_set="extrinsic", max_depth=depth, threshold=THRESHOLD, goal=goal)
+        plan = planner.best_plan(root, depth, action_set="extrinsic", goal=goal, threshold=THRESHOLD)
         if plan is None:
-            steps = _lowest_score_steps(planner, root, depth, goal)
-            if steps is None:
-                raise ExperimentError(f"{part.name}: no valid sequence of <= {depth} actions ends held (and "
-                                      "placeable at the target) or released in the start orientation")
-        else:
-            steps = plan.steps
+            raise ExperimentError(f"{part.name}: no valid sequence of <= {depth} actions ends held (and "
+                                  "placeable at the target) or released in the start orientation")
+        steps = plan.steps
         actions = [s.action for s in steps]
         states = [s.state for s in steps]
         state = states[-1]
@@ -173,32 +170,6 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
     states.append(tr.state)
     predicted = tuple(s.belief for s in states)
     return PlannedSequence(tuple(actions), predicted, method, time.perf_counter() - t0), n_planned, planned_score
-
-
-def _lowest_score_steps(planner, root: PlannerState, depth: int, goal) -> tuple | None:
-    """Exhaustive fallback when no plan reaches ``THRESHOLD``: the steps of the lowest-score sequence of
-    1..``depth`` valid extrinsic actions whose final state satisfies ``goal`` (fewest actions on ties), or None.
-    Cheap after a failed search: the planner memoises every transition."""
-    from uamp_drake.planner import PlanStep, resolve_action_set
-
-    kinds = resolve_action_set("extrinsic")
-    best: list = []
-
-    def visit(state: PlannerState, steps: tuple) -> None:
-        if steps and goal(state, steps[-1].score):
-            key = (steps[-1].score, len(steps))
-            if not best or key < best[0]:
-                best[:] = [key, steps]
-        if len(steps) < depth:
-            for action in planner.candidates(state, kinds):
-                tr = planner.apply(state, action)
-                if tr.valid:
-                    visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)))
-
-    visit(root, ())
-    return best[1] if best else None
-
-
 
 
 @dataclass

@@ -21,7 +21,7 @@ import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
-from uamp_drake.planner import ACTION_SETS, Action, Plan, Planner, PlannerState, default_action_models
+from uamp_drake.planner import ACTION_SETS, Action, Planner, PlannerState, default_action_models
 
 #: Where the part rests (m, world): its CoG above this point.
 REST_XY = np.array([0.45, 0.0])
@@ -78,12 +78,6 @@ def make_planner(part, arm_planner, *, seed: int = 0) -> Planner:
                                    camera=default_camera().scaled(0.25), touch_options={"backend": "numpy"})
     return Planner(part, models, seed=seed, looked_point=DEFAULT_LOOK_TARGET_W,
                    validity=make_validity(part, arm_planner), pusher_half_width=float(gripper.half_width))
-
-
-def best_plan(planner: Planner, root: PlannerState, depth: int, action_set: str) -> Plan | None:
-    """The lowest-score plan of 1..``depth`` actions ending with the part held (``None`` if there is none)."""
-    plans = [p for p in planner.best_per_depth(root, depth, action_set)[1:] if p is not None]
-    return min(plans, key=lambda p: p.score) if plans else None
 
 
 def place_at(X_GO: np.ndarray, X_WO_target: np.ndarray) -> Action:
@@ -148,7 +142,7 @@ def run(args: argparse.Namespace) -> int:
         belief = initial_belief(X_WO_mean, part.cog)
         root = PlannerState(belief, X_WG_home.GetAsMatrix4(), False)
         planner = make_planner(part, executor.execution.planner, seed=args.seed)
-        plan = best_plan(planner, root, args.depth, args.actions)
+        plan = planner.best_plan(root, args.depth, action_set=args.actions)
         if plan is not None:
             break
     if plan is None:

@@ -13,6 +13,7 @@ Poses are ``[x, y, z, roll, pitch, yaw]`` in metres and radians, ``Trans(x,y,z) 
 
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -81,6 +82,9 @@ class Scenario:
 
     def validate(self) -> "Scenario":
         """Check ranges and shapes; return ``self``. Raises `ScenarioError`."""
+        for name, value in _numbers(self):
+            if not math.isfinite(value):
+                raise ScenarioError(f"{name} must be a finite number, got {value}")
         if not self.time_step > 0:
             raise ScenarioError(f"time_step must be > 0 (discrete plant for SAP and PD), got {self.time_step}")
         for name in ("robot_base_xyzrpy", "table_xyzrpy"):
@@ -103,13 +107,32 @@ class Scenario:
         return self
 
 
+def _numbers(spec, prefix: str = ""):
+    """``(dotted name, value)`` of every number in a scenario dataclass tree (list entries included)."""
+    for f in dataclasses.fields(spec):
+        value = getattr(spec, f.name)
+        name = f"{prefix}{f.name}"
+        if dataclasses.is_dataclass(value):
+            yield from _numbers(value, f"{name}.")
+        elif isinstance(value, (int, float)) and not isinstance(value, bool):
+            yield name, float(value)
+        elif isinstance(value, list):
+            yield from ((f"{name}[{i}]", float(v)) for i, v in enumerate(value) if isinstance(v, (int, float)))
+
+
 def load_scenario(source: str | Path) -> Scenario:
     """Load a `Scenario` from a YAML file path or a YAML string; unknown keys are an error."""
     text = Path(source).read_text() if isinstance(source, Path) or str(source).endswith(".yaml") else source
-    data = yaml.safe_load(text) or {}
+    try:
+        data = yaml.safe_load(text) or {}
+    except yaml.YAMLError as err:
+        raise ScenarioError(f"a scenario is not valid YAML ({' '.join(str(err).split())}); fix the file") from err
     if not isinstance(data, dict):
-        raise ScenarioError("a scenario YAML must be a mapping")
+        raise ScenarioError(f"a scenario YAML must be a mapping (time_step: ..., part: {{...}}), got "
+                            f"{type(data).__name__}")
     part = data.pop("part", None)
+    if part is not None and not isinstance(part, dict):
+        raise ScenarioError(f"scenario 'part' must be a mapping (name: ..., xyzrpy: [...]), got {type(part).__name__}")
     try:
         scenario = yaml_load_typed(schema=Scenario, data=yaml.safe_dump(data))
         if part is not None:  # Optional[dataclass] fields need their own typed load

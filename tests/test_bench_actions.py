@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -55,9 +56,9 @@ def test_bench_actions_table_counts_the_updates_within_the_target(capsys):
     assert "of 3 particle-mode updates within the target" in out
 
 
-def test_bench_actions_rejects_an_unknown_part():
-    with pytest.raises(SystemExit, match="unknown part.*nope"):
-        main(["bench", "actions", "--parts", "nope"])
+def test_bench_actions_rejects_an_unknown_part(capsys):
+    assert main(["bench", "actions", "--parts", "nope"]) == 2
+    assert re.fullmatch(r"uamp: error: unknown part\(s\) nope; known: .*\n", capsys.readouterr().err)
 
 
 def test_comparison_reports_the_geometric_mean_ratio_and_the_outliers():
@@ -80,7 +81,8 @@ def test_bench_actions_runs_and_compare(tmp_path, capsys):
     assert f"against {saved}:" in out and "push: time / reference, geometric mean" in out
     bad = tmp_path / "bad.json"
     bad.write_text("[1, 2]")
-    with pytest.raises(SystemExit, match="not the output of `uamp bench actions --json`"):
-        main(["bench", "actions", "--parts", "idler_pin", "--compare", str(bad)])
-    with pytest.raises(SystemExit, match="--repeats and --runs must be >= 1"):
-        main(["bench", "actions", "--parts", "idler_pin", "--runs", "0"])
+    capsys.readouterr()
+    assert main(["bench", "actions", "--parts", "idler_pin", "--compare", str(bad)]) == 2
+    assert "not the output of `uamp bench actions --json`" in capsys.readouterr().err
+    assert main(["bench", "actions", "--parts", "idler_pin", "--runs", "0"]) == 2
+    assert "argument --runs: must be >= 1, got 0" in capsys.readouterr().err

@@ -7,8 +7,8 @@ import json
 import numpy as np
 import pytest
 
-from uamp_drake.cli import main
 from uamp_drake import demo
+from uamp_drake.cli import main
 from uamp_drake.parts import get_part
 
 

@@ -49,6 +49,9 @@ SCORE_PRESETS: dict[str, np.ndarray] = {
 }
 
 _PSD_TOL = 1e-9  # relative to the largest eigenvalue; smaller negative eigenvalues are clipped to zero
+#: largest variance a belief may have (m², rad²): σ 1 km or 1000 rad is no pose belief (and larger ones overflow
+#: the sampled poses); a bigger value is almost surely a unit mistake
+MAX_VARIANCE = 1e6
 _WEIGHT_EPS = 1e-9
 _NEWTON_MAX_ITERATIONS, _NEWTON_TOL = 20, 1e-9  #: defaults of fit_belief's Newton iteration
 
@@ -99,13 +102,17 @@ def validate_pose(pose: np.ndarray, name: str = "pose") -> np.ndarray:
 def validate_covariance(cov: np.ndarray, name: str = "covariance") -> np.ndarray:
     """Return ``cov`` as a symmetric PSD (6, 6) array or raise :class:`BeliefError`.
 
-    Singular matrices are allowed; negative eigenvalues down to ``-1e-9 · λ_max`` are treated as rounding.
+    Singular matrices are allowed; negative eigenvalues down to ``-1e-9 · λ_max`` are treated as rounding;
+    entries above :data:`MAX_VARIANCE` are refused.
     """
     cov = np.asarray(cov, dtype=float)
     if cov.shape != (6, 6):
         raise BeliefError(f"{name} must be 6x6, got shape {cov.shape}")
     if not np.all(np.isfinite(cov)):
         raise BeliefError(f"{name} contains NaN or infinite entries")
+    if np.abs(cov).max() > MAX_VARIANCE:
+        raise BeliefError(f"{name} has entries up to {np.abs(cov).max():.3g}, above {MAX_VARIANCE:g} (σ of 1 km or "
+                          "1000 rad); give variances in m² and rad²")
     scale = max(np.abs(cov).max(), 1e-300)
     asymmetry = np.abs(cov - cov.T).max()
     if asymmetry > 1e-9 * scale:

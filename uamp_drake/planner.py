@@ -47,7 +47,7 @@ import numpy as np
 from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.belief import PoseBelief, resolve_coefficients
+from uamp_drake.belief import PoseBelief, resolve_coefficients, validate_pose
 from uamp_drake.errors import SearchTooLargeError, UampError
 
 ACTION_KINDS: tuple[str, ...] = ("touch", "look", "place", "grasp", "push")
@@ -120,9 +120,7 @@ class Action:
     def __post_init__(self) -> None:
         if self.kind not in ACTION_KINDS:
             raise PlannerError(f"unknown action kind {self.kind!r}; expected one of {ACTION_KINDS}")
-        X = np.array(self.X_WG, dtype=float)
-        if X.shape != (4, 4) or not np.all(np.isfinite(X)):
-            raise PlannerError(f"Action X_WG must be a finite 4x4 pose, got shape {X.shape}")
+        X = np.array(validate_pose(self.X_WG, f"{self.kind} action X_WG"), order="C")
         X.setflags(write=False)
         object.__setattr__(self, "X_WG", X)
 
@@ -150,9 +148,7 @@ class PlannerState:
                 f"a {'grasped' if self.grasped else 'released'} state needs a belief in frame {expected!r}, "
                 f"got {self.belief.frame!r}"
             )
-        X = np.array(self.X_WG, dtype=float)
-        if X.shape != (4, 4):
-            raise PlannerError(f"PlannerState X_WG must be 4x4, got shape {X.shape}")
+        X = np.array(validate_pose(self.X_WG, "PlannerState X_WG"), order="C")
         X.setflags(write=False)
         object.__setattr__(self, "X_WG", X)
 

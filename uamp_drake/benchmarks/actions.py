@@ -49,6 +49,8 @@ from uamp_drake.actions.grasp import grasp_update
 from uamp_drake.actions.place import place_update
 from uamp_drake.actions.push import push_update
 from uamp_drake.belief import PoseBelief
+from uamp_drake.commands import _args as args_
+from uamp_drake.errors import UampError
 from uamp_drake.gripper import GripperModel
 
 #: The authors' C++ time per update with 100 particles [ms] at two meshes, ``{action: ((vertices, ms), ...)}``
@@ -216,9 +218,9 @@ def _load_reference(path: str) -> dict[str, dict[str, float]]:
     try:
         reference = json.loads(Path(path).read_text())
     except (OSError, ValueError) as err:
-        raise SystemExit(f"--compare {path}: cannot read a bench JSON ({err})") from None
+        raise UampError(f"--compare {path}: cannot read a bench JSON ({err})") from None
     if not isinstance(reference, dict) or not all(isinstance(row, dict) for row in reference.values()):
-        raise SystemExit(f"--compare {path}: not the output of `uamp bench actions --json` ({{part: {{...}}}})")
+        raise UampError(f"--compare {path}: not the output of `uamp bench actions --json` ({{part: {{...}}}})")
     return reference
 
 
@@ -228,9 +230,7 @@ def _run(args: argparse.Namespace) -> int:
     names = PART_NAMES if args.parts is None else args.parts
     unknown = sorted(set(names) - set(PART_NAMES))
     if unknown:
-        raise SystemExit(f"unknown part(s) {', '.join(unknown)}; known: {', '.join(PART_NAMES)}")
-    if args.repeats < 1 or args.runs < 1:
-        raise SystemExit(f"--repeats and --runs must be >= 1, got {args.repeats} and {args.runs}")
+        raise UampError(f"unknown part(s) {', '.join(unknown)}; known: {', '.join(PART_NAMES)}")
     reference = _load_reference(args.compare) if args.compare is not None else None
     parts = {name: get_part(name) for name in names}
     if args.cad is not None:
@@ -238,8 +238,6 @@ def _run(args: argparse.Namespace) -> int:
 
         parts |= {f"cad:{k}": v for k, v in load_wrs_parts(Path(args.cad)).items() if k in names}
     if args.threads is not None:
-        if args.threads < 1:
-            raise SystemExit(f"--threads must be >= 1, got {args.threads}")
         numba.set_num_threads(min(args.threads, numba.config.NUMBA_NUM_THREADS))
     threads = row_chunks(100)
     results = {key: row | {"vertices": len(parts[key].vertices), "threads": threads}
@@ -272,15 +270,16 @@ def _run(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("actions", help="time Place/Grasp/Push updates per part")
-    parser.add_argument("--cad", type=str, default=None, help="WRS2020 CAD folder (e.g. ../shared/wrs2020)")
+    parser.add_argument("--cad", type=args_.directory, default=None,
+                        help="WRS2020 CAD folder (e.g. ../shared/wrs2020)")
     parser.add_argument("--json", action="store_true", help="print {part: {place_ms, ...}} as JSON")
     parser.add_argument("--parts", nargs="+", default=None, metavar="NAME",
                         help="only these parts (default: all 13; with --cad, their CAD meshes too)")
-    parser.add_argument("--repeats", type=int, default=7, help="repeats per figure (median)")
-    parser.add_argument("--runs", type=int, default=1,
+    parser.add_argument("--repeats", type=args_.integer(1), default=7, help="repeats per figure (median)")
+    parser.add_argument("--runs", type=args_.integer(1), default=1,
                         help="rounds through all the parts; each figure is the median over the rounds")
     parser.add_argument("--compare", type=str, default=None, metavar="FILE.json",
                         help="compare the particle-mode times with an earlier --json output")
-    parser.add_argument("--threads", type=int, default=None,
+    parser.add_argument("--threads", type=args_.integer(1), default=None,
                         help="threads for the batch kernels (default: numba's, at most the usable CPUs)")
     parser.set_defaults(func=_run)

@@ -16,6 +16,7 @@ import numpy as np
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief, fit_belief
 from uamp_drake.benchmarks._timing import median_cpu_ms, median_ms
+from uamp_drake.commands import _args as args_
 
 
 def run(n_batch: int = 1000, n_fit: int = 100, seed: int = 0, cpu: bool = False) -> dict[str, float]:
@@ -49,8 +50,8 @@ def _main(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("belief", help="time batched exp/log and a particle fit")
-    parser.add_argument("--batch", type=int, default=1000, help="number of twists for exp/log")
-    parser.add_argument("--particles", type=int, default=100, help="particles in the fit")
+    parser.add_argument("--batch", type=args_.integer(1), default=1000, help="number of twists for exp/log")
+    parser.add_argument("--particles", type=args_.integer(2), default=100, help="particles in the fit")
     parser.add_argument("--cpu", action="store_true", help="median process CPU time instead of wall time")
     parser.add_argument("--json", action="store_true", help="print figures as JSON")
     parser.set_defaults(func=_main)

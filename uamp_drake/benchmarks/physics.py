@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from uamp_drake import physics_check as pc
+from uamp_drake.commands import _args as args_
 from uamp_drake.parts import get_part
 
 DEFAULT_PARTS = ("panel_bearing", "panel_motor", "bearing", "end_cap", "motor")
@@ -124,12 +125,12 @@ def _main(args: argparse.Namespace) -> int:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("physics", help="agreement of Place/Grasp/Push models with Drake simulation")
-    parser.add_argument("--trials", type=int, default=10, help="trials per part and action")
+    parser.add_argument("--trials", type=args_.integer(1), default=10, help="trials per part and action")
     parser.add_argument("--parts", default="", help=f"comma-separated part names (default {','.join(DEFAULT_PARTS)})")
     parser.add_argument("--actions", default="", help="comma-separated subset of place,grasp,push")
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--mu", type=float, default=0.02, help="friction of part-table and part-pad pairs")
-    parser.add_argument("--mu-push-table", type=float, default=0.3, help="part-table friction while pushing")
-    parser.add_argument("--tilt-std", type=float, default=0.1, help="rotation std of the place belief [rad]")
+    parser.add_argument("--seed", type=args_.seed, default=0)
+    parser.add_argument("--mu", type=args_.real(0.0), default=0.02, help="friction of part-table and part-pad pairs")
+    parser.add_argument("--mu-push-table", type=args_.real(0.0), default=0.3, help="part-table friction while pushing")
+    parser.add_argument("--tilt-std", type=args_.real(0.0), default=0.1, help="rotation std of the place belief [rad]")
     parser.add_argument("--json", action="store_true", help="print figures as JSON")
     parser.set_defaults(func=_main)

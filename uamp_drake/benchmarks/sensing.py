@@ -11,6 +11,7 @@ import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import BeliefError, PoseBelief
+from uamp_drake.commands import _args as args_
 
 SHARED = Path(__file__).resolve().parents[2].parent / "shared"
 
@@ -115,8 +116,8 @@ def run(args: argparse.Namespace) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sensing", help="Touch/Look update times and uncertainty reduction")
-    parser.add_argument("--n", type=int, default=10, help="particles per update (default 10)")
-    parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--trials", type=int, default=10, help="updates per planner candidate")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n", type=args_.integer(2), default=10, help="particles per update (default 10)")
+    parser.add_argument("--repeats", type=args_.integer(1), default=30)
+    parser.add_argument("--trials", type=args_.integer(1), default=10, help="updates per planner candidate")
+    parser.add_argument("--seed", type=args_.seed, default=0)
     parser.set_defaults(func=run)

@@ -7,6 +7,7 @@ import json
 import warnings
 from pathlib import Path
 
+from uamp_drake.commands import _args as args_
 from uamp_drake.part import Part
 
 
@@ -67,7 +68,7 @@ def _run(args: argparse.Namespace) -> int:
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("parts", help="list the built-in parts (extents, volume, mass, CoG, hull)")
     parser.add_argument("--json", action="store_true", help="print a JSON list instead of a table")
-    parser.add_argument("--cad", metavar="DIR", default=None,
+    parser.add_argument("--cad", metavar="DIR", default=None, type=args_.directory,
                         help="list the real CAD of a WRS2020-style folder (parts_list.yaml, meshes/, "
                              "object_metadata/) instead of the built-in parts")
     parser.add_argument("--export", metavar="DIR", nargs="?", const=str(_default_models_dir()), default=None,

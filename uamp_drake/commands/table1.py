@@ -8,6 +8,10 @@ import sys
 import time
 from pathlib import Path
 
+from uamp_drake.commands import _args as args_
+from uamp_drake.part import PartError
+from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS
+
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
@@ -15,11 +19,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Best remaining uncertainty after 0..3 actions for each part and action set, from the "
                     "Table I initial grasp. Cells that differ qualitatively from the paper get a reason in the JSON.",
     )
-    parser.add_argument("--cad", default=None, help="WRS2020 folder with real CAD (default: built-in parts)")
-    parser.add_argument("--seeds", type=int, default=1, help="number of seeds (0..K-1); mean and spread")
+    parser.add_argument("--cad", default=None, type=args_.directory,
+                        help="WRS2020 folder with real CAD (default: built-in parts)")
+    parser.add_argument("--seeds", type=args_.integer(1), default=1, help="number of seeds (0..K-1); mean and spread")
     parser.add_argument("--parts", nargs="+", default=None, help="subset of parts (default: all 13)")
-    parser.add_argument("--depth", type=int, default=3, help="maximum number of actions (default 3)")
-    parser.add_argument("--processes", type=int, default=None, help="worker processes (default min(2, cpus))")
+    parser.add_argument("--depth", type=args_.integer(0), default=3, help="maximum number of actions (default 3)")
+    parser.add_argument("--processes", type=args_.integer(1), default=None,
+                        help="worker processes (default min(2, cpus))")
+    args_.add_max_evaluations(parser, DEFAULT_MAX_EVALUATIONS)
     parser.add_argument("--no-collision-check", action="store_true",
                         help="do not reject gripper poses penetrating the table")
     parser.add_argument("--json", dest="json_path", default=None, metavar="FILE", help="write the JSON report")
@@ -32,13 +39,10 @@ def run(args: argparse.Namespace) -> int:
 
     from uamp_drake.experiments.table1 import PART_ORDER, aggregate, format_table, plot_fig4, run_table1
 
-    if args.seeds < 1:
-        print("error: --seeds must be >= 1", file=sys.stderr)
-        return 2
     parts = tuple(args.parts) if args.parts else PART_ORDER
-    if args.cad is not None and not Path(args.cad).is_dir():
-        print(f"error: --cad {args.cad} is not a directory", file=sys.stderr)
-        return 2
+    unknown = [p for p in parts if p not in PART_ORDER]
+    if unknown:
+        raise PartError(f"unknown part(s) {', '.join(unknown)} in --parts; Table I parts: {', '.join(PART_ORDER)}")
     seeds = list(range(args.seeds))
     t0 = time.perf_counter()
     with tqdm(total=len(parts) * len(seeds), desc="table1", unit="part", file=sys.stderr) as bar:
@@ -48,7 +52,7 @@ def run(args: argparse.Namespace) -> int:
 
         results = run_table1(cad=args.cad, seeds=seeds, parts=parts, depth=args.depth,
                              processes=args.processes, collision_check=not args.no_collision_check,
-                             progress=progress)
+                             progress=progress, max_evaluations=args.max_evaluations)
     wall = time.perf_counter() - t0
     report = aggregate(results, wall, seeds)
     print(format_table(report))

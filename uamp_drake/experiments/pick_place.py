@@ -29,7 +29,7 @@ from uamp_drake.belief import PoseBelief
 from uamp_drake.experiments import _trials
 from uamp_drake.experiments.bearing_plate import ExperimentError, PlannedSequence, extrinsic_planner
 from uamp_drake.experiments.calibration import calibration_table
-from uamp_drake.planner import Action, PlannerState, pose_goal
+from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS, Action, PlannerState, pose_goal
 
 PARTS: tuple[str, ...] = ("panel_motor", "panel_bearing", "bearing", "shaft")
 KEY_POINTS: dict[str, tuple[str, ...]] = {
@@ -96,6 +96,7 @@ def planning_prior(part, P: np.ndarray) -> PoseBelief:
 
 
 def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int = 3, seed: int = 0,
+                    max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
                     method: str = "planner") -> tuple[PlannedSequence, int, float]:
     """Planned sequence + pick + place at ``target``.
 
@@ -134,7 +135,8 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
         def goal(state: PlannerState, score: float) -> bool:
             return (state.grasped and can_place(state)) or same(state, score)
 
-        plan = planner.best_plan(root, depth, action_set="extrinsic", goal=goal, threshold=THRESHOLD)
+        plan = planner.best_plan(root, depth, action_set="extrinsic", goal=goal, threshold=THRESHOLD,
+                                 max_evaluations=max_evaluations)
         if plan is None:
             raise ExperimentError(f"{part.name}: no valid sequence of <= {depth} actions ends held (and "
                                   "placeable at the target) or released in the start orientation")
@@ -181,6 +183,7 @@ class PartCampaign:
 
 
 def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, depth: int = 3,
+             max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
              options: _trials.SimOptions | None = None, progress: bool = True,
              method: str = "planner") -> PartCampaign:
     """The §VI campaign of one part."""
@@ -197,6 +200,7 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
     target = target @ P
     prior = planning_prior(part, P)
     sequence, n_planned, planned_score = plan_pick_place(part, prior, target, depth=depth, seed=seed,
+                                                         max_evaluations=max_evaluations,
                                                          method=method)
     starts = sample_starts(part, P, trials, seed)
     _trials.prepare_part_assets(part_name)
@@ -259,12 +263,14 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
 
 
 def run(parts: tuple[str, ...] = PARTS, *, trials: int = 100, seed: int = 0, workers: int = 2, depth: int = 3,
-        options: _trials.SimOptions | None = None, progress: bool = True, method: str = "planner") -> dict:
+        max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS, options: _trials.SimOptions | None = None,
+        progress: bool = True, method: str = "planner") -> dict:
     """The §VI campaign over ``parts``; JSON-ready result."""
     t0 = time.perf_counter()
     per_part, outcomes = {}, []
     for name in parts:
-        c = run_part(name, trials=trials, seed=seed, workers=workers, depth=depth, options=options,
+        c = run_part(name, trials=trials, seed=seed, workers=workers, depth=depth, max_evaluations=max_evaluations,
+                     options=options,
                      progress=progress, method=method)
         per_part[name] = c.summary
         outcomes += c.outcomes

@@ -23,7 +23,7 @@ import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
-from uamp_drake.planner import Plan, Planner, PlannerState, default_action_models
+from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS, Plan, Planner, PlannerState, default_action_models
 
 PART_ORDER: tuple[str, ...] = (
     "base", "panel_motor", "panel_bearing", "motor", "motor_pulley", "bearing", "shaft", "end_cap",
@@ -125,6 +125,7 @@ def run_part(
     validity: Callable | None = None,
     looked_point: np.ndarray | None = None,
     pusher_half_width: float | None = None,
+    max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
 ) -> PartResult:
     """Table I columns for one part: one planner (shared memo, common random numbers) for every action set."""
     t0 = time.perf_counter()
@@ -144,7 +145,7 @@ def run_part(
     scores, seqs, labels = {}, {}, {}
     # extrinsic and static first: "all" then reuses their memoised evaluations
     for name in sorted(sets, key=lambda s: s == "all"):
-        s, q, lab = _plans_to_lists(planner.best_per_depth(root, depth, name))
+        s, q, lab = _plans_to_lists(planner.best_per_depth(root, depth, name, max_evaluations=max_evaluations))
         scores[name], seqs[name], labels[name] = s, q, lab
     diag = {
         "stable_faces": [f.index for f in planner.faces],
@@ -260,17 +261,17 @@ def _load_part(name: str, cad: str | None):
     return _WORKER_PARTS[key]
 
 
-def _task(args: tuple[str, str | None, int, int, bool]) -> PartResult:
+def _task(args: tuple[str, str | None, int, int, bool, int | None]) -> PartResult:
     import warnings
 
-    name, cad, seed, depth, collision_check = args
+    name, cad, seed, depth, collision_check, max_evaluations = args
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         part = _load_part(name, cad)
     models, looked_point, half_width, validity = standard_setup(part, collision_check=collision_check,
                                                                 gripper=table1_gripper())
     return run_part(part, seed=seed, depth=depth, models=models, validity=validity, looked_point=looked_point,
-                    pusher_half_width=half_width)
+                    pusher_half_width=half_width, max_evaluations=max_evaluations)
 
 
 #: relative cost of each part (real-CAD timings of docs/table1_wrs2020_seeds5.json), for scheduling the biggest first
@@ -288,10 +289,11 @@ def run_table1(
     processes: int | None = None,
     collision_check: bool = True,
     progress: Callable[[PartResult], None] | None = None,
+    max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
 ) -> list[PartResult]:
     """Run every (part, seed) and return the results (any order); ``processes`` defaults to min(2, cpus)."""
     cad = None if cad is None else str(cad)
-    tasks = [(p, cad, int(s), depth, collision_check) for s in seeds for p in parts]
+    tasks = [(p, cad, int(s), depth, collision_check, max_evaluations) for s in seeds for p in parts]
     tasks.sort(key=lambda t: -_COST_HINT.get(t[0], 2))
     processes = processes or min(2, os.cpu_count() or 1)
     results: list[PartResult] = []

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
+
+from uamp_drake.commands import _args as args_
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -23,11 +24,14 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 def add_campaign_arguments(parser: argparse.ArgumentParser, *, trials: int) -> None:
     """``--trials``, ``--seed``, ``--workers``, ``--json``, ``--time-step``, ``--no-progress``."""
-    parser.add_argument("--trials", type=int, default=trials, help=f"number of start poses (default {trials})")
-    parser.add_argument("--seed", type=int, default=0, help="campaign seed: trial i draws from rng([seed, i])")
-    parser.add_argument("--workers", type=int, default=2, help="worker processes, one pinned per core (default 2)")
+    parser.add_argument("--trials", type=args_.integer(1), default=trials,
+                        help=f"number of start poses (default {trials})")
+    parser.add_argument("--seed", type=args_.seed, default=0, help="campaign seed: trial i draws from rng([seed, i])")
+    parser.add_argument("--workers", type=args_.integer(1), default=2,
+                        help="worker processes, one pinned per core (default 2)")
     parser.add_argument("--json", metavar="FILE", help="write the full result as JSON")
-    parser.add_argument("--time-step", type=float, default=0.002, help="plant time step in s (default 0.002)")
+    parser.add_argument("--time-step", type=args_.real(above=0.0), default=0.002,
+                        help="plant time step in s (default 0.002)")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
@@ -35,9 +39,6 @@ def run(args: argparse.Namespace) -> int:
     from uamp_drake.experiments import bearing_plate
     from uamp_drake.experiments._trials import SimOptions
 
-    if args.trials < 1 or args.workers < 1:
-        print("error: --trials and --workers must be >= 1", file=sys.stderr)
-        return 2
     result = bearing_plate.run(trials=args.trials, seed=args.seed, workers=args.workers, method=args.sequence,
                                options=SimOptions(time_step=args.time_step), progress=not args.no_progress)
     print(bearing_plate.format_report(result))

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 
+from uamp_drake.commands import _args as args_
+from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS
 from uamp_drake.simulations.bearing_plate import add_campaign_arguments
 
 
@@ -19,7 +20,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "loop in Drake; success = key points within 1 mm of the target (3 mm also reported).")
     parser.add_argument("--part", action="append", choices=PARTS,
                         help="part to run (repeatable; default: all four)")
-    parser.add_argument("--depth", type=int, default=3, help="planner search depth (default 3)")
+    parser.add_argument("--depth", type=args_.integer(1), default=3, help="planner search depth (default 3)")
+    args_.add_max_evaluations(parser, DEFAULT_MAX_EVALUATIONS)
     parser.add_argument("--sequence", choices=("planner", "paper"), default="planner",
                         help="planner search (default) or, for the plates, default grasp → place → best push")
     add_campaign_arguments(parser, trials=100)
@@ -30,11 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from uamp_drake.experiments import pick_place
     from uamp_drake.experiments._trials import SimOptions
 
-    if args.trials < 1 or args.workers < 1 or args.depth < 1:
-        print("error: --trials, --workers and --depth must be >= 1", file=sys.stderr)
-        return 2
     parts = tuple(dict.fromkeys(args.part)) if args.part else pick_place.PARTS
     result = pick_place.run(parts, trials=args.trials, seed=args.seed, workers=args.workers, depth=args.depth,
+                            max_evaluations=args.max_evaluations,
                             method=args.sequence, options=SimOptions(time_step=args.time_step),
                             progress=not args.no_progress)
     print(pick_place.format_report(result))

@@ -13,7 +13,6 @@ rejected (`uamp_drake.systems.ik.make_reachability_validity`). The best plan is 
 from __future__ import annotations
 
 import argparse
-import sys
 import time
 from pathlib import Path
 
@@ -21,7 +20,16 @@ import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
-from uamp_drake.planner import ACTION_SETS, Action, Planner, PlannerState, default_action_models
+from uamp_drake.commands import _args as args_
+from uamp_drake.errors import NoPlanError
+from uamp_drake.planner import (
+    ACTION_SETS,
+    DEFAULT_MAX_EVALUATIONS,
+    Action,
+    Planner,
+    PlannerState,
+    default_action_models,
+)
 
 #: Where the part rests (m, world): its CoG above this point.
 REST_XY = np.array([0.45, 0.0])
@@ -100,25 +108,20 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description=__doc__.split("\n\n")[1] if __doc__ else None)
     parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
     parser.add_argument("--record", default=None, metavar="FILE.html", help="write a Meshcat animation (HTML)")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the true pose, planner and estimator")
-    parser.add_argument("--depth", type=int, default=2, help="maximum number of actions (default 2)")
+    parser.add_argument("--seed", type=args_.seed, default=0, help="seed of the true pose, planner and estimator")
+    parser.add_argument("--depth", type=args_.integer(1), default=2, help="maximum number of actions (default 2)")
+    args_.add_max_evaluations(parser, DEFAULT_MAX_EVALUATIONS)
     parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="extrinsic", help="action set")
-    parser.add_argument("--place-at", nargs=3, type=float, default=None, metavar=("X", "Y", "YAW"),
+    parser.add_argument("--place-at", nargs=3, type=args_.real(), default=None, metavar=("X", "Y", "YAW"),
                         help="after the plan, place the held part at (X, Y) m with yaw YAW rad on the face it "
                              "started on, and report the error to that target (paper §VI)")
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.parts import PART_NAMES, get_part
+    from uamp_drake.parts import get_part
     from uamp_drake.systems.plan_executor import PlanExecutor
 
-    if args.part not in PART_NAMES:
-        print(f"error: unknown part {args.part!r}; valid: {', '.join(PART_NAMES)}", file=sys.stderr)
-        return 2
-    if args.depth < 1:
-        print("error: --depth must be >= 1", file=sys.stderr)
-        return 2
     part = get_part(args.part)
     meshcat = None
     if args.record:
@@ -142,12 +145,12 @@ def run(args: argparse.Namespace) -> int:
         belief = initial_belief(X_WO_mean, part.cog)
         root = PlannerState(belief, X_WG_home.GetAsMatrix4(), False)
         planner = make_planner(part, executor.execution.planner, seed=args.seed)
-        plan = planner.best_plan(root, args.depth, action_set=args.actions)
+        plan = planner.best_plan(root, args.depth, action_set=args.actions, max_evaluations=args.max_evaluations)
         if plan is not None:
             break
     if plan is None:
-        print(f"{part.name}: no plan of <= {args.depth} actions ends with the part held", file=sys.stderr)
-        return 1
+        raise NoPlanError(f"{part.name}: no plan of <= {args.depth} actions ends with the part held on any of its "
+                          "rests the arm reaches; allow more actions (--depth) or another action set (--actions)")
     t_plan = time.perf_counter() - t0
     X_WO_true = se3.exp(belief.sample_twists(1, rng)[0]) @ belief.mean
     X_WO_true[2, 3] = X_WO_mean[2, 3]  # resting on the table

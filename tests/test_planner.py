@@ -8,7 +8,7 @@ import trimesh
 
 from uamp_drake import se3
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.belief import PoseBelief
+from uamp_drake.belief import BeliefError, PoseBelief
 from uamp_drake.part import Part
 from uamp_drake.planner import (
     ACTION_KINDS,
@@ -244,11 +244,11 @@ def test_determinism_and_memoisation():
 
 
 
-def test_a_non_finite_state_cannot_be_digested():
+def test_a_non_finite_state_cannot_be_made():
     X = np.eye(4)
     X[0, 3] = np.nan
-    with pytest.raises(PlannerError, match="non-finite"):
-        _ = PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), X, False).key
+    with pytest.raises(BeliefError, match="PlannerState X_WG contains NaN or infinite entries"):
+        PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), X, False)
 
 
 def test_uniform_cost_search_goal_depth_limit_and_cost():

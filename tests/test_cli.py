@@ -25,7 +25,8 @@ def test_a_named_command_registers_only_itself():
 
 def test_running_a_command_does_not_import_the_others():
     code = ("import sys; from uamp_drake.cli import main; main(['parts', '--json']); "
-            "print(sorted(m for m in sys.modules if m.startswith('uamp_drake.commands.')))")
+            "print(sorted(m for m in sys.modules if m.startswith('uamp_drake.commands.') "
+            "and not m.rsplit('.', 1)[1].startswith('_')))")  # private helpers (_args) are shared
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "['uamp_drake.commands.parts']"
 

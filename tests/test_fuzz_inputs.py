@@ -30,7 +30,7 @@ from uamp_drake.belief import BeliefError, PoseBelief, validate_pose
 from uamp_drake.cli import main
 from uamp_drake.errors import SearchTooLargeError, SimulationDiverged, UampError
 from uamp_drake.part import MAX_FACES, Part, PartError, load_wrs_parts
-from uamp_drake.planner import Action, Planner, PlannerState, default_action_models
+from uamp_drake.planner import Action, Planner, PlannerError, PlannerState, default_action_models
 from uamp_drake.se3 import xyzrpy_to_matrix
 
 BOX = trimesh.creation.box((0.05, 0.04, 0.03))  # 50 x 40 x 30 mm, metres
@@ -342,15 +342,15 @@ def test_random_covariances_give_a_finite_belief_or_a_belief_error(A, log_scale)
 
 POSE_CASES = {
     "action pose scaled": (lambda: Action("place", np.diag([1.0, 1.0, 1.001, 1.0])),
-                           Error(BeliefError, "place action X_WG rotation is not orthonormal")),
+                           Error(PlannerError, "place action X_WG rotation is not orthonormal")),
     "action pose a reflection": (lambda: Action("grasp", np.diag([1.0, -1.0, 1.0, 1.0])),
-                                 Error(BeliefError, "not orthonormal")),
-    "action pose NaN": (lambda: Action("push", np.full((4, 4), np.nan)), Error(BeliefError, "NaN")),
-    "action of an unknown kind": (lambda: Action("throw", np.eye(4)), Error(UampError, "unknown action kind")),
+                                 Error(PlannerError, "not orthonormal")),
+    "action pose NaN": (lambda: Action("push", np.full((4, 4), np.nan)), Error(PlannerError, "NaN")),
+    "action of an unknown kind": (lambda: Action("throw", np.eye(4)), Error(PlannerError, "unknown action kind")),
     "gripper pose of a state sheared": (
         lambda: PlannerState(PoseBelief(np.eye(4), cov_with(), "W"), np.array(
             [[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], float), False),
-        Error(BeliefError, "PlannerState X_WG rotation is not orthonormal")),
+        Error(PlannerError, "PlannerState X_WG rotation is not orthonormal")),
     "grasp pose of a part sheared": (
         lambda: Part.from_mesh(BOX, units="m", name="b", grasps={"g": np.array(
             [[1, 0.1, 0, 0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], float)}),

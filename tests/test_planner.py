@@ -8,7 +8,7 @@ import trimesh
 
 from uamp_drake import se3
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.belief import BeliefError, PoseBelief
+from uamp_drake.belief import PoseBelief
 from uamp_drake.part import Part
 from uamp_drake.planner import (
     ACTION_KINDS,
@@ -247,7 +247,7 @@ def test_determinism_and_memoisation():
 def test_a_non_finite_state_cannot_be_made():
     X = np.eye(4)
     X[0, 3] = np.nan
-    with pytest.raises(BeliefError, match="PlannerState X_WG contains NaN or infinite entries"):
+    with pytest.raises(PlannerError, match="PlannerState X_WG contains NaN or infinite entries"):
         PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), X, False)
 
 

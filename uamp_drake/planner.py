@@ -47,7 +47,7 @@ import numpy as np
 from uamp_drake import candidates as cand
 from uamp_drake import se3
 from uamp_drake.actions.result import ActionResult
-from uamp_drake.belief import PoseBelief, resolve_coefficients, validate_pose
+from uamp_drake.belief import BeliefError, PoseBelief, resolve_coefficients, validate_pose
 from uamp_drake.errors import SearchTooLargeError, UampError
 
 ACTION_KINDS: tuple[str, ...] = ("touch", "look", "place", "grasp", "push")
@@ -100,6 +100,16 @@ def _digest(*arrays: np.ndarray | bytes) -> bytes:
     return h.digest()
 
 
+def _rigid_pose(X: np.ndarray, name: str) -> np.ndarray:
+    """A read-only copy of ``X`` (4x4, a rigid transform) or :class:`PlannerError` naming its defect."""
+    try:
+        X = np.array(validate_pose(X, name), order="C")
+    except BeliefError as err:
+        raise PlannerError(str(err)) from None
+    X.setflags(write=False)
+    return X
+
+
 def _words(digest: bytes) -> list[int]:
     return [int.from_bytes(digest[i : i + 4], "little") for i in range(0, len(digest), 4)]
 
@@ -120,8 +130,7 @@ class Action:
     def __post_init__(self) -> None:
         if self.kind not in ACTION_KINDS:
             raise PlannerError(f"unknown action kind {self.kind!r}; expected one of {ACTION_KINDS}")
-        X = np.array(validate_pose(self.X_WG, f"{self.kind} action X_WG"), order="C")
-        X.setflags(write=False)
+        X = _rigid_pose(self.X_WG, f"{self.kind} action X_WG")
         object.__setattr__(self, "X_WG", X)
 
     @property
@@ -148,8 +157,7 @@ class PlannerState:
                 f"a {'grasped' if self.grasped else 'released'} state needs a belief in frame {expected!r}, "
                 f"got {self.belief.frame!r}"
             )
-        X = np.array(validate_pose(self.X_WG, "PlannerState X_WG"), order="C")
-        X.setflags(write=False)
+        X = _rigid_pose(self.X_WG, "PlannerState X_WG")
         object.__setattr__(self, "X_WG", X)
 
     @property

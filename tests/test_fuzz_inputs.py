@@ -607,3 +607,16 @@ def test_the_installed_command_prints_exactly_one_line():
                           capture_output=True, text=True, timeout=120)
     assert done.returncode == 2 and done.stdout == ""
     assert done.stderr.count("\n") == 1 and done.stderr.startswith("uamp: error: unknown part 'nosuch'")
+
+
+def _diverging_trial(task) -> None:
+    raise SimulationDiverged("push action at t = 2.00 s: the part left the workspace")
+
+
+def test_a_campaign_reports_a_diverged_trial_as_its_failure():
+    from uamp_drake.experiments import _trials
+
+    results, _ = _trials.run_trials(_diverging_trial, [(0, None), (1, None)], workers=1, progress=False)
+    assert [r.ok for r in results] == [False, False]
+    assert _trials.failure_records(results)[1]["reason"].startswith(
+        "SimulationDiverged: push action at t = 2.00 s: the part left the workspace")

@@ -5,12 +5,16 @@ belief is ``X_GO`` (frame "G", relative to the gripper); once released it is ``X
 gripper poses of one of five kinds; their effect on the belief comes from injected *action models* (by default
 the ones in :mod:`uamp_drake.actions`), so the search can be tested with simple fakes.
 
-Two searches are offered:
+Callers search through :meth:`Planner.best_plan` (the cheapest plan below a score threshold, else the lowest-score
+plan, for a pluggable goal), which combines the two searches underneath:
 
 * :meth:`Planner.best_per_depth` — exhaustive enumeration to a depth, returning the best score among *grasped*
   states for each number of actions (what Table I reports);
 * :meth:`Planner.search` — uniform-cost search with a depth limit and pluggable cost and goal that stops at the
   first goal state.
+
+Before an exhaustive search starts, :meth:`Planner.estimate_evaluations` bounds its number of action evaluations
+from the depth and the candidate counts, and a search above ``max_evaluations`` is refused.
 
 Sensing updates (Touch, Look) are particle filters with few particles; one whose fitted covariance has a lower
 rank than the prior's (fewer surviving particles than dimensions) is treated as invalid, since its apparent

@@ -526,7 +526,7 @@ CLI_CASES = {
     "demo NaN threshold": (["demo", "--threshold", "nan"], "argument --threshold: must be a finite number"),
     "demo zero threshold": (["demo", "--threshold", "0"], "argument --threshold: must be > 0"),
     "demo unknown part": (["demo", "--part", "nosuch"], "unknown part 'nosuch'"),
-    "demo unknown end": (["demo", "--end", "sideways"], "argument --end: invalid choice: 'sideways'"),
+    "demo unknown end": (["demo", "--end", "sideways", "--trials", "0"], "end must be one of \\('released', 'held'\\)"),
     "table1 no seeds": (["table1", "--seeds", "0"], "argument --seeds: must be >= 1"),
     "table1 unknown part": (["table1", "--parts", "shaft", "nosuch"], "unknown part\\(s\\) nosuch in --parts"),
     "simulate plan unknown part": (["simulate", "plan", "--part", "nosuch"], "unknown part 'nosuch'"),

@@ -258,6 +258,8 @@ def run_demo(*, part: str = "panel_bearing", out_dir: str | Path = "uamp_demo_re
         raise UampError(f"depth must be >= 1, got {depth}")
     if not threshold > 0:
         raise UampError(f"threshold must be > 0, got {threshold}")
+    if end not in END_STATES:
+        raise UampError(f"end must be one of {END_STATES}, got {end!r}")
     out = Path(out_dir)
     command = (f"uamp demo --part {part} --trials {trials} --seed {seed} --actions {action_set} --depth {depth} "
                f"--end {end}")

@@ -8,7 +8,6 @@ from __future__ import annotations
 import argparse
 
 from uamp_drake.commands import _args as args_
-from uamp_drake.demo import END_STATES, run_demo
 from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS
 
 
@@ -29,14 +28,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--depth", type=args_.integer(1), default=3, help="maximum number of actions (default 3)")
     parser.add_argument("--threshold", type=args_.real(above=0.0), default=1e-3,
                         help="goal: predicted score below this (default 1e-3, 'uncertainty eliminated')")
-    parser.add_argument("--end", choices=END_STATES, default="released",
-                        help="the plan ends with the part at rest on the table (default) or held in the gripper")
+    parser.add_argument("--end", default="released", metavar="{released,held}",
+                        help="the plan ends with the part at rest on the table (released, default) or held in the "
+                             "gripper (held)")
     parser.add_argument("--no-record", action="store_true", help="skip the Meshcat HTML recording")
     args_.add_max_evaluations(parser, DEFAULT_MAX_EVALUATIONS)
     parser.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
+    # deliberately lazy: the demo imports Drake and matplotlib, and `uamp --help` registers every command
+    from uamp_drake.demo import run_demo
+
     report = run_demo(part=args.part, out_dir=args.out, trials=args.trials, seed=args.seed, action_set=args.actions,
                       depth=args.depth, threshold=args.threshold, end=args.end, record=not args.no_record,
                       max_evaluations=args.max_evaluations)

@@ -78,6 +78,7 @@ from uamp_drake.belief import PoseBelief, validate_pose
 from uamp_drake.candidates import grasp_poses as grasp_candidates
 from uamp_drake.candidates import push_poses as push_candidates
 from uamp_drake.candidates import rotation_to_down, stable_faces
+from uamp_drake.errors import UampError
 from uamp_drake.gripper import GripperModel
 from uamp_drake.part import PartError
 from uamp_drake.parts.collision import default_pieces  # noqa: F401  (re-exported)
@@ -88,7 +89,7 @@ TABLE_SIZE = (1.0, 1.0, 0.1)  # m; top face at z = 0
 PART_FRICTION = 1.0  # the part's own coefficient; pair values are set through the partner
 
 
-class PhysicsCheckError(ValueError):
+class PhysicsCheckError(UampError):
     """Invalid input to the physics cross-check."""
 
 

@@ -21,7 +21,7 @@ SOURCES: dict[str, Path] = {"uamp_drake": ROOT / "uamp_drake", "uamp_drake.syste
 #: Layers from the bottom up; a module may import modules of its own layer and of the layers below it.
 #: Patterns are matched in order, the first match names the module's layer.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("package", ("uamp_drake",)),
+    ("package", ("uamp_drake", "uamp_drake.errors", "uamp_drake.argtypes")),
     ("se3", ("uamp_drake.se3",)),
     ("belief", ("uamp_drake.belief",)),
     ("parts", ("uamp_drake.part", "uamp_drake.parts", "uamp_drake.parts.*", "uamp_drake.gripper",
@@ -31,7 +31,8 @@ LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
                  "uamp_drake.planner_setup", "uamp_drake.validity")),
     ("systems", ("uamp_drake.systems", "uamp_drake.systems.*")),
     ("experiments", ("uamp_drake.experiments", "uamp_drake.experiments.*", "uamp_drake.benchmarks",
-                     "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*")),
+                     "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*",
+                     "uamp_drake.demo")),
     ("commands", ("uamp_drake.commands", "uamp_drake.commands.*", "uamp_drake.cli", "uamp_drake._discovery")),
 )
 

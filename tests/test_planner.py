@@ -244,11 +244,11 @@ def test_determinism_and_memoisation():
 
 
 
-def test_a_non_finite_state_cannot_be_digested():
+def test_a_non_finite_state_cannot_be_made():
     X = np.eye(4)
     X[0, 3] = np.nan
-    with pytest.raises(PlannerError, match="non-finite"):
-        _ = PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), X, False).key
+    with pytest.raises(PlannerError, match="PlannerState X_WG contains NaN or infinite entries"):
+        PlannerState(PoseBelief(np.eye(4), SIGMA0, "W"), X, False)
 
 
 def test_uniform_cost_search_goal_depth_limit_and_cost():

@@ -22,6 +22,7 @@ from scipy.optimize import brentq, least_squares
 from scipy.spatial.transform import Rotation
 
 from uamp_drake.belief import validate_pose
+from uamp_drake.errors import UampError
 
 __all__ = [
     "CalibrationError",
@@ -32,7 +33,7 @@ __all__ = [
 ]
 
 
-class CalibrationError(ValueError):
+class CalibrationError(UampError):
     """The camera extrinsics cannot be determined (uniquely) from the given correspondences."""
 
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from uamp_drake import argtypes as args_
 from uamp_drake import se3
 from uamp_drake.actions.look import look_candidates, look_update
 from uamp_drake.actions.touch import touch_candidates, touch_update
@@ -102,8 +103,8 @@ def run(args: argparse.Namespace) -> None:
 
 def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser("sensing", help="Touch/Look update times and uncertainty reduction")
-    parser.add_argument("--n", type=int, default=10, help="particles per update (default 10)")
-    parser.add_argument("--repeats", type=int, default=30)
-    parser.add_argument("--trials", type=int, default=10, help="updates per planner candidate")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--n", type=args_.integer(2), default=10, help="particles per update (default 10)")
+    parser.add_argument("--repeats", type=args_.integer(1), default=30)
+    parser.add_argument("--trials", type=args_.integer(1), default=10, help="updates per planner candidate")
+    parser.add_argument("--seed", type=args_.seed, default=0)
     parser.set_defaults(func=run)

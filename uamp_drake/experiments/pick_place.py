@@ -37,7 +37,7 @@ from uamp_drake.experiments.bearing_plate import (
 from uamp_drake.experiments.calibration import calibration_table, format_table
 from uamp_drake.feasibility import MIN_PLACE_TIPPING_ANGLE
 from uamp_drake.parts import get_part
-from uamp_drake.planner import Action, PlannerState, PlanStep, pose_goal, resolve_action_set
+from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS, Action, PlannerState, pose_goal
 
 PARTS: tuple[str, ...] = ("panel_motor", "panel_bearing", "bearing", "shaft")
 KEY_POINTS: dict[str, tuple[str, ...]] = {
@@ -102,6 +102,7 @@ def planning_prior(part, P: np.ndarray) -> PoseBelief:
 
 
 def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int = 3, seed: int = 0,
+                    max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
                     method: str = "planner") -> tuple[PlannedSequence, int, float]:
     """Planned sequence + pick + place at ``target``.
 
@@ -136,14 +137,12 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
         def goal(state: PlannerState, score: float) -> bool:
             return (state.grasped and can_place(state)) or same(state, score)
 
-        plan = planner.search(root, action_set="extrinsic", max_depth=depth, threshold=THRESHOLD, goal=goal)
+        plan = planner.best_plan(root, depth, action_set="extrinsic", goal=goal, threshold=THRESHOLD,
+                                 max_evaluations=max_evaluations)
         if plan is None:
-            steps = _lowest_score_steps(planner, root, depth, goal)
-            if steps is None:
-                raise ExperimentError(f"{part.name}: no valid sequence of <= {depth} actions ends held (and "
-                                      "placeable at the target) or released in the start orientation")
-        else:
-            steps = plan.steps
+            raise ExperimentError(f"{part.name}: no valid sequence of <= {depth} actions ends held (and "
+                                  "placeable at the target) or released in the start orientation")
+        steps = plan.steps
         actions = [s.action for s in steps]
         states = [s.state for s in steps]
         state = states[-1]
@@ -177,30 +176,6 @@ def plan_pick_place(part, prior: PoseBelief, target: np.ndarray, *, depth: int =
     return PlannedSequence(tuple(actions), predicted, method, time.perf_counter() - t0), n_planned, planned_score
 
 
-def _lowest_score_steps(planner, root: PlannerState, depth: int, goal) -> tuple | None:
-    """Exhaustive fallback when no plan reaches ``THRESHOLD``: the steps of the lowest-score sequence of
-    1..``depth`` valid extrinsic actions whose final state satisfies ``goal`` (fewest actions on ties), or None.
-    Cheap after a failed search: the planner memoises every transition."""
-    kinds = resolve_action_set("extrinsic")
-    best: list = []
-
-    def visit(state: PlannerState, steps: tuple) -> None:
-        if steps and goal(state, steps[-1].score):
-            key = (steps[-1].score, len(steps))
-            if not best or key < best[0]:
-                best[:] = [key, steps]
-        if len(steps) < depth:
-            for action in planner.candidates(state, kinds):
-                tr = planner.apply(state, action)
-                if tr.valid:
-                    visit(tr.state, (*steps, PlanStep(action, tr.state, tr.score)))
-
-    visit(root, ())
-    return best[1] if best else None
-
-
-
-
 @dataclass
 class PartCampaign:
     """Result of one part: JSON-ready summary and the calibration outcomes."""
@@ -210,6 +185,7 @@ class PartCampaign:
 
 
 def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, depth: int = 3,
+             max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
              options: _trials.SimOptions | None = None, progress: bool = True,
              method: str = "planner") -> PartCampaign:
     """The §VI campaign of one part."""
@@ -224,6 +200,7 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
     target = target @ P
     prior = planning_prior(part, P)
     sequence, n_planned, planned_score = plan_pick_place(part, prior, target, depth=depth, seed=seed,
+                                                         max_evaluations=max_evaluations,
                                                          method=method)
     starts = sample_starts(part, P, trials, seed)
     _trials.prepare_part_assets(part_name)
@@ -286,12 +263,14 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
 
 
 def run(parts: tuple[str, ...] = PARTS, *, trials: int = 100, seed: int = 0, workers: int = 2, depth: int = 3,
-        options: _trials.SimOptions | None = None, progress: bool = True, method: str = "planner") -> dict:
+        max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS, options: _trials.SimOptions | None = None,
+        progress: bool = True, method: str = "planner") -> dict:
     """The §VI campaign over ``parts``; JSON-ready result."""
     t0 = time.perf_counter()
     per_part, outcomes = {}, []
     for name in parts:
-        c = run_part(name, trials=trials, seed=seed, workers=workers, depth=depth, options=options,
+        c = run_part(name, trials=trials, seed=seed, workers=workers, depth=depth, max_evaluations=max_evaluations,
+                     options=options,
                      progress=progress, method=method)
         per_part[name] = c.summary
         outcomes += c.outcomes

@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from uamp_drake.gripper import DEFAULT_GRIPPER
-from uamp_drake.planner import Plan, Planner
+from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS, Plan, Planner
 from uamp_drake.planner_setup import (
     LOOK_SCALE,
     TABLE1_MAX_OPENING,
@@ -99,6 +99,7 @@ def run_part(
     validity: Callable | None = None,
     looked_point: np.ndarray | None = None,
     pusher_half_width: float | None = None,
+    max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
 ) -> PartResult:
     """Table I columns for one part: one planner (shared memo, common random numbers) for every action set."""
     t0 = time.perf_counter()
@@ -118,7 +119,7 @@ def run_part(
     scores, seqs, labels = {}, {}, {}
     # extrinsic and static first: "all" then reuses their memoised evaluations
     for name in sorted(sets, key=lambda s: s == "all"):
-        s, q, lab = _plans_to_lists(planner.best_per_depth(root, depth, name))
+        s, q, lab = _plans_to_lists(planner.best_per_depth(root, depth, name, max_evaluations=max_evaluations))
         scores[name], seqs[name], labels[name] = s, q, lab
     diag = {
         "stable_faces": [f.index for f in planner.faces],
@@ -137,15 +138,15 @@ def run_part(
 # ----------------------------------------------------------------------------------------------------------
 # the whole table, in parallel
 # ----------------------------------------------------------------------------------------------------------
-def _task(args: tuple[str, str | None, int, int, bool]) -> PartResult:
-    name, cad, seed, depth, collision_check = args
+def _task(args: tuple[str, str | None, int, int, bool, int | None]) -> PartResult:
+    name, cad, seed, depth, collision_check, max_evaluations = args
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
         part = load_part(name, cad)
     models, looked_point, half_width, validity = standard_setup(part, collision_check=collision_check,
                                                                 gripper=table1_gripper())
     return run_part(part, seed=seed, depth=depth, models=models, validity=validity, looked_point=looked_point,
-                    pusher_half_width=half_width)
+                    pusher_half_width=half_width, max_evaluations=max_evaluations)
 
 
 #: relative cost of each part (real-CAD timings of docs/table1_wrs2020_seeds5.json), for scheduling the biggest first
@@ -163,10 +164,11 @@ def run_table1(
     processes: int | None = None,
     collision_check: bool = True,
     progress: Callable[[PartResult], None] | None = None,
+    max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS,
 ) -> list[PartResult]:
     """Run every (part, seed) and return the results (any order); ``processes`` defaults to min(2, cpus)."""
     cad = None if cad is None else str(cad)
-    tasks = [(p, cad, int(s), depth, collision_check) for s in seeds for p in parts]
+    tasks = [(p, cad, int(s), depth, collision_check, max_evaluations) for s in seeds for p in parts]
     tasks.sort(key=lambda t: -_COST_HINT.get(t[0], 2))
     processes = processes or min(2, os.cpu_count() or 1)
     results: list[PartResult] = []

@@ -8,10 +8,8 @@ import numpy as np
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import MultibodyPlant
 
-import uamp_drake
+from uamp_drake.data_paths import MODELS_DIR
 
-#: The repository's ``models/`` folder (editable install: next to the ``uamp_drake`` package).
-MODELS_DIR: Path = Path(uamp_drake.__file__).resolve().parents[1] / "models"
 UR5E_URDF: Path = MODELS_DIR / "ur5e" / "ur5e.urdf"
 GRIPPER_URDF: Path = MODELS_DIR / "gripper" / "flat_pad_gripper.urdf"
 TABLE_URDF: Path = MODELS_DIR / "table" / "table.urdf"
@@ -37,18 +35,18 @@ Q_HOME: np.ndarray = np.array([np.pi, -1.9, 1.9, -1.571, -1.571, 0.0])
 
 
 def make_parser(plant: MultibodyPlant) -> Parser:
-    """A ``Parser`` for ``plant`` that knows the ``uamp_models`` package.
+    """A ``Parser`` for ``plant`` that knows the ``uamp_models`` package (`uamp_drake.data_paths.MODELS_DIR`).
 
     Raises
     ------
     FileNotFoundError
-        If the ``models/`` folder is not next to the ``uamp_drake`` package (non-editable install).
+        If the installed package lacks its model files (an install built without the package data).
     """
     package_xml = MODELS_DIR / "package.xml"
     if not package_xml.is_file():
         raise FileNotFoundError(
-            f"robot models not found at {MODELS_DIR}; uamp_drake.systems needs the repository checkout "
-            "(editable install)"
+            f"robot models not found at {MODELS_DIR}: this uamp-drake install lacks its package data "
+            "(models/); reinstall it from a wheel or the repository (pip install .)"
         )
     parser = Parser(plant)
     if not parser.package_map().Contains("uamp_models"):

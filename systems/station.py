@@ -9,7 +9,6 @@ Frames: W world (table top is z = 0 for the default scenario), G the gripper tip
 from __future__ import annotations
 
 import hashlib
-import os
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +40,7 @@ from pydrake.multibody.tree import (
     RigidBody,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
+from uamp_drake.data_paths import cache_dir
 from uamp_drake.systems.models import (
     ARM_JOINTS,
     FINGER_JOINTS,
@@ -50,9 +50,6 @@ from uamp_drake.systems.models import (
     make_parser,
 )
 from uamp_drake.systems.scenario import ContactSpec, PartSpec, Scenario, ScenarioError
-
-PART_CACHE = Path(os.environ.get("XDG_CACHE_HOME", Path.home() / ".cache")) / "uamp_drake" / "part_meshes"
-
 
 @dataclass
 class Station:
@@ -113,7 +110,7 @@ def part_model_dir(part: Any) -> Path:
         + np.ascontiguousarray(part.faces, dtype=np.int64).tobytes()
         + np.float64(part.mass).tobytes()
     ).hexdigest()[:16]
-    return PART_CACHE / f"{part.name}-{digest}"
+    return cache_dir() / "part_meshes" / f"{part.name}-{digest}"
 
 
 def _contact_properties(spec: ContactSpec) -> ProximityProperties:

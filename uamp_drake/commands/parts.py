@@ -55,10 +55,11 @@ def _run(args: argparse.Namespace) -> int:
     rows = [part_summary(p) for p in parts]
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
     if args.export is not None:
-        from uamp_drake.parts import export_part_models
+        from uamp_drake.parts import default_export_dir, export_part_models
 
+        out_dir = Path(args.export) if args.export else default_export_dir()
         for p in parts:
-            path = export_part_models(p, args.export)
+            path = export_part_models(p, out_dir)
             if not args.json:
                 print(f"wrote {path}")
     return 0
@@ -70,10 +71,8 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--cad", metavar="DIR", default=None,
                         help="list the real CAD of a WRS2020-style folder (parts_list.yaml, meshes/, "
                              "object_metadata/) instead of the built-in parts")
-    parser.add_argument("--export", metavar="DIR", nargs="?", const=str(_default_models_dir()), default=None,
-                        help="also write OBJ+SDF models (default directory: models/parts)")
+    parser.add_argument("--export", metavar="DIR", nargs="?", const="", default=None,
+                        help="also write OBJ+SDF models into DIR (default: parts/ in the user cache, "
+                             "$UAMP_CACHE_DIR or ~/.cache/uamp_drake)")
     parser.set_defaults(func=_run)
 
-
-def _default_models_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "models" / "parts"

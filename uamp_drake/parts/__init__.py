@@ -15,9 +15,9 @@ from functools import cache
 
 from uamp_drake.part import DEFAULT_DENSITY, WRS_PART_NAMES, Part, PartError
 from uamp_drake.parts import plates, round_parts
-from uamp_drake.parts.export import MODELS_PARTS_DIR, ensure_part_models, export_part_models
+from uamp_drake.parts.export import default_export_dir, ensure_part_models, export_part_models
 
-__all__ = ["MODELS_PARTS_DIR", "PART_NAMES", "ensure_part_models", "export_part_models", "get_part"]
+__all__ = ["PART_NAMES", "default_export_dir", "ensure_part_models", "export_part_models", "get_part"]
 
 #: Part names in Table I column order.
 PART_NAMES: tuple[str, ...] = WRS_PART_NAMES

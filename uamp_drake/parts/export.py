@@ -18,10 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
+from uamp_drake.data_paths import cache_dir
 from uamp_drake.part import Part
 from uamp_drake.parts.collision import collision_hulls
-
-MODELS_PARTS_DIR = Path(__file__).resolve().parents[2] / "models" / "parts"
 
 
 def _write_atomic(path: Path, text: str) -> bool:
@@ -113,8 +112,16 @@ def export_part_models(part: Part, out_dir: str | Path, *, friction: float = 0.5
     return sdf
 
 
-def ensure_part_models(names: tuple[str, ...] | None = None, out_dir: str | Path = MODELS_PARTS_DIR) -> dict[str, Path]:
-    """Generate the built-in parts' model files (deterministic; unchanged files are not rewritten)."""
+def default_export_dir() -> Path:
+    """Where :func:`ensure_part_models` and ``uamp parts --export`` write by default: ``parts/`` in the user
+    cache (`uamp_drake.data_paths.cache_dir`), never inside the installed package."""
+    return cache_dir() / "parts"
+
+
+def ensure_part_models(names: tuple[str, ...] | None = None, out_dir: str | Path | None = None) -> dict[str, Path]:
+    """Generate the built-in parts' model files into ``out_dir`` (default :func:`default_export_dir`);
+    deterministic, unchanged files are not rewritten."""
     from uamp_drake.parts import PART_NAMES, get_part
 
-    return {n: export_part_models(get_part(n), out_dir) for n in (names or PART_NAMES)}
+    out = default_export_dir() if out_dir is None else out_dir
+    return {n: export_part_models(get_part(n), out) for n in (names or PART_NAMES)}

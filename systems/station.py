@@ -40,7 +40,6 @@ from pydrake.multibody.tree import (
     RigidBody,
 )
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from uamp_drake.data_paths import cache_dir
 from uamp_drake.systems.models import (
     ARM_JOINTS,
     FINGER_JOINTS,
@@ -50,6 +49,9 @@ from uamp_drake.systems.models import (
     make_parser,
 )
 from uamp_drake.systems.scenario import ContactSpec, PartSpec, Scenario, ScenarioError
+
+from uamp_drake.data_paths import cache_dir
+
 
 @dataclass
 class Station:

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # One entry point for a fresh machine: creates the virtual environment (Python 3.12) on first use,
-# installs uamp-drake with its test extras, then runs
+# installs uamp-drake with its test extras and compiles its numba kernels (`uamp compile`), then runs
 #   ./run.sh              the main job (`uamp demo` on the built-in default part)
 #   ./run.sh test [ARGS]  the test suite (python -m pytest ARGS)
 #   ./run.sh uamp ARGS    any uamp command
@@ -30,6 +30,10 @@ if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   echo "[run.sh] installing uamp-drake and its dependencies into $venv" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip
   "$venv/bin/python" -m pip install -q -e ".[test]"
+  # The numba kernels compile once into numba's cache (in parallel); otherwise the first plan would compile
+  # them on first use, in one process, with nothing on the screen but the planning step.
+  echo "[run.sh] compiling the numba kernels once (about 1-2 min on 2 idle cores)" >&2
+  "$venv/bin/uamp" compile
   touch "$stamp"
 fi
 

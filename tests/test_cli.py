@@ -11,7 +11,7 @@ from uamp_drake import commands
 from uamp_drake._discovery import submodule_names
 from uamp_drake.cli import build_parser, main
 
-COMMANDS = ["bench", "demo", "parts", "plan", "simulate", "table1"]
+COMMANDS = ["bench", "compile", "demo", "parts", "plan", "simulate", "table1"]
 
 
 def test_every_command_module_is_a_sub_command():
@@ -27,7 +27,7 @@ def test_a_named_command_registers_only_itself():
 
 def test_running_a_command_does_not_import_the_others():
     code = ("import sys; from uamp_drake.cli import main; main(['parts', '--json']); "
-            "print(sorted(m for m in sys.modules if m.startswith('uamp_drake.commands.')))")
+            "print(sorted(m for m in sys.modules if m.startswith('uamp_drake.commands.') and '._' not in m))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip().splitlines()[-1] == "['uamp_drake.commands.parts']"
 

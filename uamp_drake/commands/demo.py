@@ -42,6 +42,8 @@ from pathlib import Path
 import numpy as np
 
 from uamp_drake import se3
+from uamp_drake.commands._part_args import add_part_arguments, load_part, part_options, report_part_error
+from uamp_drake.part import PartError
 
 #: where the gripper holds the part at the start (world, metres): over the table, in the arm's workspace
 DEMO_GRIPPER_XYZ = (0.45, 0.0, 0.25)
@@ -56,7 +58,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "closed loop in the Drake simulation for a few trials and writes plan JSON, belief pictures, "
                     "a Meshcat HTML recording and success statistics.",
     )
-    parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
+    add_part_arguments(parser)
     parser.add_argument("--out", default="uamp_demo_report", help="report folder (default ./uamp_demo_report)")
     parser.add_argument("--trials", type=int, default=3, help="simulated executions of the plan (default 3)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the planner and the trials (default 0)")
@@ -232,7 +234,7 @@ def _summary_md(report: DemoReport, plan, how: str, args: argparse.Namespace) ->
     lines = [
         f"# uamp demo: {report.part}",
         "",
-        f"Command: `uamp demo --part {args.part} --trials {args.trials} --seed {args.seed} "
+        f"Command: `uamp demo {part_options(args)} --trials {args.trials} --seed {args.seed} "
         f"--actions {args.actions} --depth {args.depth} --end {args.end}`",
         "",
         "## Plan",
@@ -301,10 +303,11 @@ def run_demo(args: argparse.Namespace) -> DemoReport:
     t_start = time.perf_counter()
     total = 3 + args.trials + (0 if args.trials == 0 else 1)
     with tqdm(total=total, desc="demo", unit="step", file=sys.stderr) as bar:
-        bar.set_postfix_str(f"planning {args.part}")
+        bar.set_postfix_str(f"planning {args.mesh or args.part or args._default_part}")
         with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            part = get_part(args.part)
+            if args.mesh is None:  # built-in parts: their known repairs; an own mesh's are shown
+                warnings.simplefilter("ignore", UserWarning)
+            part = load_part(args, get_part)
         t0 = time.perf_counter()
         planner, root, plan, how = plan_demo(part, seed=args.seed, action_set=args.actions, depth=args.depth,
                                              threshold=args.threshold, end=args.end)
@@ -384,12 +387,10 @@ def run(args: argparse.Namespace) -> int:
     if args.depth < 1:
         print("error: --depth must be >= 1", file=sys.stderr)
         return 2
-    from uamp_drake.parts import PART_NAMES
-
-    if args.part not in PART_NAMES:
-        print(f"error: unknown part {args.part!r}; built-in parts: {', '.join(PART_NAMES)}", file=sys.stderr)
-        return 2
-    report = run_demo(args)
+    try:
+        report = run_demo(args)
+    except PartError as exc:
+        return report_part_error(exc)
     seq = " → ".join(report.plan_kinds) or "(no action)"
     trials = (f"{report.n_success}/{len(report.trials)} simulated trials succeeded"
               if report.trials else "no simulated trials")

@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import warnings
 from pathlib import Path
 
-from uamp_drake.part import Part
+from uamp_drake.commands._part_args import add_part_arguments, load_part, report_part_error
+from uamp_drake.part import Part, PartError
 
 
 def part_summary(part: Part) -> dict:
@@ -41,7 +43,15 @@ def format_table(rows: list[dict]) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.cad is not None:
+    if args.mesh is not None:
+        if args.cad is not None:
+            print("error: --cad and --mesh are exclusive", file=sys.stderr)
+            return 2
+        try:
+            parts = [load_part(args, builtin=None)]
+        except PartError as exc:
+            return report_part_error(exc)
+    elif args.cad is not None:
         from uamp_drake.part import load_wrs_parts
 
         with warnings.catch_warnings():
@@ -71,6 +81,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--cad", metavar="DIR", default=None,
                         help="list the real CAD of a WRS2020-style folder (parts_list.yaml, meshes/, "
                              "object_metadata/) instead of the built-in parts")
+    add_part_arguments(parser, default_part=None)
     parser.add_argument("--export", metavar="DIR", nargs="?", const="", default=None,
                         help="also write OBJ+SDF models into DIR (default: parts/ in the user cache, "
                              "$UAMP_CACHE_DIR or ~/.cache/uamp_drake)")

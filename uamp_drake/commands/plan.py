@@ -10,6 +10,8 @@ import warnings
 
 import numpy as np
 
+from uamp_drake.commands._part_args import add_part_arguments, load_part, report_part_error
+from uamp_drake.part import PartError
 from uamp_drake.planner import ACTION_SETS, Plan
 
 
@@ -19,7 +21,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Exhaustive search over action sequences ending with the part held, from the Table I "
                     "initial grasp (gripper pointing down, Σ₀ = diag(1e-5 ×3, 1e-3 ×3) in the gripper frame).",
     )
-    parser.add_argument("--part", default="panel_bearing", help="part name (default panel_bearing)")
+    add_part_arguments(parser)
     parser.add_argument("--cad", default=None, help="WRS2020 folder with real CAD (default: built-in parts)")
     parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="all", help="action set")
     parser.add_argument("--depth", type=int, default=3, help="maximum number of actions (default 3)")
@@ -64,9 +66,16 @@ def run(args: argparse.Namespace) -> int:
 
     processes = args.processes or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        part = _load_part(args.part, args.cad)
+    if args.mesh is not None and args.cad is not None:
+        print("error: --cad and --mesh are exclusive", file=sys.stderr)
+        return 2
+    try:
+        with warnings.catch_warnings():
+            if args.mesh is None:  # built-in and WRS parts: their known repairs; an own mesh's are shown
+                warnings.simplefilter("ignore", UserWarning)
+            part = load_part(args, lambda name: _load_part(name, args.cad))
+    except PartError as exc:
+        return report_part_error(exc)
     models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check,
                                                                 gripper=table1_gripper())
     from uamp_drake.planner import Planner

@@ -82,7 +82,10 @@ def initial_state(
     ``X_WG0`` defaults to :func:`gripper_pointing_down` (``G₀``). Returns the state and the fraction of prior
     particles whose grasp failed.
     """
-    grasp_name = grasp_name or initial_grasp_name(part.name)
+    if grasp_name is None:  # the WRS initial grasp; for other parts (own meshes) their first, best-ranked grasp
+        grasp_name = initial_grasp_name(part.name)
+        if grasp_name not in part.grasps and part.grasps:
+            grasp_name = next(iter(part.grasps))
     if grasp_name not in part.grasps:
         raise KeyError(f"part {part.name!r} has no grasp {grasp_name!r}; grasps are {list(part.grasps)}")
     G0 = gripper_pointing_down() if X_WG0 is None else np.asarray(X_WG0, dtype=float)

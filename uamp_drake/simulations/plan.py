@@ -21,6 +21,8 @@ import numpy as np
 
 from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
+from uamp_drake.commands._part_args import add_part_arguments, load_part, report_part_error
+from uamp_drake.part import PartError
 from uamp_drake.planner import ACTION_SETS, Action, Plan, Planner, PlannerState, default_action_models
 
 #: Where the part rests (m, world): its CoG above this point.
@@ -104,7 +106,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "plan", help="plan for a part on the table and execute the best plan once",
         description=__doc__.split("\n\n")[1] if __doc__ else None)
-    parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
+    add_part_arguments(parser)
     parser.add_argument("--record", default=None, metavar="FILE.html", help="write a Meshcat animation (HTML)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the true pose, planner and estimator")
     parser.add_argument("--depth", type=int, default=2, help="maximum number of actions (default 2)")
@@ -116,16 +118,16 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.parts import PART_NAMES, get_part
+    from uamp_drake.parts import get_part
     from uamp_drake.systems.plan_executor import PlanExecutor
 
-    if args.part not in PART_NAMES:
-        print(f"error: unknown part {args.part!r}; valid: {', '.join(PART_NAMES)}", file=sys.stderr)
-        return 2
     if args.depth < 1:
         print("error: --depth must be >= 1", file=sys.stderr)
         return 2
-    part = get_part(args.part)
+    try:
+        part = load_part(args, get_part)
+    except PartError as exc:
+        return report_part_error(exc)
     meshcat = None
     if args.record:
         from pydrake.geometry import StartMeshcat

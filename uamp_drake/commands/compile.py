@@ -40,6 +40,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"[uamp compile] {done}/{total} {name}: {note}  ({time.perf_counter() - start:.0f} s)",
               file=sys.stderr, flush=True)
 
+    print(f"[uamp compile] importing the kernel modules (compiles the kernels declared with signatures), then "
+          f"{args.workers} worker(s) compile the rest, longest first", file=sys.stderr, flush=True)
     compiled, skipped = kernel_warmup.compile_kernels(args.workers, progress=progress)
     print(f"uamp compile: {compiled} kernels compiled or loaded from the cache in "
           f"{time.perf_counter() - start:.0f} s ({skipped} stale entries skipped)")

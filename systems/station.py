@@ -234,8 +234,23 @@ def add_station(builder: DiagramBuilder, scenario: Scenario, *, part: Any = None
         visualizer = MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
                                                     MeshcatVisualizerParams(role=Role.kIllustration,
                                                                             prefix="station"))
+        workspace = scenario.part.xyzrpy if scenario.part is not None else scenario.table_xyzrpy
+        look_at_workspace(meshcat, np.asarray(workspace[:3], dtype=float))
     return Station(plant, scene_graph, arm, gripper, table, part_instance, part_body, part_mesh, scenario, meshcat,
                    part_visual, visualizer)
+
+
+#: Camera of the Meshcat views relative to the part's start position (m, world): in front of the robot, to the
+#: side and above, 0.45 m away, so that the part and the gripper above it fill a good share of the view.
+CAMERA_OFFSET_W = np.array([0.25, -0.3, 0.22])
+#: The camera looks at this point above the part's start position (m): between the part and the gripper.
+CAMERA_TARGET_HEIGHT = 0.06
+
+
+def look_at_workspace(meshcat: Meshcat, p_WP: np.ndarray) -> None:
+    """Point the Meshcat camera (live viewer and recordings) at the workspace around ``p_WP`` (3,) [m, world]."""
+    target = np.asarray(p_WP, dtype=float) + np.array([0.0, 0.0, CAMERA_TARGET_HEIGHT])
+    meshcat.SetCameraPose(target + CAMERA_OFFSET_W, target)
 
 
 def make_station(scenario: Scenario, *, part: Any = None, meshcat: Meshcat | None = None) -> tuple[Diagram, Station]:

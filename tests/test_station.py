@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 import trimesh
 from pydrake.systems.analysis import Simulator
+from uamp_drake.systems import station as station_module
 from uamp_drake.systems.scenario import PartSpec, Scenario, ScenarioError, load_scenario
 from uamp_drake.systems.station import make_station
 
@@ -61,3 +62,27 @@ def test_station_builds_for_every_built_in_part() -> None:
         diagram.GetInputPort("arm.desired_state").FixValue(context, np.r_[station.scenario.q0, np.zeros(6)])
         diagram.GetInputPort("gripper.desired_state").FixValue(context, [0.04, 0.04, 0.0, 0.0])
         Simulator(diagram, context).AdvanceTo(0.01)
+
+
+def test_meshcat_camera_looks_at_the_workspace() -> None:
+    """The camera pose is part of the recording (StaticHtml), pointing at the part's start position."""
+    import base64
+    import re
+
+    from pydrake.geometry import Meshcat
+
+    def camera_messages(meshcat: Meshcat) -> list[bytes]:
+        blobs = (base64.b64decode(b) for b in re.findall(r"base64,([A-Za-z0-9+/=]+)", meshcat.StaticHtml()))
+        return [b for b in blobs if b"/Cameras/default/rotated/<object>" in b and b"position" in b]
+
+    meshcat = Meshcat()
+    assert camera_messages(meshcat) == []  # Meshcat's default camera: far away, set by the browser
+    scenario = Scenario(part=PartSpec(mesh_file="(given)", xyzrpy=[0.5, 0.1, 0.0, 0.0, 0.0, 0.0]))
+    make_station(scenario, part=l_plate(), meshcat=meshcat)
+    (message,) = camera_messages(meshcat)
+    target = np.array([0.5, 0.1, 0.0]) + [0.0, 0.0, station_module.CAMERA_TARGET_HEIGHT]
+    camera = target + station_module.CAMERA_OFFSET_W
+    expected = np.array([camera[0], camera[2], -camera[1]])  # three.js is y-up: (x, z, -y) of the world position
+    floats = np.array([np.frombuffer(message[i + 1:i + 9], ">f8")[0]
+                       for i in range(len(message) - 8) if message[i] == 0xCB])
+    assert any(np.allclose(floats[k:k + 3], expected, atol=1e-9) for k in range(len(floats) - 2)), floats

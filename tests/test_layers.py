@@ -21,24 +21,27 @@ SOURCES: dict[str, Path] = {"uamp_drake": ROOT / "uamp_drake", "uamp_drake.syste
 #: Layers from the bottom up; a module may import modules of its own layer and of the layers below it.
 #: Patterns are matched in order, the first match names the module's layer.
 LAYERS: tuple[tuple[str, tuple[str, ...]], ...] = (
-    ("package", ("uamp_drake", "uamp_drake.errors", "uamp_drake.argtypes")),
+    ("package", ("uamp_drake", "uamp_drake.errors", "uamp_drake.argtypes", "uamp_drake.data_paths")),
     ("se3", ("uamp_drake.se3",)),
     ("belief", ("uamp_drake.belief",)),
     ("parts", ("uamp_drake.part", "uamp_drake.parts", "uamp_drake.parts.*", "uamp_drake.gripper",
                "uamp_drake.camera", "uamp_drake.scene_query")),
     ("actions", ("uamp_drake.actions", "uamp_drake.actions.*")),
     ("planner", ("uamp_drake.candidates", "uamp_drake.feasibility", "uamp_drake.planner", "uamp_drake.plotting",
-                 "uamp_drake.planner_setup", "uamp_drake.validity")),
+                 "uamp_drake.planner_setup", "uamp_drake.validity", "uamp_drake.grasp_candidates",
+                 "uamp_drake.part_options")),
     ("systems", ("uamp_drake.systems", "uamp_drake.systems.*")),
     ("experiments", ("uamp_drake.experiments", "uamp_drake.experiments.*", "uamp_drake.benchmarks",
                      "uamp_drake.benchmarks.*", "uamp_drake.simulations", "uamp_drake.simulations.*",
-                     "uamp_drake.demo")),
+                     "uamp_drake.demo", "uamp_drake.kernel_warmup")),
     ("commands", ("uamp_drake.commands", "uamp_drake.commands.*", "uamp_drake.cli", "uamp_drake._discovery")),
 )
 
 #: Modules that import package modules inside functions on purpose: Drake (pydrake, about a second) loads when a
 #: simulation runs, not when ``uamp simulate`` registers its sub-commands (these modules).
-LAZY_BY_DESIGN: frozenset[str] = frozenset({"uamp_drake.experiments._trials", "uamp_drake.simulations.plan"})
+#: ``uamp compile`` loads the kernel modules (numba, seconds) only when it runs.
+LAZY_BY_DESIGN: frozenset[str] = frozenset({"uamp_drake.experiments._trials", "uamp_drake.simulations.plan",
+                                            "uamp_drake.commands.compile"})
 #: Modules that other work of issue 21 is reshaping (action kernels, estimator, planner, CLI commands); their
 #: function-level imports go with that work. Remove an entry when its module has none left.
 LEFT_TO_OWNERS: frozenset[str] = frozenset({

@@ -48,6 +48,7 @@ from tqdm import tqdm
 from uamp_drake import plotting, se3
 from uamp_drake.errors import NoPlanError, UampError
 from uamp_drake.feasibility import resting_tipping_angle
+from uamp_drake.part import Part
 from uamp_drake.parts import get_part
 from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS, Plan, Planner, PlannerState
 from uamp_drake.planner_setup import initial_state, standard_setup
@@ -243,11 +244,13 @@ FILE_NOTES = {
 }
 
 
-def run_demo(*, part: str = "panel_bearing", out_dir: str | Path = "uamp_demo_report", trials: int = 3,
-             seed: int = 0, action_set: str = "extrinsic", depth: int = 3, threshold: float = 1e-3,
+def run_demo(*, part: str | Part = "panel_bearing", command: str | None = None,
+             out_dir: str | Path = "uamp_demo_report", trials: int = 3, seed: int = 0,
+             action_set: str = "extrinsic", depth: int = 3, threshold: float = 1e-3,
              end: str = "released", record: bool = True, progress: bool = True,
              max_evaluations: int | None = DEFAULT_MAX_EVALUATIONS) -> DemoReport:
-    """Plan for the built-in ``part`` held by the gripper, execute the plan ``trials`` times, write ``out_dir``.
+    """Plan for ``part`` (a built-in name or a `Part`) held by the gripper, execute the plan ``trials`` times,
+    write ``out_dir``; ``command``: the command line the summary quotes (default: the equivalent ``uamp demo``).
 
     See the module docstring; ``record``: the Meshcat HTML recording of trial 0; ``progress``: a progress bar on
     stderr. Bad values are a :class:`~uamp_drake.errors.UampError`.
@@ -261,16 +264,20 @@ def run_demo(*, part: str = "panel_bearing", out_dir: str | Path = "uamp_demo_re
     if end not in END_STATES:
         raise UampError(f"end must be one of {END_STATES}, got {end!r}")
     out = Path(out_dir)
-    command = (f"uamp demo --part {part} --trials {trials} --seed {seed} --actions {action_set} --depth {depth} "
-               f"--end {end}")
+    name = part.name if isinstance(part, Part) else part
+    command = command or (f"uamp demo --part {name} --trials {trials} --seed {seed} --actions {action_set} "
+                          f"--depth {depth} --end {end}")
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
     total = 3 + trials + (0 if trials == 0 else 1)
     with tqdm(total=total, desc="demo", unit="step", file=sys.stderr, disable=not progress) as bar:
-        bar.set_postfix_str(f"planning {part}")
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            the_part = get_part(part)
+        bar.set_postfix_str(f"planning {name}")
+        if isinstance(part, Part):
+            the_part = part
+        else:
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", UserWarning)
+                the_part = get_part(part)
         t0 = time.perf_counter()
         planner, root, plan, how = plan_demo(the_part, seed=seed, action_set=action_set, depth=depth,
                                              threshold=threshold, end=end, max_evaluations=max_evaluations)

@@ -19,7 +19,7 @@ from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
 from uamp_drake.camera import DEFAULT_LOOK_TARGET_W, default_camera
 from uamp_drake.gripper import GripperModel
-from uamp_drake.part import Part, load_wrs_parts
+from uamp_drake.part import WRS_PART_NAMES, Part, PartError, load_wrs_parts
 from uamp_drake.parts import get_part
 from uamp_drake.planner import PlannerState, default_action_models
 from uamp_drake.scene_query import Environment, SceneQuery, gripper_pad_boxes
@@ -40,15 +40,29 @@ def gripper_pointing_down() -> np.ndarray:
     return X
 
 
+def start_grasp_name(part: Part) -> str:
+    """The grasp a part is held at when planning starts: a WRS part's initial grasp (ALGORITHMS.md §7.3), any
+    other part's (an own mesh's) first, best-ranked grasp. A `PartError` names what is missing."""
+    name = initial_grasp_name(part.name)
+    if name in part.grasps:
+        return name
+    if part.name in WRS_PART_NAMES:
+        raise PartError(f"part {part.name!r} has no grasp {name!r} to start from (its grasps: "
+                        f"{', '.join(part.grasps) or 'none'}); add it to the part's grasp_points")
+    if not part.grasps:
+        raise PartError(f"part {part.name!r} has no grasp to start from; add grasp_points or use --grasps auto")
+    return next(iter(part.grasps))
+
+
 def initial_state(part: Part, grasp_model: Callable, rng: np.random.Generator, *, grasp_name: str | None = None,
                   X_WG0: np.ndarray | None = None) -> tuple[PlannerState, float]:
     """Held state after the initial grasp: prior ``(X_OG⁻¹, Σ₀)`` in G, grasped at ``X_WG0``, failures dropped.
 
     ``grasp_model(belief_GO, X_WG, rng) -> ActionResult`` is the grasp update with its parameters bound;
-    ``X_WG0`` defaults to :func:`gripper_pointing_down` (``G₀``). Returns the state and the fraction of prior
-    particles whose grasp failed.
+    ``grasp_name`` defaults to :func:`start_grasp_name`, ``X_WG0`` to :func:`gripper_pointing_down` (``G₀``).
+    Returns the state and the fraction of prior particles whose grasp failed.
     """
-    grasp_name = grasp_name or initial_grasp_name(part.name)
+    grasp_name = start_grasp_name(part) if grasp_name is None else grasp_name
     if grasp_name not in part.grasps:
         raise KeyError(f"part {part.name!r} has no grasp {grasp_name!r}; grasps are {list(part.grasps)}")
     G0 = gripper_pointing_down() if X_WG0 is None else np.asarray(X_WG0, dtype=float)

@@ -6,8 +6,10 @@ The work is :func:`uamp_drake.demo.run_demo`; this module parses the arguments a
 from __future__ import annotations
 
 import argparse
+import warnings
 
 from uamp_drake import argtypes as args_
+from uamp_drake.part_options import add_part_arguments, part_command_line, part_from_args
 from uamp_drake.planner import DEFAULT_MAX_EVALUATIONS
 
 
@@ -18,7 +20,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
                     "closed loop in the Drake simulation for a few trials and writes plan JSON, belief pictures, "
                     "a Meshcat HTML recording and success statistics.",
     )
-    parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
+    add_part_arguments(parser)
     parser.add_argument("--out", default="uamp_demo_report", help="report folder (default ./uamp_demo_report)")
     parser.add_argument("--trials", type=args_.integer(0), default=3,
                         help="simulated executions of the plan (default 3)")
@@ -39,10 +41,17 @@ def register(subparsers: argparse._SubParsersAction) -> None:
 def run(args: argparse.Namespace) -> int:
     # deliberately lazy: the demo imports Drake and matplotlib, and `uamp --help` registers every command
     from uamp_drake.demo import run_demo
+    from uamp_drake.parts import get_part
 
-    report = run_demo(part=args.part, out_dir=args.out, trials=args.trials, seed=args.seed, action_set=args.actions,
-                      depth=args.depth, threshold=args.threshold, end=args.end, record=not args.no_record,
-                      max_evaluations=args.max_evaluations)
+    with warnings.catch_warnings():
+        if args.mesh is None:  # built-in parts: their known repairs; an own mesh's are shown
+            warnings.simplefilter("ignore", UserWarning)
+        part = part_from_args(args, get_part)
+    command = (f"uamp demo {part_command_line(args)} --trials {args.trials} --seed {args.seed} "
+               f"--actions {args.actions} --depth {args.depth} --end {args.end}")
+    report = run_demo(part=part, command=command, out_dir=args.out, trials=args.trials, seed=args.seed,
+                      action_set=args.actions, depth=args.depth, threshold=args.threshold, end=args.end,
+                      record=not args.no_record, max_evaluations=args.max_evaluations)
     seq = " → ".join(report.plan_kinds) or "(no action)"
     trials = (f"{report.n_success}/{len(report.trials)} simulated trials succeeded"
               if report.trials else "no simulated trials")

@@ -8,7 +8,8 @@ import warnings
 from pathlib import Path
 
 from uamp_drake import argtypes as args_
-from uamp_drake.part import Part
+from uamp_drake.part import Part, PartError
+from uamp_drake.part_options import add_part_arguments, part_from_args
 
 
 def part_summary(part: Part) -> dict:
@@ -42,7 +43,11 @@ def format_table(rows: list[dict]) -> str:
 
 
 def _run(args: argparse.Namespace) -> int:
-    if args.cad is not None:
+    if args.mesh is not None:
+        if args.cad is not None:
+            raise PartError("--cad and --mesh are exclusive: list a CAD folder or one mesh")
+        parts = [part_from_args(args, builtin=None)]
+    elif args.cad is not None:
         from uamp_drake.part import load_wrs_parts
 
         with warnings.catch_warnings():
@@ -56,10 +61,11 @@ def _run(args: argparse.Namespace) -> int:
     rows = [part_summary(p) for p in parts]
     print(json.dumps(rows, indent=2) if args.json else format_table(rows))
     if args.export is not None:
-        from uamp_drake.parts import export_part_models
+        from uamp_drake.parts import default_export_dir, export_part_models
 
+        out_dir = Path(args.export) if args.export else default_export_dir()
         for p in parts:
-            path = export_part_models(p, args.export)
+            path = export_part_models(p, out_dir)
             if not args.json:
                 print(f"wrote {path}")
     return 0
@@ -71,10 +77,9 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser.add_argument("--cad", metavar="DIR", default=None, type=args_.directory,
                         help="list the real CAD of a WRS2020-style folder (parts_list.yaml, meshes/, "
                              "object_metadata/) instead of the built-in parts")
-    parser.add_argument("--export", metavar="DIR", nargs="?", const=str(_default_models_dir()), default=None,
-                        help="also write OBJ+SDF models (default directory: models/parts)")
+    add_part_arguments(parser, default_part=None)
+    parser.add_argument("--export", metavar="DIR", nargs="?", const="", default=None,
+                        help="also write OBJ+SDF models into DIR (default: parts/ in the user cache, "
+                             "$UAMP_CACHE_DIR or ~/.cache/uamp_drake)")
     parser.set_defaults(func=_run)
 
-
-def _default_models_dir() -> Path:
-    return Path(__file__).resolve().parents[2] / "models" / "parts"

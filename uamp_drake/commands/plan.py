@@ -13,6 +13,7 @@ import numpy as np
 
 from uamp_drake import argtypes as args_
 from uamp_drake.part import PartError
+from uamp_drake.part_options import add_part_arguments, part_from_args
 from uamp_drake.planner import ACTION_SETS, DEFAULT_MAX_EVALUATIONS, Plan, Planner
 
 
@@ -22,7 +23,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         description="Exhaustive search over action sequences ending with the part held, from the Table I "
                     "initial grasp (gripper pointing down, Σ₀ = diag(1e-5 ×3, 1e-3 ×3) in the gripper frame).",
     )
-    parser.add_argument("--part", default="panel_bearing", help="part name (default panel_bearing)")
+    add_part_arguments(parser)
     parser.add_argument("--cad", default=None, type=args_.directory,
                         help="WRS2020 folder with real CAD (default: built-in parts)")
     parser.add_argument("--actions", choices=sorted(ACTION_SETS), default="all", help="action set")
@@ -45,17 +46,17 @@ def plan_to_json(plan: Plan | None, depth: int) -> dict:
 
 
 def run(args: argparse.Namespace) -> int:
-    from uamp_drake.planner_setup import initial_grasp_name, initial_state, load_part, standard_setup, table1_gripper
+    from uamp_drake.planner_setup import initial_state, load_part, standard_setup, start_grasp_name, table1_gripper
 
     processes = args.processes or min(2, os.cpu_count() or 1)
     t0 = time.perf_counter()
+    if args.mesh is not None and args.cad is not None:
+        raise PartError("--cad and --mesh are exclusive: give a CAD folder with --part, or one mesh")
     with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        part = load_part(args.part, args.cad)
-    grasp = initial_grasp_name(part.name)
-    if grasp not in part.grasps:
-        raise PartError(f"part {part.name!r} has no grasp {grasp!r} to start from (its grasps: "
-                        f"{', '.join(part.grasps) or 'none'}); add it to the part's grasp_points")
+        if args.mesh is None:  # built-in and WRS parts: their known repairs; an own mesh's are shown
+            warnings.simplefilter("ignore", UserWarning)
+        part = part_from_args(args, lambda name: load_part(name, args.cad))
+    start_grasp_name(part)  # a part without its start grasp fails here, before the set-up
     models, looked_point, half_width, validity = standard_setup(part, collision_check=not args.no_collision_check,
                                                                 gripper=table1_gripper())
     root, _ = initial_state(part, models["grasp"], np.random.default_rng([args.seed, 7]))

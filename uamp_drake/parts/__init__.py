@@ -16,9 +16,9 @@ from pathlib import Path
 
 from uamp_drake.part import DEFAULT_DENSITY, WRS_PART_NAMES, Part, PartError
 from uamp_drake.parts import plates, round_parts
-from uamp_drake.parts.export import MODELS_PARTS_DIR, export_part_models
+from uamp_drake.parts.export import default_export_dir, export_part_models
 
-__all__ = ["MODELS_PARTS_DIR", "PART_NAMES", "ensure_part_models", "export_part_models", "get_part"]
+__all__ = ["PART_NAMES", "default_export_dir", "ensure_part_models", "export_part_models", "get_part"]
 
 #: Part names in Table I column order.
 PART_NAMES: tuple[str, ...] = WRS_PART_NAMES
@@ -59,6 +59,8 @@ def get_part(name: str) -> Part:
                           density=DENSITIES[name])
 
 
-def ensure_part_models(names: tuple[str, ...] | None = None, out_dir: str | Path = MODELS_PARTS_DIR) -> dict[str, Path]:
-    """Generate the built-in parts' model files (deterministic; unchanged files are not rewritten)."""
-    return {n: export_part_models(get_part(n), out_dir) for n in (names or PART_NAMES)}
+def ensure_part_models(names: tuple[str, ...] | None = None, out_dir: str | Path | None = None) -> dict[str, Path]:
+    """Generate the built-in parts' model files into ``out_dir`` (default `default_export_dir`, the user cache);
+    deterministic, unchanged files are not rewritten."""
+    out = default_export_dir() if out_dir is None else out_dir
+    return {n: export_part_models(get_part(n), out) for n in (names or PART_NAMES)}

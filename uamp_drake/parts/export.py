@@ -19,10 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from uamp_drake.data_paths import cache_dir
 from uamp_drake.part import Part
 from uamp_drake.parts.collision import collision_hulls
-
-MODELS_PARTS_DIR = Path(__file__).resolve().parents[2] / "models" / "parts"
 
 
 def _write_atomic(path: Path, text: str) -> bool:
@@ -112,3 +111,10 @@ def export_part_models(part: Part, out_dir: str | Path, *, friction: float = 0.5
     sdf = out_dir / f"{part.name}.sdf"
     _write_atomic(sdf, _sdf_text(part, friction, uris))
     return sdf
+
+
+def default_export_dir() -> Path:
+    """Where `uamp_drake.parts.ensure_part_models` and ``uamp parts --export`` write by default: ``parts/`` in the user
+    cache (`uamp_drake.data_paths.cache_dir`), never inside the installed package."""
+    return cache_dir() / "parts"
+

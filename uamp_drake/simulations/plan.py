@@ -25,6 +25,7 @@ from uamp_drake.belief import PoseBelief
 from uamp_drake.camera import DEFAULT_LOOK_TARGET_W, default_camera
 from uamp_drake.errors import NoPlanError
 from uamp_drake.gripper import GripperModel
+from uamp_drake.part_options import add_part_arguments, part_from_args
 from uamp_drake.parts import get_part
 from uamp_drake.planner import (
     ACTION_SETS,
@@ -105,7 +106,7 @@ def register(subparsers: argparse._SubParsersAction) -> None:
     parser = subparsers.add_parser(
         "plan", help="plan for a part on the table and execute the best plan once",
         description=__doc__.split("\n\n")[1] if __doc__ else None)
-    parser.add_argument("--part", default="panel_bearing", help="built-in part name (default panel_bearing)")
+    add_part_arguments(parser)
     parser.add_argument("--record", default=None, metavar="FILE.html", help="write a Meshcat animation (HTML)")
     parser.add_argument("--seed", type=args_.seed, default=0, help="seed of the true pose, planner and estimator")
     parser.add_argument("--depth", type=args_.integer(1), default=2, help="maximum number of actions (default 2)")
@@ -123,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
     from uamp_drake.systems.ik import make_reachability_validity
     from uamp_drake.systems.plan_executor import PlanExecutor
 
-    part = get_part(args.part)
+    part = part_from_args(args, get_part)
     meshcat = None
     if args.record:
         from pydrake.geometry import StartMeshcat  # Drake loads when a simulation runs (see above)

@@ -184,11 +184,13 @@ PINNED_SCENES = {
 #: computed by the numpy implementation before the numba kernels (σ = 8 mm in x, y and 0.8 rad in yaw, world).
 #: motor and bearing have balanced particles: their values are for the per-particle coins (``balance_coins``) that
 #: replaced per-batch draws; with particle-parity coins all four scenes are bit-identical before and after.
+#: motor, bearing and idler_pin since issue 20 (N: no consistent contact): 34 particles whose pads entered the
+#: full mesh (0.08–6 mm, tests/test_pad_penetration.py) or missed it settle on the re-cut or fail.
 PINNED = {
-    "motor": (".............U..........................", [-9.423765201418, 15.557093569193, 5.853985935411]),
-    "bearing": ("." * 40, [3.408121549402, -64.080533651533, 21.855201163767]),
+    "motor": ("....N........UNN..U......U..U....N...N.U", [-9.270469148145, 20.489300095976, 6.960133440733]),
+    "bearing": ("....N.........NN.................N..N...", [5.872171839239, -66.054968369198, 20.632997645376]),
     "panel_bearing": ("..............T..........T......T....T..", [-18.835246448385, 14.931099870548, 14.843923082766]),
-    "idler_pin": ("....T.........TT.................T..T...", [11.427491208946, 46.1809993512, -17.041659451777]),
+    "idler_pin": ("....T..N.N....TT.................T..TN..", [12.882717930043, 47.955555239097, -17.367586467659]),
 }
 DIGEST_WEIGHTS = np.random.default_rng(0).standard_normal((3, 3, 4))
 
@@ -231,7 +233,9 @@ def test_linear_kernel_motion_matches_the_numpy_implementation():
     belief = PoseBelief(X_WO, np.diag([1e-6, 1e-6, 0.0, 0.0, 0.0, 0.05**2]), "W").transformed(se3.inverse(X_WG), "G")
     lin = grasp_update(get_part("motor"), belief, X_WG, mode="linear")
     _, digest = pose_digest(lin.belief.mean[None], [""])
-    np.testing.assert_allclose(digest, [-0.0299531583, -0.280786608489, -0.269198252571], rtol=0, atol=1e-9)
+    # Since issue 20 the pads close on the motor's body (18.6 mm from the centre), no longer on the pad strip's own
+    # edges (8.5 mm, 6 mm inside the motor).
+    np.testing.assert_allclose(digest, [-0.177894046788, 1.186774321795, 0.330887241152], rtol=0, atol=1e-9)
     std = np.sqrt(np.clip(np.diag(lin.belief.cov), 0, None))
     assert std[2] == pytest.approx(1e-3, rel=1e-9) and np.all(np.delete(std, 2) < 1e-12)  # only z_G stays open
 
@@ -311,15 +315,37 @@ def test_walk_over_the_first_events_decides_as_the_whole_walk():
         fd = float(rng.choice([-1.0, 1.0]))
         accept = float(rng.choice([0.0, 0.05, 0.3]))
         scratch = [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n)] * 2
-        whole, ok = _grasp_walk_events(P, n, pL0, pR0, fd, accept, 1e-12, *scratch, n)
+        sides = np.zeros(n, dtype=np.int64)  # no edge made by the cut
+        whole, ok = _grasp_walk_events(P, n, pL0, pR0, fd, accept, 1e-12, sides, *scratch, n)
         assert ok
-        assert _grasp_walk(P, n, pL0, pR0, fd, accept, 1e-12, *scratch) == whole
+        assert _grasp_walk(P, n, pL0, pR0, fd, accept, 1e-12, sides, *scratch) == whole
         for limit in (1, 2, 5, 8):
-            head, decided = _grasp_walk_events(P, n, pL0, pR0, fd, accept, 1e-12, *scratch, limit)
+            head, decided = _grasp_walk_events(P, n, pL0, pR0, fd, accept, 1e-12, sides, *scratch, limit)
             if decided:
                 decided_early += 1
                 assert head == whole
     assert decided_early > 50
+
+
+def test_walk_never_takes_an_edge_made_by_the_cut():
+    # Issue 20: an edge between two points on one vertical plane of the pad region is the cut's, not the part's.
+    # A rectangle 40 × 17 (the pad strip across a long part) turned by 1.2 rad: with its strip edges marked, the
+    # walk takes one of the part's edges (a quarter turn less than the strip's); unmarked, the strip's edges.
+    from uamp_drake.actions.grasp import _grasp_walk
+
+    c, s_ = np.cos(1.2), np.sin(1.2)
+    corners = np.array([[-20.0, -8.5], [20.0, -8.5], [20.0, 8.5], [-20.0, 8.5]])  # CCW; y = ±8.5: the strip
+    P = corners @ np.array([[c, s_], [-s_, c]])
+    n = 4
+    scratch = [np.zeros(n, dtype=np.int64), np.zeros(n, dtype=np.int64), np.zeros(n)] * 2
+    pL0, pR0 = int(np.argmin(P[:, 0])), int(np.argmax(P[:, 0]))
+    fd = 1.0 if P[pR0, 1] - P[pL0, 1] > 0.0 else -1.0
+    marked = np.array([1, 1, 2, 2], dtype=np.int64)  # corners 0, 1 on the plane y = -8.5, corners 2, 3 on y = 8.5
+    for sides, strip in ((np.zeros(n, dtype=np.int64), True), (marked, False)):
+        angle, _, h1, h2, _, ok = _grasp_walk(P, n, pL0, pR0, fd, 0.0, 1e-12, sides, *scratch)
+        assert ok
+        assert ({h1, h2} in ({0, 1}, {2, 3})) == strip
+        assert not (marked[h1] & marked[h2]) or strip
 
 
 @pytest.mark.parametrize("seed", range(6))

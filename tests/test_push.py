@@ -144,15 +144,17 @@ PINNED_SCENES = {
     "base": ([-0.1000194642, 0.0578207074, 0.0, 1.5707963268, 0.0, 0.0], [0.0, -0.0502793973, 0.0, 1.5707963268]),
 }
 #: (part, σ_xy [m], σ_yaw [rad]): per-particle reason codes ("." ok, g not reached, T cannot be pushed) and a
-#: weighted digest of the 40 poses X_GO, as computed by the numpy implementation before the numba kernels.
+#: weighted digest of the 40 poses X_GO, as computed by the numpy implementation before the numba kernels. motor
+#: and base since issue 20: 13 motor particles that ended 0.05–0.17 mm inside the face settle on the re-cut; 15
+#: base particles whose walk took an edge of the cut (not of the part) find the part's edge and are reached.
 PINNED = {
-    ("motor", 2e-3, 0.1): ("." * 40, [-7.968582571316, 18.125155716617, 8.446635596304]),
+    ("motor", 2e-3, 0.1): ("." * 40, [-7.988863130933, 18.184843703357, 8.476724614218]),
     ("bearing", 2e-3, 0.1): ("." * 40, [-34.348966793016, -50.878216090007, 45.487837418215]),
     ("shaft", 2e-3, 0.1): ("....g" + "." * 35, [-22.625284774498, 36.799654794196, -17.51131846771]),
-    ("base", 2e-3, 0.1): ("..............g..g..gg...g......g....g..",
-                          [27.997659871924, 32.115078900054, 3.70014446414]),
-    ("base", 8e-3, 0.8): ("g..gTTgTgTggggTTTg.TTgTTg.g.TgggTT.TTTTg",
-                          [16.753028545158, 24.377869811793, 4.678824473001]),
+    ("base", 2e-3, 0.1): ("..............g..g..g...................",
+                          [28.166225881912, 32.223186901499, 3.686326648782]),
+    ("base", 8e-3, 0.8): ("....TT.T.T....TTT..TT.TTg...T...TT.TTTT.",
+                          [18.664081438779, 25.56955836745, 4.43297570388]),
 }
 DIGEST_WEIGHTS = np.random.default_rng(0).standard_normal((3, 3, 4))
 
@@ -179,13 +181,13 @@ def test_kernel_outcomes_equal_the_numpy_implementation(name, sigma_xy, sigma_ya
     xi = np.random.default_rng(11).standard_normal((40, 6)) * np.array([sigma_xy, sigma_xy, 0, 0, 0, sigma_yaw])
     X_GO = se3.inverse(X_WG) @ se3.exp(xi) @ X_WO
     geom = part_geometry(get_part(name))
-    out, reasons, contacts = push_poses(geom, X_WG, X_GO, GripperModel(), Tolerances.for_size(geom.size),
-                                        split_coins=balance_coins(40, np.random.default_rng(3)))
+    out, reasons, rounds = push_poses(geom, X_WG, X_GO, GripperModel(), Tolerances.for_size(geom.size),
+                                      split_coins=balance_coins(40, np.random.default_rng(3)))
     codes, digest = pose_digest(out, reasons)
     assert codes == PINNED[(name, sigma_xy, sigma_yaw)][0]
     np.testing.assert_allclose(digest, PINNED[(name, sigma_xy, sigma_yaw)][1], rtol=0, atol=1e-7)
     assert np.allclose(out[reasons != ""], X_GO[reasons != ""])  # failed particles keep their pose
-    assert np.all(np.abs(contacts.fd) == 1.0)
+    assert all(np.all(np.abs(rnd.contacts.fd) == 1.0) for rnd in rounds)
 
 
 def test_linear_kernel_motion_matches_the_numpy_implementation():

@@ -60,6 +60,9 @@ class Tolerances:
         contact, two pad contacts exactly opposite). Just above float32 mesh noise (~6e-8·size), far below
         anything physical, so a particle is balanced only when rounding would otherwise decide its fate
         (ALGORITHMS.md §10.3); a larger band would flag ~1 % of the particles of any noisy belief.
+    penetration : float
+        Metres. Material of the part this far beyond a pad (the pushing face) at a predicted pose makes the
+        contact inconsistent (:mod:`._settle`): half of the 0.1 mm that counts as a pad inside the part.
     """
 
     tie: float
@@ -68,6 +71,7 @@ class Tolerances:
     flat_angle: float
     accept: float
     balance: float
+    penetration: float = 5e-5
 
     @classmethod
     @lru_cache(maxsize=256)  # frozen, so shared: one per part size
@@ -76,7 +80,7 @@ class Tolerances:
 
         ``tie`` = 1e-8·size and ``angle`` = 1e-9 rad (rounding noise), ``contact`` = 1e-4·size and
         ``flat_angle`` = 1e-4 rad (CAD coplanarity noise is 1e-7…1e-6 m on 0.05 m parts), ``accept`` =
-        min(1 mm, 2 %·size), ``balance`` = 1e-6·size.
+        min(1 mm, 2 %·size), ``balance`` = 1e-6·size, ``penetration`` = ``accept`` / 20.
         """
         if not np.isfinite(size) or size <= 0.0:
             raise ValueError(f"part size must be positive and finite, got {size}")
@@ -87,6 +91,7 @@ class Tolerances:
             flat_angle=1e-4,
             accept=min(1e-3, 0.02 * size),
             balance=1e-6 * size,
+            penetration=min(1e-3, 0.02 * size) / 20.0,
         )
 
     @classmethod
@@ -730,3 +735,15 @@ def caliper_row(P: np.ndarray, n: int, p0: int, fd: float, sign: float, pos: np.
             return k
         pos[k], nxt[k], alpha[k] = a, b, turn
     return min(n, limit)
+
+
+@numba.njit(**_JIT)
+def cut_sides(planes: np.ndarray, vertical: np.ndarray, p: np.ndarray, tol: float) -> int:
+    """Bit mask of the vertical region planes (``planes (P, 4)``, ``n·x + d >= 0`` inside, object frame;
+    ``vertical (P,)``) on which the cut point ``p (3,)`` lies, to ``tol``. Two hull vertices of the cut's vertical
+    projection that share a bit bound an edge made by the cut (the part goes on beyond it), not by the part."""
+    bits = 0
+    for k in range(planes.shape[0]):
+        if vertical[k] and abs(planes[k, 0] * p[0] + planes[k, 1] * p[1] + planes[k, 2] * p[2] + planes[k, 3]) <= tol:
+            bits |= 1 << k
+    return bits

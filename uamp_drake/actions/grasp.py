@@ -7,11 +7,24 @@ one pad with the opposite contact inside that edge's span (phase 3). It then tur
 point touches a pad (phase 4), and is stable iff the convex hulls of the points on the two pads intersect
 (phase 5). The pads centre the part, the CoG keeps its coordinate along the pads and the lowest point its height.
 
+The cut is taken at the particle's pose, but the pad region is fixed to the gripper: as the part turns, material
+enters and leaves it. Two departures from the reference (issue 20, :mod:`._settle`) keep the predicted pose
+physical: (1) an edge of the projected cut whose ends lie on a common *vertical* plane of the region (the pad
+strip's sides, or the tip plane of a side grasp) is made by the cut, not by the part, and is never accepted as
+flat on a pad (the reference turns such a cut by ~90° until those edges lie on the pads, while the material
+beyond them reaches past the pads); where the cut offers no accepted edge, the part turns to the first edge of the
+part that lies flat on a pad and the walk continues from there with a new cut; (2) a predicted pose is accepted
+only where the cut *at that pose* lies between the pads (to ``Tolerances.penetration``) and still passes phase 5;
+otherwise the grasp is evaluated again from that pose, at most :data:`._settle.MAX_ROUNDS` times, and a particle
+that reaches no consistent contact fails with "No consistent contact between the pads". The linearised mode runs
+the same rounds on its single pose and chains their Jacobians.
+
 Frames: ``X_WG`` is the gripper pose when the fingers close (y_G, the closing axis, must be horizontal); the
 belief is ``X_GO`` relative to that G, and so is the result (the part is held).
 
 Failures (ALGORITHMS.md §2.6): "The object cannot be grasped" (nothing between the pads, or wider than the
-opening), "Unstable after gripping", "Invalid gripper transform", "Balanced at the first rotation".
+opening), "Unstable after gripping", "Invalid gripper transform", "Balanced at the first rotation"; and ours, "No
+consistent contact between the pads" (above).
 Unlike the reference (checks off in particle mode), unstable and undetermined particles are flagged, so an
 action that might drop the part is invalid for the planner.
 
@@ -67,7 +80,8 @@ from uamp_drake.actions._cut import cut_checked
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import _hull_rows, hull_2d_checked
 from uamp_drake.actions._parallel import block, row_chunks
-from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes
+from uamp_drake.actions._settle import Round, linear_chain, settle
+from uamp_drake.actions.push import INVALID_TRANSFORM, horizontal_frame, region_planes, region_vertical
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.se3 import _JIT
@@ -76,10 +90,13 @@ CANNOT_GRASP = "The object cannot be grasped"
 UNSTABLE = "Unstable after gripping"
 BALANCED_FIRST = "Balanced at the first rotation"
 BALANCED_SECOND = "Balanced at the second rotation"  # kept for callers; grasp no longer fails with it
+#: No pose within :data:`._settle.MAX_ROUNDS` re-cuts at which the pads hold the part without entering it.
+NO_CONSISTENT_CONTACT = "No consistent contact between the pads"
 
 
-_OK, _UNSTABLE, _CANNOT, _BALANCED = 0, 1, 2, 3
-_REASONS = np.array(["", UNSTABLE, CANNOT_GRASP, BALANCED_FIRST], dtype=object)
+_OK, _UNSTABLE, _CANNOT, _BALANCED, _STEP = 0, 1, 2, 3, 4
+#: ``_STEP``: turned to the first edge of the part flat on a pad, to be re-cut and continued (:func:`._settle.settle`).
+_REASONS = np.array(["", UNSTABLE, CANNOT_GRASP, BALANCED_FIRST, NO_CONSISTENT_CONTACT], dtype=object)
 #: Integer fields of a branch outcome: contact points (indices into the cut), fourth contact on the t1 pad, lowest
 #: hull vertex after the rotation, whether the walk found a configuration.
 _T1, _T2, _T3, _T4, _SAME, _LOW, _WALK_OK = range(7)
@@ -202,9 +219,11 @@ def _grasp_motions(p, c, low1_z, low2, side, fd, sigma2, same_pad, has_t4, x_cen
 
 
 @numba.njit(**_JIT)
-def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR):
+def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, cut_side, posL, nxtL, aL, posR, nxtR, aR):
     """Phases 2–3 on one CCW hull ``P[:n]``: both pads walk around it until an edge lies flat on a pad with the
-    opposite contact inside that edge's span (ALGORITHMS.md §4.3 step 5).
+    opposite contact inside that edge's span (ALGORITHMS.md §4.3 step 5). An edge whose ends lie on a common
+    vertical plane of the pad region (``cut_side[i] & cut_side[j]``, bit masks of those planes per hull vertex,
+    :func:`._geometry.cut_sides`) is made by the cut, not by the part, and is never accepted as flat.
 
     Rotating-calipers form of the reference's walk: every edge of each pad's chain is an event at the angle that
     makes it flat; the opposite contact at that angle is the opposite chain advanced past all its earlier events
@@ -215,14 +234,15 @@ def _grasp_walk(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
     """
     limit = geo.WALK_FIRST
     while True:
-        result, decided = _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR, limit)
+        result, decided = _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, cut_side, posL, nxtL, aL, posR, nxtR,
+                                             aR, limit)
         if decided:
             return result
         limit = n
 
 
 @numba.njit(**_JIT)
-def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR, limit):
+def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, cut_side, posL, nxtL, aL, posR, nxtR, aR, limit):
     """:func:`_grasp_walk` over the first ``limit`` events of each pad: ``(result, decided)``, ``decided`` False
     when the outcome depends on events beyond them (then the caller evaluates all)."""
     nl = geo.caliper_row(P, n, pL0, fd, 1.0, posL, nxtL, aL, limit)
@@ -242,7 +262,7 @@ def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nx
         yl = fd * (sn * P[posL[k], 0] + cs * P[posL[k], 1])
         ynl = fd * (sn * P[nxtL[k], 0] + cs * P[nxtL[k], 1])
         yr = fd * (sn * P[o, 0] + cs * P[o, 1])
-        if yl - accept <= yr and yr <= ynl + accept and yl + tie < ynl:
+        if yl - accept <= yr and yr <= ynl + accept and yl + tie < ynl and not cut_side[posL[k]] & cut_side[nxtL[k]]:
             kl = k
             h3 = o
             break
@@ -262,7 +282,7 @@ def _grasp_walk_events(P, n, pL0, pR0, fd, accept, tie, posL, nxtL, aL, posR, nx
         yr = fd * (sn * P[posR[k], 0] + cs * P[posR[k], 1])
         ynr = fd * (sn * P[nxtR[k], 0] + cs * P[nxtR[k], 1])
         yl = fd * (sn * P[o, 0] + cs * P[o, 1])
-        if ynr - accept <= yl and yl <= yr + accept and ynr + tie < yr:
+        if ynr - accept <= yl and yl <= yr + accept and ynr + tie < yr and not cut_side[posR[k]] & cut_side[nxtR[k]]:
             return (aR[k], 1.0, posR[k], nxtR[k], o, True), True
     else:
         if not whole_r:  # right events beyond the computed ones may precede the accepted left one
@@ -391,16 +411,20 @@ def _extreme_points(points, cnt, tie) -> int:
 
 
 @numba.njit(**_JIT)
-def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie, angle_tol, flat, accept, balance,
-                code, need_alt, idx, val, motion, low1):
+def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, pts_O, planes, vertical, x_center, max_opening, tie, angle_tol,
+                flat, accept, balance, code, need_alt, idx, val, motion, low1):
     """Phases 2–5 and the motion of every particle (compiled loop over the rows).
 
     ``u (N, M, 3)`` are the cut points in W' (pads closing along x, z up), ``mask (N, M)`` which exist, ``hidx,
     hn`` their projected CCW hulls, ``C (N, 4, 4)`` the object poses in W', ``hull_O (K, 3)`` and ``cog_O (3,)``
-    the part's hull vertices and CoG. Per row: ``code (N, 2)`` (``_OK``, ``_UNSTABLE``, ``_CANNOT``), ``idx (N,
-    2, 7)`` and ``val (N, 2, 4)`` the branch fields, ``motion (N, 2, 4, 4)``, ``low1 (N,)`` the lowest hull
-    vertex before. Slot 0 is the outcome for the sense of the pads' lever arm, slot 1 (rows ``need_alt``: a
-    balanced start that does not end flat at once) the opposite sense.
+    the part's hull vertices and CoG, ``pts_O (N, M, 3)`` the cut points in the object frame, ``planes (N, P, 4)``
+    the region's planes there and ``vertical (P,)`` which are vertical (:func:`._geometry.cut_sides`). Per row:
+    ``code (N, 2)`` (``_OK``, ``_UNSTABLE``, ``_CANNOT``, ``_STEP``), ``idx (N, 2, 7)`` and ``val (N, 2, 4)`` the
+    branch fields, ``motion (N, 2, 4, 4)``, ``low1 (N,)`` the lowest hull vertex before. Slot 0 is the outcome for
+    the sense of the pads' lever arm, slot 1 (rows ``need_alt``: a balanced start that does not end flat at once)
+    the opposite sense. Where no edge of the cut is accepted and the cut changes as the part turns (a vertical
+    plane), the part turns to the cut's first flat edge of the part (phase 2 only) and the row is ``_STEP``:
+    re-cut and continued (:func:`._settle.settle`).
     """
     n_rows, m = mask.shape
     k_hull = hull_O.shape[0]
@@ -417,6 +441,10 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
     pad = np.empty((2, m, 2))
     a2 = np.empty(3)
     c_w = np.empty(3)
+    side_bits = np.empty(m, dtype=np.int64)
+    turns_cut = False  # the cut changes as the part turns about the vertical (a vertical region plane)
+    for k in range(vertical.shape[0]):
+        turns_cut = turns_cut or vertical[k]
     for r in range(n_rows):
         need_alt[r] = False
         code[r, :] = _OK
@@ -441,6 +469,7 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
         for i in range(n):
             P[i, 0], P[i, 1] = u[r, hidx[r, i], 0], u[r, hidx[r, i], 1]
             hx_min, hx_max = min(hx_min, P[i, 0]), max(hx_max, P[i, 0])
+            side_bits[i] = geo.cut_sides(planes[r], vertical, pts_O[r, hidx[r, i]], tie)
         L0, R0 = -1, -1
         for i in range(n):
             if P[i, 0] <= hx_min + tie and (L0 < 0 or P[i, 1] < P[L0, 1]):
@@ -451,12 +480,20 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
         fd = 1.0 if delta > 0.0 else -1.0
         balanced = abs(delta) < balance
         if balanced:  # no torque: a sense in which nothing needs to turn is not a bifurcation, take it
-            a_cur, _, _, _, _, ok_cur = _grasp_walk(P, n, L0, R0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
-            a_alt, _, _, _, _, ok_alt = _grasp_walk(P, n, L0, R0, -fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
+            a_cur, _, _, _, _, ok_cur = _grasp_walk(P, n, L0, R0, fd, accept, tie, side_bits, posL, nxtL, aL, posR,
+                                                    nxtR, aR)
+            a_alt, _, _, _, _, ok_alt = _grasp_walk(P, n, L0, R0, -fd, accept, tie, side_bits, posL, nxtL, aL, posR,
+                                                    nxtR, aR)
             if not (ok_cur and a_cur < flat) and ok_alt and a_alt < flat:
                 fd = -fd
         for slot in range(2):
-            angle, side, h1, h2, h3, ok = _grasp_walk(P, n, L0, R0, fd, accept, tie, posL, nxtL, aL, posR, nxtR, aR)
+            angle, side, h1, h2, h3, ok = _grasp_walk(P, n, L0, R0, fd, accept, tie, side_bits, posL, nxtL, aL, posR,
+                                                      nxtR, aR)
+            step = False
+            if not ok and turns_cut:  # no edge of this cut holds: turn to its first flat edge, re-cut there
+                angle, side, h1, h2, h3, ok = _grasp_walk(P, n, L0, R0, fd, np.inf, tie, side_bits, posL, nxtL, aL,
+                                                          posR, nxtR, aR)
+                ok = step = ok and angle >= flat
             out, ix, vl = motion[r, slot], idx[r, slot], val[r, slot]
             vl[_SIDE], vl[_FD], vl[_SIGMA2], vl[_ANGLE] = side, fd, 1.0, angle
             ix[:] = 0
@@ -478,8 +515,10 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
                 norm = np.sqrt(e0 * e0 + e1 * e1 + e2 * e2)
                 norm = norm if norm > 0.0 else 1.0
                 a2[0], a2[1], a2[2] = e0 / norm, e1 / norm, e2 / norm
-                sigma2, t4, same = _phase4(ur, mask[r], (r0[t1], r1[t1], r2[t1]), (r0[t3], r1[t3], r2[t3]), a2, side,
-                                           tie, angle_tol, flat, balance, cand)
+                sigma2, t4, same = 1.0, -1, True  # a step: no second turn
+                if not step:
+                    sigma2, t4, same = _phase4(ur, mask[r], (r0[t1], r1[t1], r2[t1]), (r0[t3], r1[t3], r2[t3]), a2,
+                                               side, tie, angle_tol, flat, balance, cand)
                 _grasp_rotation(u[r, t1], u[r, t2], u[r, t3], u[r, max(t4, 0)], side, fd, sigma2, same, t4 >= 0,
                                 out[:3, :3])
                 low = 0  # the rotation does not depend on the height term: the lowest hull point after it
@@ -498,7 +537,9 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
                 o0, o1, o2, o3 = out[0, 0], out[0, 1], out[0, 2], out[0, 3]
                 for j in range(m):
                     fx[j] = o0 * u0[j] + o1 * u1[j] + o2 * u2[j] + o3
-                if _pads_intersect(fx, ut, out, mask[r], side < 0.0, fx[t1], fx[t3], accept, angle_tol, tie, pad):
+                if step:
+                    code[r, slot] = _STEP
+                elif _pads_intersect(fx, ut, out, mask[r], side < 0.0, fx[t1], fx[t3], accept, angle_tol, tie, pad):
                     code[r, slot] = _OK
             if slot == 1 or not balanced or (ok and angle < flat):
                 break
@@ -507,18 +548,18 @@ def _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie,
 
 
 @numba.njit(parallel=True, cache=True)
-def _grasp_chunks(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie, angle_tol, flat, accept, balance,
-                  code, need_alt, idx, val, motion, low1, chunks):
+def _grasp_chunks(u, mask, hidx, hn, C, hull_O, cog_O, pts_O, planes, vertical, x_center, max_opening, tie, angle_tol,
+                  flat, accept, balance, code, need_alt, idx, val, motion, low1, chunks):
     """:func:`_grasp_rows` over ``chunks`` blocks of rows in parallel threads (:mod:`._parallel`)."""
     if chunks == 1:
-        _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, x_center, max_opening, tie, angle_tol, flat, accept, balance,
-                    code, need_alt, idx, val, motion, low1)
+        _grasp_rows(u, mask, hidx, hn, C, hull_O, cog_O, pts_O, planes, vertical, x_center, max_opening, tie,
+                    angle_tol, flat, accept, balance, code, need_alt, idx, val, motion, low1)
         return
     for c in numba.prange(chunks):
         lo, hi = block(mask.shape[0], chunks, c)
-        _grasp_rows(u[lo:hi], mask[lo:hi], hidx[lo:hi], hn[lo:hi], C[lo:hi], hull_O, cog_O, x_center, max_opening,
-                    tie, angle_tol, flat, accept, balance, code[lo:hi], need_alt[lo:hi], idx[lo:hi], val[lo:hi],
-                    motion[lo:hi], low1[lo:hi])
+        _grasp_rows(u[lo:hi], mask[lo:hi], hidx[lo:hi], hn[lo:hi], C[lo:hi], hull_O, cog_O, pts_O[lo:hi],
+                    planes[lo:hi], vertical, x_center, max_opening, tie, angle_tol, flat, accept, balance,
+                    code[lo:hi], need_alt[lo:hi], idx[lo:hi], val[lo:hi], motion[lo:hi], low1[lo:hi])
 
 
 def grasp_poses(
@@ -534,14 +575,17 @@ def grasp_poses(
 ):
     """Grasp a batch of object poses ``X_GO (N, 4, 4)``.
 
+    Each particle is evaluated with the cut at its start pose, then again from its predicted pose until that pose
+    is consistent (:func:`._settle.settle`: no material of the region at the predicted pose beyond the pads, and
+    the pads still hold it); a particle that reaches no consistent pose fails with :data:`NO_CONSISTENT_CONTACT`.
     A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: by its coin
     in ``split_coins (N,)``, :func:`~uamp_drake.actions._geometry.balance_coins`, else by particle parity) or
     fails with "Balanced at the first rotation" (``"fail"``, the linearised mode's single pose).
 
     Returns
     -------
-    X_GO_new : (N, 4, 4), reasons : (N,) object ("" = ok), and the :class:`FixedContacts` used by the linear mode
-    (None for an invalid gripper transform).
+    X_GO_new : (N, 4, 4), reasons : (N,) object ("" = ok), and the rounds (:class:`._settle.Round`, contacts
+    :class:`FixedContacts`) used by the linear mode (None for an invalid gripper transform).
     """
     if on_balance not in ("split", "fail"):
         raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
@@ -549,6 +593,79 @@ def grasp_poses(
     G_W = horizontal_frame(X_WG, 0 if legacy_x_closing else 1)
     if G_W is None:
         return X_GO.copy(), np.full(n, INVALID_TRANSFORM, dtype=object), None
+
+    def step(X: np.ndarray, coins: np.ndarray | None, again: bool = False):
+        return _grasp_round(geom, G_W, X, gripper, tol, legacy_x_closing, on_balance, coins)
+
+    if legacy_x_closing:  # no cut: the hull turns as a whole, nothing enters or leaves the pads
+        out, reasons, fixed = step(X_GO, split_coins)
+        return out, reasons, (Round(np.arange(n), X_GO, fixed),)
+
+    def consistent(X: np.ndarray, fixed: FixedContacts, local: np.ndarray) -> np.ndarray:
+        return pads_clear(geom, G_W, X, fixed.points[local][:, [0, 2]], gripper, tol)
+
+    return settle(step, consistent, X_GO, split_coins, NO_CONSISTENT_CONTACT)
+
+
+def _pad_region(gripper: GripperModel) -> list[tuple[int, float, float]]:
+    """The gripper-frame bounds of the pad region (:func:`.push.region_planes`): ``x_min <= x_G <= reach``,
+    ``|z_G| <= pad_width / 2``."""
+    return [(0, gripper.x_min, gripper.reach), (2, -gripper.half_width, gripper.half_width)]
+
+
+def _grasp_cut(geom: geo.PartGeometry, X_GO: np.ndarray, C: np.ndarray, gripper: GripperModel, tol: geo.Tolerances,
+               chunks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The cut of the mesh by the pad region at the poses ``X_GO`` (object frame; ``C`` the same poses in W'):
+    points, mask, the points redundant for the hull of the vertical projection (:func:`._cut.cut`) and the
+    region's planes ``(N, P, 4)`` (object frame)."""
+    vertices, edges, faces = geom.cut_mesh
+    planes = region_planes(X_GO, _pad_region(gripper))
+    pts, mask, redundant = cut_checked(vertices, edges, faces, planes, None, geo.common_row(C, 2), tol.tie, False,
+                                       chunks, geom.flat_edges)
+    return pts, mask, redundant, planes
+
+
+def pads_clear(geom: geo.PartGeometry, G_W: np.ndarray, X_GO: np.ndarray, contacts_O: np.ndarray,
+               gripper: GripperModel, tol: geo.Tolerances) -> np.ndarray:
+    """Whether the grasped poses ``X_GO (N, 4, 4)`` are consistent: the cut at those poses lies between the pads
+    (the planes through the contacts ``contacts_O (N, 2, 3)``, object frame) to ``Tolerances.penetration``, and the
+    hulls of its points on the two pads intersect (phase 5). ``(N,)`` bool."""
+    n = len(X_GO)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    chunks = row_chunks(n)
+    C = geo.in_frame(G_W, X_GO)
+    pts, mask, _, _ = _grasp_cut(geom, X_GO, C, gripper, tol, chunks)
+    u = geo.transform_batch(C, pts, chunks)
+    x = geo.transform_batch(C, np.ascontiguousarray(contacts_O, dtype=np.float64), chunks)[:, :, 0]
+    ok = np.empty(n, dtype=np.bool_)
+    _clear_rows(u, np.ascontiguousarray(mask), x.min(axis=1), x.max(axis=1), tol.penetration, tol.accept, tol.angle,
+                tol.tie, ok)
+    return ok
+
+
+@numba.njit(**_JIT)
+def _clear_rows(u, mask, xl, xr, depth, accept, angle_tol, tie, ok) -> None:
+    """:func:`pads_clear` on the cut points ``u (N, M, 3)`` in W' (``mask (N, M)``) and the pad planes x = ``xl``,
+    ``xr`` ``(N,)``: no point beyond a pad by more than ``depth``, and :func:`_pads_intersect` -> ``ok (N,)``."""
+    m = u.shape[1]
+    ut, fx, pad = np.empty((3, m)), np.empty(m), np.empty((2, m, 2))
+    eye = np.eye(4)
+    for r in range(u.shape[0]):
+        clear = True
+        for j in range(m):
+            ut[0, j], ut[1, j], ut[2, j] = u[r, j, 0], u[r, j, 1], u[r, j, 2]
+            fx[j] = u[r, j, 0]
+            if mask[r, j] and (fx[j] < xl[r] - depth or fx[j] > xr[r] + depth):
+                clear = False
+        ok[r] = clear and _pads_intersect(fx, ut, eye, mask[r], True, xl[r], xr[r], accept, angle_tol, tie, pad)
+
+
+def _grasp_round(geom: geo.PartGeometry, G_W: np.ndarray, X_GO: np.ndarray, gripper: GripperModel,
+                 tol: geo.Tolerances, legacy_x_closing: bool, on_balance: str, split_coins: np.ndarray | None):
+    """One evaluation of the grasp model on ``X_GO (N, 4, 4)`` with the cut at those poses (phases 1–5 and the
+    balanced starts); the pads' rotated world frame ``G_W``. Returns poses, reasons and :class:`FixedContacts`."""
+    n = len(X_GO)
     C = geo.in_frame(G_W, X_GO)
     chunks = row_chunks(n)
     if legacy_x_closing:
@@ -556,12 +673,10 @@ def grasp_poses(
         mask = np.ones(pts.shape[:2], dtype=bool)
         u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask
+        planes, vertical = np.zeros((n, 0, 4)), np.zeros(0, dtype=np.bool_)
     else:
-        vertices, edges, faces = geom.cut_mesh
-        hw = gripper.half_width
-        bounds = [(0, gripper.x_min, gripper.reach), (2, -hw, hw)]
-        pts, mask, redundant = cut_checked(vertices, edges, faces, region_planes(X_GO, bounds), None,
-                                           geo.common_row(C, 2), tol.tie, False, chunks, geom.flat_edges)
+        pts, mask, redundant, planes = _grasp_cut(geom, X_GO, C, gripper, tol, chunks)
+        vertical = region_vertical(G_W, _pad_region(gripper))
         u = geo.transform_batch(C, pts, chunks)
         hull_mask = mask & ~redundant  # points that change no vertex of the projected hull
     # Projected hull (CCW), for all particles at once.
@@ -573,9 +688,9 @@ def grasp_poses(
     motion = np.zeros((n, 2, 4, 4))
     low1 = np.zeros(n, dtype=np.int64)
     max_opening = np.inf if legacy_x_closing else gripper.max_opening
-    _grasp_chunks(u, np.ascontiguousarray(mask), hidx, hn, C, geom.hull_vertices, geom.cog, G_W[0, 3], max_opening,
-                  tol.tie, tol.angle, tol.flat_angle, tol.accept, tol.balance, code, need_alt, idx, val, motion, low1,
-                  chunks)
+    _grasp_chunks(u, np.ascontiguousarray(mask), hidx, hn, C, geom.hull_vertices, geom.cog, pts, planes, vertical,
+                  G_W[0, 3], max_opening, tol.tie, tol.angle, tol.flat_angle, tol.accept, tol.balance, code, need_alt,
+                  idx, val, motion, low1, chunks)
 
     # A balanced start that does not end flat in either sense: if both senses lead to equivalent poses (a round
     # or symmetric part), the choice is immaterial: take the smaller turn. Otherwise the outcome is undetermined.
@@ -588,7 +703,7 @@ def grasp_poses(
         slot[bal[use_alt]] = 1
 
     chosen = geo.chosen_codes(code, slot)
-    out = geo.moved_rows(G_W, motion, slot, C, X_GO, chosen != _OK)
+    out = geo.moved_rows(G_W, motion, slot, C, X_GO, (chosen != _OK) & (chosen != _STEP))
     return out, _REASONS[chosen], FixedContacts(pts, idx, val, slot, low1, geom.hull_vertices, G_W)
 
 
@@ -634,24 +749,31 @@ def grasp_update(
     X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
     if mode == "linear":
         mean = belief_GO.mean
-        out, reasons, fixed = grasp_poses(
+        out, reasons, rounds = grasp_poses(
             geom, X_WG, mean[None], gripper, tol, legacy_x_closing=legacy_x_closing, on_balance="fail"
         )
         if reasons[0]:
             return linear_result(None, None, str(reasons[0]))
-        G_W = fixed.G_W
-        C_b = G_W @ geo.lie_perturbations(mean)
-        p = geo.transform_points(C_b, np.repeat(fixed.points, 6, axis=0))
-        c = geo.transform_points(C_b, geom.cog[None, None])[:, 0]
-        low1 = geo.transform_points(C_b, fixed.low1[:, None].repeat(6, axis=0))[:, 0, 2]
-        low2 = geo.transform_points(C_b, fixed.low2[:, None].repeat(6, axis=0))[:, 0]
-        side, fd, sigma2, same_pad, has_t4 = (v[0] for v in fixed.choices)
-        motion = np.empty((6, 4, 4), dtype=complex)
-        _grasp_motions(p, c, low1, low2, float(side), float(fd), float(sigma2), bool(same_pad), bool(has_t4),
-                       float(G_W[0, 3]), motion)
-        jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
+        jac = linear_chain(rounds, lambda rnd, X_out: _round_jacobian(geom, rnd, X_out), out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles, coins = sample_particles(belief_GO, n_particles, rng)
     out, reasons, _ = grasp_poses(geom, X_WG, particles, gripper, tol, legacy_x_closing=legacy_x_closing,
                                   split_coins=coins)
     return fit_result(out, reasons, belief_GO.mean)
+
+
+def _round_jacobian(geom: geo.PartGeometry, rnd: Round, X_out: np.ndarray) -> np.ndarray:
+    """``(6, 6)`` Jacobian of one round of a single pose (start ``rnd.X_GO[0]``, outcome ``X_out``) with its contacts
+    and discrete choices fixed: the motion formula on complex-step perturbations of the start."""
+    fixed, mean = rnd.contacts, rnd.X_GO[0]
+    G_W = fixed.G_W
+    C_b = G_W @ geo.lie_perturbations(mean)
+    p = geo.transform_points(C_b, np.repeat(fixed.points, 6, axis=0))
+    c = geo.transform_points(C_b, geom.cog[None, None])[:, 0]
+    low1 = geo.transform_points(C_b, fixed.low1[:, None].repeat(6, axis=0))[:, 0, 2]
+    low2 = geo.transform_points(C_b, fixed.low2[:, None].repeat(6, axis=0))[:, 0]
+    side, fd, sigma2, same_pad, has_t4 = (v[0] for v in fixed.choices)
+    motion = np.empty((6, 4, 4), dtype=complex)
+    _grasp_motions(p, c, low1, low2, float(side), float(fd), float(sigma2), bool(same_pad), bool(has_t4),
+                   float(G_W[0, 3]), motion)
+    return geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, X_out)

@@ -7,13 +7,24 @@ one contact, the part turns about the vertical), until an edge of the cut's proj
 the CoG's projection between its ends (phase 3: pure translation). The CoG keeps its coordinate along the face;
 height, roll and pitch are unchanged.
 
+As for the grasp (:mod:`.grasp`, issue 20, :mod:`._settle`), the cut is taken at the particle's pose while the
+pushed region is fixed to the gripper: an edge of the projected cut whose ends lie on a common vertical plane of
+the region (the sides of the closed fingers' strip) is never accepted as the contact edge; where the cut offers no
+accepted edge, the part turns to its first edge flat on the face and the walk continues from there with a new cut;
+and a predicted pose is accepted only where the cut at that pose lies ahead of the face (to
+``Tolerances.penetration``) with the CoG's projection between the ends of the contact on it; otherwise the push
+is evaluated again from that pose (the face at its final position, so "gripper does not reach the object" does
+not apply), at most :data:`._settle.MAX_ROUNDS` times, else "No consistent contact with the pushing face". The
+linearised mode chains the Jacobians of its rounds.
+
 Frames: ``X_WG`` is the gripper pose at the **end** of the push; the belief is ``X_GO`` relative to that G, and so
 is the result (the part is left on the table; convert with ``belief.transformed(X_WG, "W")``).
 
 Failures per particle (ALGORITHMS.md §2.6): "The object cannot be pushed, center_y: …" (CoG outside the face's
 width or nothing in the region), "center of gravity is out of the convex hull" (no edge of the cut hull has the
 CoG between its ends), "gripper does not reach the object" (the contact edge lies beyond the face's final
-position), "Invalid gripper transform" (z_G not horizontal, all particles), "Balanced at the first rotation".
+position), "Invalid gripper transform" (z_G not horizontal, all particles), "Balanced at the first rotation"; and
+ours, "No consistent contact with the pushing face" (above).
 
 Fixes of the reference (ALGORITHMS.md §10.3–10.4): the projected hull of the cut is built for all particles at
 once (:func:`._hull.hull_2d`) and the walk is evaluated over its edges as rotating calipers (:func:`_push_walk`,
@@ -43,6 +54,7 @@ from uamp_drake.actions._cut import cut_checked, silhouette_candidates
 from uamp_drake.actions._fit import fit_result, linear_result, sample_particles, validate_inputs
 from uamp_drake.actions._hull import hull_2d_checked
 from uamp_drake.actions._parallel import block, row_chunks
+from uamp_drake.actions._settle import Round, linear_chain, settle
 from uamp_drake.actions.result import ActionResult
 from uamp_drake.gripper import DEFAULT_GRIPPER, GripperModel
 from uamp_drake.se3 import _JIT
@@ -51,6 +63,8 @@ INVALID_TRANSFORM = "Invalid gripper transform"
 COG_OUTSIDE = "center of gravity is out of the convex hull"
 NOT_REACHED = "gripper does not reach the object"
 BALANCED = "Balanced at the first rotation"
+#: No pose within :data:`._settle.MAX_ROUNDS` re-cuts at which the face pushes the part without entering it.
+NO_CONSISTENT_CONTACT = "No consistent contact with the pushing face"
 
 
 def cannot_push(center_y: float) -> str:
@@ -90,6 +104,13 @@ def region_planes(X_GO: np.ndarray, bounds: list[tuple[int, float, float]]) -> n
     return planes
 
 
+def region_vertical(G_W: np.ndarray, bounds: list[tuple[int, float, float]]) -> np.ndarray:
+    """``(P,)`` whether each plane of :func:`region_planes` for ``bounds`` is vertical: its gripper axis is
+    horizontal in the world (``G_W``: the gripper pose or its rotated world frame W', to 1e-9)."""
+    sides = _sides(tuple(bounds))
+    return np.abs(G_W[2, sides[:, 0].astype(np.int64)]) < 1e-9
+
+
 @lru_cache(maxsize=64)
 def _sides(bounds: tuple[tuple[int, float, float], ...]) -> np.ndarray:
     """The (axis, sign, limit) rows ``(S, 3)`` of :func:`region_planes` for ``bounds`` (read-only, one per gripper
@@ -112,8 +133,9 @@ def _region_planes(X_GO, sides, out) -> None:
             out[n, k, 3] = X_GO[n, axis, 3] * sign - sign * limit
 
 
-_OK, _COG_OUTSIDE, _NOT_REACHED, _BALANCED = 0, 1, 2, 3
-_REASONS = np.array(["", COG_OUTSIDE, NOT_REACHED, BALANCED], dtype=object)
+_OK, _COG_OUTSIDE, _NOT_REACHED, _BALANCED, _STEP = 0, 1, 2, 3, 4
+#: ``_STEP``: turned to the cut's first flat edge of the part, to be re-cut and continued (:func:`._settle.settle`).
+_REASONS = np.array(["", COG_OUTSIDE, NOT_REACHED, BALANCED, NO_CONSISTENT_CONTACT], dtype=object)
 
 
 @dataclass(frozen=True)
@@ -196,11 +218,13 @@ def _push_motions(u1, u2, c2, fd, x_face, out) -> None:
 
 
 @numba.njit(**_JIT)
-def _push_walk(P, n, L0, cx, cy, fd, accept, tie, pos, nxt, alpha):
+def _push_walk(P, n, L0, cx, cy, fd, accept, tie, cut_side, pos, nxt, alpha):
     """Phases 2–3 on one CCW hull ``P[:n]``: the first edge from the first contact ``L0`` (in the sense ``fd``)
     that lies on the face with the CoG's projection ``(cx, cy)`` between its ends (ALGORITHMS.md §5.3 step 4),
     over the rotating-calipers events (one turn at most; the first ``geo.WALK_FIRST`` events, then the others if
-    none of those is accepted). Returns (alpha, L, nl, ok) with hull positions."""
+    none of those is accepted). An edge whose ends share a bit of ``cut_side`` (a vertical region plane,
+    :func:`._geometry.cut_sides`) is made by the cut and never accepted. Returns (alpha, L, nl, ok) with hull
+    positions."""
     done, limit = 0, geo.WALK_FIRST
     while True:
         count = geo.caliper_row(P, n, L0, fd, 1.0, pos, nxt, alpha, limit)
@@ -210,7 +234,7 @@ def _push_walk(P, n, L0, cx, cy, fd, accept, tie, pos, nxt, alpha):
             yl = fd * (sn * P[pos[k], 0] + cs * P[pos[k], 1])
             yn = fd * (sn * P[nxt[k], 0] + cs * P[nxt[k], 1])
             yc = fd * (sn * cx + cs * cy)
-            if yl - accept <= yc and yc <= yn + accept and yl + tie < yn:
+            if yl - accept <= yc and yc <= yn + accept and yl + tie < yn and not cut_side[pos[k]] & cut_side[nxt[k]]:
                 return alpha[k], pos[k], nxt[k], True
         if count < limit or limit >= n:  # the whole chain
             return 0.0, L0, L0, False
@@ -218,10 +242,16 @@ def _push_walk(P, n, L0, cx, cy, fd, accept, tie, pos, nxt, alpha):
 
 
 @numba.njit(**_JIT)
-def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, code, need_alt, t, val, motion):
+def _push_rows(u, hidx, hn, c2, skip, pts_O, planes, vertical, x_face, x_reach, tie, angle_flat, accept, balance, code,
+               need_alt, t, val, motion):
     """Phases 2–3 and the motion of every row not ``skip`` ped (compiled loop over the particles).
 
-    ``u (N, M, 3)`` are the cut points in W', ``hidx, hn`` their projected CCW hulls, ``c2 (N, 3)`` the CoG.
+    ``u (N, M, 3)`` are the cut points in W', ``hidx, hn`` their projected CCW hulls, ``c2 (N, 3)`` the CoG,
+    ``pts_O (N, M, 3)`` the cut points in the object frame, ``planes (N, P, 4)`` the region's planes there and
+    ``vertical (P,)`` which are vertical; a contact edge ending beyond ``x_reach`` is ``_NOT_REACHED`` (the face's
+    final position ``x_face`` in the first round, none when continuing). Where no edge of the cut is accepted and
+    the cut changes as the part turns (a vertical plane), the part turns to the cut's first flat edge of the part
+    and the row is ``_STEP``: re-cut and continued (:func:`._settle.settle`).
     Slot 0 of the outputs is the outcome for the sense of the CoG's lever arm, slot 1 (rows ``need_alt``: a
     balanced start that does not end flat at once) the opposite sense: ``code (N, 2)`` (``_OK``, ``_COG_OUTSIDE``,
     ``_NOT_REACHED``), ``t (N, 2, 2)`` the contact points (indices into M), ``val (N, 2, 2)`` (fd, alpha) and
@@ -232,6 +262,10 @@ def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, 
     pos = np.empty(m, dtype=np.int64)
     nxt = np.empty(m, dtype=np.int64)
     alpha = np.empty(m)
+    side_bits = np.empty(m, dtype=np.int64)
+    turns_cut = False
+    for k in range(vertical.shape[0]):
+        turns_cut = turns_cut or vertical[k]
     for r in range(u.shape[0]):
         need_alt[r] = False
         code[r, :] = _OK
@@ -243,15 +277,20 @@ def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, 
         for i in range(n):
             P[i, 0], P[i, 1] = u[r, hidx[r, i], 0], u[r, hidx[r, i], 1]
             xmin = min(xmin, P[i, 0])
+            side_bits[i] = geo.cut_sides(planes[r], vertical, pts_O[r, hidx[r, i]], tie)
         L0 = 0
         while P[L0, 0] > xmin + tie:  # the first vertex within tie of the smallest x
             L0 += 1
         delta = c2[r, 1] - P[L0, 1]
         fd = 1.0 if delta > 0.0 else -1.0
         for slot in range(2):
-            al, L, nl, ok = _push_walk(P, n, L0, c2[r, 0], c2[r, 1], fd, accept, tie, pos, nxt, alpha)
+            al, L, nl, ok = _push_walk(P, n, L0, c2[r, 0], c2[r, 1], fd, accept, tie, side_bits, pos, nxt, alpha)
+            step = False
+            if not ok and turns_cut:  # no edge of this cut holds: turn to its first flat edge, re-cut there
+                al, L, nl, ok = _push_walk(P, n, L0, c2[r, 0], c2[r, 1], fd, np.inf, tie, side_bits, pos, nxt, alpha)
+                ok = step = ok and al >= angle_flat
             t1, t2 = hidx[r, L], hidx[r, nl]
-            code[r, slot] = (_NOT_REACHED if u[r, t2, 0] > x_face else _OK) if ok else _COG_OUTSIDE
+            code[r, slot] = (_NOT_REACHED if u[r, t2, 0] > x_reach else _STEP if step else _OK) if ok else _COG_OUTSIDE
             t[r, slot, 0], t[r, slot, 1] = t1, t2
             val[r, slot, 0], val[r, slot, 1] = fd, al
             _push_motion(u[r, t1], u[r, t2], c2[r], fd, x_face, motion[r, slot])
@@ -264,16 +303,18 @@ def _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, 
 
 
 @numba.njit(parallel=True, **_JIT)
-def _push_chunks(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, code, need_alt, t, val, motion,
-                 chunks):
+def _push_chunks(u, hidx, hn, c2, skip, pts_O, planes, vertical, x_face, x_reach, tie, angle_flat, accept, balance,
+                 code, need_alt, t, val, motion, chunks):
     """:func:`_push_rows` over ``chunks`` blocks of rows in parallel threads (:mod:`._parallel`)."""
     if chunks == 1:
-        _push_rows(u, hidx, hn, c2, skip, x_face, tie, angle_flat, accept, balance, code, need_alt, t, val, motion)
+        _push_rows(u, hidx, hn, c2, skip, pts_O, planes, vertical, x_face, x_reach, tie, angle_flat, accept, balance,
+                   code, need_alt, t, val, motion)
         return
     for c in numba.prange(chunks):
         lo, hi = block(u.shape[0], chunks, c)
-        _push_rows(u[lo:hi], hidx[lo:hi], hn[lo:hi], c2[lo:hi], skip[lo:hi], x_face, tie, angle_flat, accept, balance,
-                   code[lo:hi], need_alt[lo:hi], t[lo:hi], val[lo:hi], motion[lo:hi])
+        _push_rows(u[lo:hi], hidx[lo:hi], hn[lo:hi], c2[lo:hi], skip[lo:hi], pts_O[lo:hi], planes[lo:hi], vertical,
+                   x_face, x_reach, tie, angle_flat, accept, balance, code[lo:hi], need_alt[lo:hi], t[lo:hi],
+                   val[lo:hi], motion[lo:hi])
 
 
 def push_poses(
@@ -284,12 +325,16 @@ def push_poses(
     tol: geo.Tolerances,
     on_balance: str = "split",
     split_coins: np.ndarray | None = None,
-) -> tuple[np.ndarray, np.ndarray, _PushContacts]:
-    """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and contacts.
+) -> tuple[np.ndarray, np.ndarray, tuple[Round, ...]]:
+    """Push a batch of object poses ``X_GO (N, 4, 4)``; returns new poses, reasons ("" = ok) and the rounds
+    (:class:`._settle.Round`, contacts :class:`_PushContacts`) used by the linear mode.
 
-    A balanced particle whose two ways out differ goes one way or the other (``on_balance="split"``: by its coin
-    in ``split_coins (N,)``, :func:`~uamp_drake.actions._geometry.balance_coins`, else by particle parity) or
-    fails with "Balanced at the first rotation" (``"fail"``, the linearised mode's single pose).
+    Each particle is evaluated with the cut at its start pose, then again from its predicted pose until that pose
+    is consistent (:func:`face_clear`, :func:`._settle.settle`); a particle that reaches no consistent pose fails
+    with :data:`NO_CONSISTENT_CONTACT`. A balanced particle whose two ways out differ goes one way or the other
+    (``on_balance="split"``: by its coin in ``split_coins (N,)``, :func:`~uamp_drake.actions._geometry.balance_coins`,
+    else by particle parity) or fails with "Balanced at the first rotation" (``"fail"``, the linearised mode's
+    single pose).
     """
     if on_balance not in ("split", "fail"):
         raise ValueError(f"on_balance must be 'split' or 'fail', got {on_balance!r}")
@@ -298,20 +343,84 @@ def push_poses(
     if G_W is None:
         empty = _PushContacts(np.zeros((n, 1, 3)), np.zeros((n, 2, 2), dtype=np.int64), np.ones((n, 2, 2)),
                               np.zeros(n, dtype=np.int64))
-        return X_GO.copy(), np.full(n, INVALID_TRANSFORM, dtype=object), empty
+        return X_GO.copy(), np.full(n, INVALID_TRANSFORM, dtype=object), (Round(np.arange(n), X_GO, empty),)
+
+    def step(X: np.ndarray, coins: np.ndarray | None, again: bool):
+        return _push_round(geom, G_W, X, gripper, tol, on_balance, coins, again)
+
+    def consistent(X: np.ndarray, contacts: _PushContacts, local: np.ndarray) -> np.ndarray:
+        return face_clear(geom, G_W, X, gripper, tol)
+
+    return settle(step, consistent, np.ascontiguousarray(X_GO, dtype=np.float64), split_coins, NO_CONSISTENT_CONTACT)
+
+
+def _push_region(gripper: GripperModel) -> list[tuple[int, float, float]]:
+    """The gripper-frame bounds of the pushed region (:func:`region_planes`): ``x_min <= x_G <= reach``,
+    ``|y_G| <= pad_thickness`` (the closed fingers)."""
+    return [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
+
+
+def _push_cut(geom: geo.PartGeometry, G_W: np.ndarray, X_GO: np.ndarray, C: np.ndarray, gripper: GripperModel,
+              tol: geo.Tolerances, chunks: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The cut by the pushed region at the poses ``X_GO`` (``C`` the same in W'), without the points that change
+    no vertex of its vertical projection's hull: points and mask (object frame), the region's planes ``(N, P,
+    4)`` and which of them are vertical ``(P,)``."""
     vertices, edges, faces = geom.cut_mesh
-    bounds = [(0, gripper.x_min, gripper.reach), (1, -gripper.pad_thickness, gripper.pad_thickness)]
+    bounds = _push_region(gripper)
     planes = region_planes(X_GO, bounds)
-    C = geo.in_frame(G_W, X_GO)
     view_O = C[:, 2, :3]  # world vertical in the object frame
     outline = None
     if geom.edge_faces is not None:  # only the projection on the table matters: skip what projects inside
         keep_v, keep_e = silhouette_candidates(vertices, edges, faces, geom.edge_faces, view_O)
         outline = (keep_v, keep_e, _vertical_planes(planes, C))
-    # Only the projection's hull matters: points that change none of its vertices are left out.
-    chunks = row_chunks(n)
     pts, mask, _ = cut_checked(vertices, edges, faces, planes, outline, geo.common_row(C, 2), tol.tie, True, chunks,
                                geom.flat_edges)
+    return pts, mask, planes, region_vertical(G_W, bounds)
+
+
+def face_clear(geom: geo.PartGeometry, G_W: np.ndarray, X_GO: np.ndarray, gripper: GripperModel,
+               tol: geo.Tolerances) -> np.ndarray:
+    """Whether the pushed poses ``X_GO (N, 4, 4)`` are consistent: no point of the cut at those poses behind the
+    pushing face by more than ``Tolerances.penetration``, and the CoG's projection between the ends of the cut's
+    points on the face (within that distance of it; slack ``accept``, as in the walk). ``(N,)`` bool."""
+    n = len(X_GO)
+    if n == 0:
+        return np.zeros(0, dtype=bool)
+    chunks = row_chunks(n)
+    C = geo.in_frame(G_W, X_GO)
+    pts, mask, _, _ = _push_cut(geom, G_W, X_GO, C, gripper, tol, chunks)
+    u = geo.transform_batch(C, pts, chunks)
+    c2 = geo.transform_batch(C, np.ascontiguousarray(np.broadcast_to(geom.cog, (n, 1, 3))), chunks)[:, 0]
+    ok = np.empty(n, dtype=np.bool_)
+    _face_rows(u, np.ascontiguousarray(mask), c2, G_W[0, 3] + gripper.half_width, tol.penetration, tol.accept,
+               ok)
+    return ok
+
+
+@numba.njit(**_JIT)
+def _face_rows(u, mask, c2, x_face, depth, accept, ok) -> None:
+    """:func:`face_clear` on the cut points ``u (N, M, 3)`` in W' (``mask (N, M)``) and the CoGs ``c2 (N, 3)``
+    -> ``ok (N,)``."""
+    for r in range(u.shape[0]):
+        clear, lo, hi = True, np.inf, -np.inf
+        for j in range(u.shape[1]):
+            if mask[r, j]:
+                x = u[r, j, 0]
+                clear = clear and x >= x_face - depth
+                if x <= x_face + depth:
+                    lo, hi = min(lo, u[r, j, 1]), max(hi, u[r, j, 1])
+        ok[r] = clear and lo - accept <= c2[r, 1] and c2[r, 1] <= hi + accept
+
+
+def _push_round(geom: geo.PartGeometry, G_W: np.ndarray, X_GO: np.ndarray, gripper: GripperModel,
+                tol: geo.Tolerances, on_balance: str, split_coins: np.ndarray | None, again: bool):
+    """One evaluation of the push model on ``X_GO (N, 4, 4)`` with the cut at those poses; returns poses, reasons
+    and :class:`_PushContacts`. ``again``: a continuation (:mod:`._settle`), the face already at its final
+    position and touching the part, so "gripper does not reach the object" does not apply."""
+    n = len(X_GO)
+    C = geo.in_frame(G_W, X_GO)
+    chunks = row_chunks(n)
+    pts, mask, planes, vertical = _push_cut(geom, G_W, X_GO, C, gripper, tol, chunks)
     u = geo.transform_batch(C, pts, chunks)
     center_y, c2, bad = np.empty(n), np.empty((n, 3)), np.empty(n, dtype=np.bool_)
     X_GO = np.ascontiguousarray(X_GO, dtype=np.float64)
@@ -325,8 +434,8 @@ def push_poses(
     t = np.zeros((n, 2, 2), dtype=np.int64)
     val = np.zeros((n, 2, 2))
     motion = np.zeros((n, 2, 4, 4))
-    _push_chunks(u, hidx, hn, c2, bad, x_face, tol.tie, tol.flat_angle, tol.accept, tol.balance, code, need_alt, t,
-                 val, motion, chunks)
+    _push_chunks(u, hidx, hn, c2, bad, pts, planes, vertical, x_face, np.inf if again else x_face, tol.tie,
+                 tol.flat_angle, tol.accept, tol.balance, code, need_alt, t, val, motion, chunks)
 
     # Balanced: keep a sense in which an edge already lies flat on the face; else, if both senses end in
     # equivalent poses (a round part), take the smaller turn; otherwise the outcome is undetermined.
@@ -339,7 +448,7 @@ def push_poses(
         slot[bal[use_alt]] = 1
     chosen = geo.chosen_codes(code, slot)
     reasons = _REASONS[chosen]
-    failed = bad | (chosen != _OK)
+    failed = bad | ((chosen != _OK) & (chosen != _STEP))
     if bad.any():
         for i in np.flatnonzero(bad):
             reasons[i] = cannot_push(float(center_y[i]))
@@ -384,24 +493,31 @@ def push_update(
     tol = geo.Tolerances.for_size(geom.size) if tolerances is None else tolerances
     X_WG = validate_inputs(belief_GO, X_WG, mode, n_particles, rng)
     if mode == "linear":
-        mean = belief_GO.mean
-        out, reasons, c = push_poses(geom, X_WG, mean[None], gripper, tol, on_balance="fail")
+        out, reasons, rounds = push_poses(geom, X_WG, belief_GO.mean[None], gripper, tol, on_balance="fail")
         if reasons[0]:
             return linear_result(None, None, str(reasons[0]))
         G_W = horizontal_frame(X_WG, 2)
         x_face = G_W[0, 3] + gripper.half_width
-        C_b = G_W @ geo.lie_perturbations(mean)
-        motion = np.empty((6, 4, 4), dtype=complex)
-        _push_motions(
-            geo.transform_points(C_b, c.t1[:, None])[:, 0],
-            geo.transform_points(C_b, c.t2[:, None])[:, 0],
-            geo.transform_points(C_b, geom.cog[None, None])[:, 0],
-            float(c.fd[0]),
-            x_face,
-            motion,
-        )
-        jac = geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, out[0])
+        jac = linear_chain(rounds, lambda rnd, X_out: _round_jacobian(geom, G_W, x_face, rnd, X_out), out[0])
         return linear_result(out[0], jac @ belief_GO.cov @ jac.T, "")
     particles, coins = sample_particles(belief_GO, n_particles, rng)
     out, reasons, _ = push_poses(geom, X_WG, particles, gripper, tol, split_coins=coins)
     return fit_result(out, reasons, belief_GO.mean)
+
+
+def _round_jacobian(geom: geo.PartGeometry, G_W: np.ndarray, x_face: float, rnd: Round, X_out: np.ndarray
+                    ) -> np.ndarray:
+    """``(6, 6)`` Jacobian of one round of a single pose (start ``rnd.X_GO[0]``, outcome ``X_out``) with its contacts
+    fixed: the motion formula on complex-step perturbations of the start."""
+    c = rnd.contacts
+    C_b = G_W @ geo.lie_perturbations(rnd.X_GO[0])
+    motion = np.empty((6, 4, 4), dtype=complex)
+    _push_motions(
+        geo.transform_points(C_b, c.t1[:, None])[:, 0],
+        geo.transform_points(C_b, c.t2[:, None])[:, 0],
+        geo.transform_points(C_b, geom.cog[None, None])[:, 0],
+        float(c.fd[0]),
+        x_face,
+        motion,
+    )
+    return geo.lie_jacobian(geo.inverse(G_W) @ motion @ C_b, X_out)

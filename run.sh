@@ -29,7 +29,7 @@ stamp="$venv/.uamp-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   echo "[run.sh] installing uamp-drake and its dependencies into $venv" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip
-  "$venv/bin/python" -m pip install -q -e ".[test]"
+  "$venv/bin/python" -m pip install -q -e ".[test,distributed]"
   touch "$stamp"
 fi
 

@@ -2,10 +2,11 @@
 
 * Trial ``i`` of a campaign with seed ``s`` draws from ``numpy.random.default_rng([s, i])``: a trial's start does not
   depend on the number of trials, the number of workers or the order in which they finish.
-* ``run_trials`` runs ``fn(task)`` for every task, in-process for one worker, otherwise in a ``spawn`` process pool
-  with each worker pinned to its own core (``os.sched_setaffinity``; unpinned workers slowed each other down on
-  this machine, DRAKE_NOTES.md). Progress goes to stderr (tqdm). A task that raises becomes a `TrialResult` with
-  ``ok=False`` and the exception as its reason: failures are reported, never dropped.
+* ``iter_trials`` runs ``fn(task)`` for every task, in-process for one worker, otherwise in a ``spawn`` process
+  pool with each worker pinned to its own core (``os.sched_setaffinity``; unpinned workers slowed each other down
+  on this machine, DRAKE_NOTES.md) and single-threaded. A task that raises, or whose worker process dies, becomes a
+  `TrialResult` with ``ok=False`` and the reason: failures are reported, never dropped. ``run_trials`` collects
+  them under a progress bar (stderr, tqdm: trials/min and ETA).
 * Asset files (part meshes) must exist before the pool starts: callers pass ``prepare`` or generate them first.
 """
 
@@ -13,10 +14,13 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import queue
+import signal
 import sys
 import time
 import traceback
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
+from contextlib import closing, contextmanager
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -52,11 +56,12 @@ class TrialResult:
 
 @dataclass
 class PoolInfo:
-    """How a campaign ran: workers, cores used and total wall time (s)."""
+    """How a campaign ran: workers, cores used, wall time (s) and the number of trials run (not resumed)."""
 
     workers: int
     cores: list[int] = field(default_factory=list)
     wall_time_s: float = 0.0
+    trials_run: int = 0
 
 
 def available_cores() -> list[int]:
@@ -64,16 +69,49 @@ def available_cores() -> list[int]:
     return sorted(os.sched_getaffinity(0))
 
 
-def _init_worker(counter, cores: Sequence[int], init: Callable | None, initargs: tuple) -> None:
+#: Environment of a worker: one thread each for numba, OpenMP and BLAS (the workers are the parallelism; set
+#: before the worker starts, since the libraries read it when they load).
+SINGLE_THREAD_ENV: dict[str, str] = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+                                     "MKL_NUM_THREADS": "1"}
+
+
+@contextmanager
+def _environment(values: dict[str, str]):
+    """``os.environ`` updated by ``values`` inside the block (spawned children inherit it), restored after."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+def _worker_main(slot: int, core: int, inbox, outbox, init: Callable | None, initargs: tuple) -> None:
+    """A pool worker pinned to ``core``: ``init`` once, then ``(fn, trial, task)`` from ``inbox`` until None."""
     global _WORKER_CORE
-    with counter.get_lock():
-        index = counter.value
-        counter.value += 1
-    core = int(cores[index % len(cores)])
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the driver's: it stops the pool
     os.sched_setaffinity(0, {core})
     _WORKER_CORE = core
-    if init is not None:
-        init(*initargs)
+    try:
+        if init is not None:
+            init(*initargs)
+    except Exception as err:  # noqa: BLE001 - reported to the driver, which stops the campaign
+        outbox.put((slot, "init-error", f"{type(err).__name__}: {err}"))
+        return
+    outbox.put((slot, "ready", None))
+    while (item := inbox.get()) is not None:
+        outbox.put((slot, "result", _call(item)))
+
+
+def _death_reason(process) -> str:
+    code = process.exitcode
+    if code is not None and code < 0:
+        return f"worker process died (signal {signal.Signals(-code).name})"
+    return f"worker process died (exit code {code})"
 
 
 def _call(payload: tuple[Callable, int, Any]) -> TrialResult:
@@ -89,46 +127,120 @@ def _call(payload: tuple[Callable, int, Any]) -> TrialResult:
     return TrialResult(trial, True, value, "", time.perf_counter() - t0, _WORKER_CORE)
 
 
-def _progress(total: int, desc: str, enabled: bool):
-    return tqdm(total=total, desc=desc, file=sys.stderr, disable=not enabled, unit="trial", dynamic_ncols=True)
+def progress_bar(total: int, desc: str, enabled: bool, initial: int = 0) -> tqdm:
+    """The campaign's progress bar on stderr: trials done of ``total``, trials/min and ETA (see `advance`)."""
+    return tqdm(total=total, initial=initial, desc=desc, file=sys.stderr, disable=not enabled, unit="trial",
+                dynamic_ncols=True, postfix="- trials/min",
+                bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}, {postfix}]")
 
 
-def run_trials(fn: Callable[[Any], Any], tasks: Iterable[tuple[int, Any]], *, workers: int = 1,
-               desc: str = "trials", progress: bool = True, init: Callable | None = None,
-               initargs: tuple = ()) -> tuple[list[TrialResult], PoolInfo]:
-    """Run ``fn(task)`` for each ``(trial, task)``; results sorted by trial, one per task (failures included).
+def advance(bar: tqdm, result: TrialResult, started: float, done: int) -> None:
+    """Count ``result`` on ``bar``: ``done`` trials finished in this run since ``started`` (perf_counter, s)."""
+    elapsed = time.perf_counter() - started
+    if elapsed > 0:
+        bar.set_postfix_str(f"{60.0 * done / elapsed:.2f} trials/min", refresh=False)
+    bar.update(1)
+    if not result.ok:
+        bar.write(f"trial {result.trial} failed: {result.reason}", file=sys.stderr)
 
-    ``fn`` and ``init`` must be module-level functions (picklable for ``spawn``). ``init(*initargs)`` runs once per
-    worker (e.g. to build a Drake diagram that the worker then reuses). With ``workers == 1`` everything runs in
-    this process (``init`` included). ``workers`` above the number of available cores is reduced to it.
+
+def iter_trials(fn: Callable[[Any], Any], tasks: Sequence[tuple[int, Any]], *, workers: int = 1,
+                init: Callable | None = None, initargs: tuple = ()) -> Iterator[TrialResult]:
+    """``fn(task)`` for each ``(trial, task)``, yielded as each finishes (in any order), one result per task.
+
+    With ``workers == 1`` everything runs in this process (``init`` included). Otherwise a ``spawn`` pool of
+    ``workers`` processes (at most one per available core), each pinned to its own core and single-threaded
+    (`SINGLE_THREAD_ENV`), runs ``init(*initargs)`` once and then one task at a time. A worker that dies mid-task
+    (killed, segfault) yields that task with ``ok=False`` and the signal or exit code as its reason, and a fresh
+    worker on the same core takes its place. ``init`` raising stops the pool with a `RuntimeError`.
+    ``fn`` and ``init`` must be module-level functions (picklable for ``spawn``).
     """
     tasks = list(tasks)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
     cores = available_cores()
     workers = min(workers, len(cores), max(len(tasks), 1))
+    if workers == 1:
+        if init is not None:
+            init(*initargs)
+        for trial, task in tasks:
+            yield _call((fn, trial, task))
+        return
+    ctx = mp.get_context("spawn")
+    outbox = ctx.Queue()
+    procs: list = [None] * workers
+    inboxes: list = [None] * workers
+    busy: list[int | None] = [None] * workers  # trial each worker holds
+    ready = [False] * workers
+
+    def start(slot: int) -> None:
+        inboxes[slot] = ctx.Queue()
+        procs[slot] = ctx.Process(target=_worker_main, daemon=True,
+                                  args=(slot, cores[slot], inboxes[slot], outbox, init, initargs))
+        with _environment(SINGLE_THREAD_ENV):
+            procs[slot].start()
+        ready[slot], busy[slot] = False, None
+
+    todo = list(reversed(tasks))
+    try:
+        for slot in range(workers):
+            start(slot)
+        while todo or any(b is not None for b in busy):
+            for slot in range(workers):
+                if ready[slot] and busy[slot] is None and todo:
+                    trial, task = todo.pop()
+                    busy[slot] = trial
+                    inboxes[slot].put((fn, trial, task))
+            try:
+                slot, kind, payload = outbox.get(timeout=0.2)
+            except queue.Empty:
+                kind = None
+            if kind is None:  # nothing finished: look for workers that died
+                for slot, p in enumerate(procs):
+                    if not p.is_alive() and outbox.empty():
+                        if not ready[slot]:
+                            raise RuntimeError(f"worker on core {cores[slot]} died while initialising: "
+                                               f"{_death_reason(p)}")
+                        if busy[slot] is not None:
+                            yield TrialResult(busy[slot], False, None, _death_reason(p), 0.0, cores[slot])
+                        start(slot)
+                continue
+            if kind == "init-error":
+                raise RuntimeError(f"worker initialisation failed: {payload}")
+            if kind == "ready":
+                ready[slot] = True
+            else:
+                busy[slot] = None
+                yield payload
+    finally:
+        for slot, p in enumerate(procs):
+            if p is not None and p.is_alive():
+                inboxes[slot].put(None)
+        for p in procs:
+            if p is not None:
+                p.join(timeout=2)
+                if p.is_alive():
+                    p.terminate()
+
+
+def run_trials(fn: Callable[[Any], Any], tasks: Iterable[tuple[int, Any]], *, workers: int = 1,
+               desc: str = "trials", progress: bool = True, init: Callable | None = None,
+               initargs: tuple = ()) -> tuple[list[TrialResult], PoolInfo]:
+    """Run ``fn(task)`` for each ``(trial, task)`` (`iter_trials`); results sorted by trial, failures included.
+
+    For campaigns that keep their results file and may run on Ray, see `uamp_drake.experiments.campaign`.
+    """
+    tasks = list(tasks)
+    n_workers = min(max(workers, 1), len(available_cores()), max(len(tasks), 1))
     t0 = time.perf_counter()
     results: list[TrialResult] = []
-    with _progress(len(tasks), desc, progress) as bar:
-        if workers == 1:
-            if init is not None:
-                init(*initargs)
-            for trial, task in tasks:
-                results.append(_call((fn, trial, task)))
-                bar.update(1)
-            used = cores[:1]
-        else:
-            ctx = mp.get_context("spawn")
-            counter = ctx.Value("i", 0)
-            used = cores[:workers]
-            with ctx.Pool(workers, initializer=_init_worker, initargs=(counter, used, init, initargs)) as pool:
-                for res in pool.imap_unordered(_call, [(fn, trial, task) for trial, task in tasks]):
-                    results.append(res)
-                    bar.update(1)
-                    if not res.ok:
-                        bar.write(f"trial {res.trial} failed: {res.reason}", file=sys.stderr)
+    with progress_bar(len(tasks), desc, progress) as bar, \
+            closing(iter_trials(fn, tasks, workers=workers, init=init, initargs=initargs)) as running:
+        for res in running:
+            results.append(res)
+            advance(bar, res, t0, len(results))
     results.sort(key=lambda r: r.trial)
-    return results, PoolInfo(workers, list(used), time.perf_counter() - t0)
+    return results, PoolInfo(n_workers, available_cores()[:n_workers], time.perf_counter() - t0, len(tasks))
 
 
 def failure_records(results: Iterable[TrialResult]) -> list[dict]:

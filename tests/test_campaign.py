@@ -8,6 +8,7 @@ import signal
 
 import pytest
 
+from uamp_drake.actions import _parallel
 from uamp_drake.experiments import bearing_plate
 from uamp_drake.experiments.campaign import CampaignError, CampaignOptions, ResultsFile, run_campaign
 
@@ -101,6 +102,9 @@ def test_local_pool_reports_a_killed_worker_and_finishes_the_rest(tmp_path) -> N
 def ray_instance():
     """A local Ray instance of two CPUs whose workers can import this module (for its trial functions)."""
     ray = pytest.importorskip("ray")
+    # compiled before Ray starts: under pytest (not in `uamp`), numba fails to type numba.get_num_threads() in
+    # compiled code once Ray is initialised ("Untyped global name 'print'"); the planner's kernels call it
+    _parallel._num_threads()
     saved = os.environ.get("PYTHONPATH")
     os.environ["PYTHONPATH"] = os.pathsep.join(p for p in (os.path.dirname(__file__), saved) if p)
     try:

@@ -28,6 +28,7 @@ from uamp_drake import se3
 from uamp_drake.belief import PoseBelief
 from uamp_drake.experiments import _trials
 from uamp_drake.experiments.calibration import calibration_table, format_table
+from uamp_drake.experiments.campaign import CampaignOptions, run_campaign
 from uamp_drake.feasibility import resting_tipping_angle
 from uamp_drake.parts import get_part
 from uamp_drake.planner import Action, Planner, PlannerState, pose_goal
@@ -191,8 +192,12 @@ def _evaluate_arm(part, results: list[_trials.TrialResult], step: int, predicted
 
 
 def run(*, trials: int = 100, seed: int = 0, workers: int = 2, method: str = "planner",
-        options: _trials.SimOptions | None = None, progress: bool = True) -> dict:
-    """The whole §V campaign; returns the JSON-ready result dict (see :func:`format_report`)."""
+        options: _trials.SimOptions | None = None, progress: bool = True,
+        campaign: CampaignOptions | None = None) -> dict:
+    """The whole §V campaign; returns the JSON-ready result dict (see :func:`format_report`).
+
+    ``campaign``: backend (local pool or Ray) and results file (`uamp_drake.experiments.campaign`).
+    """
     if trials < 1:
         raise ValueError(f"trials must be >= 1, got {trials}")
     options = options or _trials.SimOptions()
@@ -206,9 +211,10 @@ def run(*, trials: int = 100, seed: int = 0, workers: int = 2, method: str = "pl
     actions = tuple((a.kind, a.X_WG.tolist(), a.label) for a in sequence.actions)
     tasks = [(i, (seed * 100_003 + i, X.tolist())) for i, X in enumerate(starts)]
     prior_lists = (prior.mean.tolist(), prior.cov.tolist())
-    results, pool = _trials.run_trials(_trials.run_sequence_trial, tasks, workers=workers, desc="bearing-plate",
-                                       progress=progress, init=_trials.init_sequence_worker,
-                                       initargs=(PART, actions, prior_lists, options))
+    campaign = campaign or CampaignOptions()
+    results, pool = run_campaign("bearing-plate", _trials.run_sequence_trial, tasks, workers=workers,
+                                 progress=progress, init=_trials.init_sequence_worker,
+                                 initargs=(PART, actions, prior_lists, options), options=campaign)
     last = len(sequence.actions) - 1
     planned = _evaluate_arm(part, results, last, sequence.predicted[last])
     control = _evaluate_arm(part, results, 1, sequence.predicted[1])
@@ -234,10 +240,12 @@ def run(*, trials: int = 100, seed: int = 0, workers: int = 2, method: str = "pl
         "planning_time_s": sequence.planning_time_s,
         "wall_time_s": wall,
         "pool_wall_time_s": pool.wall_time_s,
+        "backend": campaign.backend,
         "workers": pool.workers,
         "cores": pool.cores,
+        "trials_resumed": trials - pool.trials_run,
         "real_time_factor": sim_t / wall_t if wall_t > 0 else None,
-        "trials_per_minute": 60.0 * trials / pool.wall_time_s if pool.wall_time_s > 0 else None,
+        "trials_per_minute": 60.0 * pool.trials_run / pool.wall_time_s if pool.trials_run else None,
         "sim_options": {"time_step": options.time_step, "control_period": options.control_period},
     }
 
@@ -256,9 +264,12 @@ def format_report(result: dict) -> str:
     for f in result["failures"]:
         lines.append(f"  planned failure, trial {f['trial']}: {f['reason']}")
     lines.append(format_table(result["calibration"]))
+    rate = "-" if result["trials_per_minute"] is None else f"{result['trials_per_minute']:.2f}"
+    rtf = "-" if result["real_time_factor"] is None else f"{result['real_time_factor']:.2f}"
+    where = f"on cores {result['cores']}" if result["backend"] == "local" else "on Ray"
+    resumed = f", {result['trials_resumed']} trial(s) resumed from the results file" if result["trials_resumed"] else ""
     lines.append(f"  wall {result['wall_time_s']:.1f} s (planning {result['planning_time_s']:.1f} s), "
-                 f"{result['workers']} worker(s) on cores {result['cores']}, "
-                 f"{result['trials_per_minute']:.2f} trials/min, real-time factor {result['real_time_factor']:.2f}")
+                 f"{result['workers']} worker(s) {where}, {rate} trials/min, real-time factor {rtf}{resumed}")
     return "\n".join(lines)
 
 

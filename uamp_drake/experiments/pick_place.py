@@ -35,6 +35,7 @@ from uamp_drake.experiments.bearing_plate import (
     prior_belief,
 )
 from uamp_drake.experiments.calibration import calibration_table, format_table
+from uamp_drake.experiments.campaign import CampaignOptions, run_campaign
 from uamp_drake.feasibility import MIN_PLACE_TIPPING_ANGLE
 from uamp_drake.parts import get_part
 from uamp_drake.planner import Action, PlannerState, PlanStep, pose_goal, resolve_action_set
@@ -211,8 +212,8 @@ class PartCampaign:
 
 def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, depth: int = 3,
              options: _trials.SimOptions | None = None, progress: bool = True,
-             method: str = "planner") -> PartCampaign:
-    """The §VI campaign of one part."""
+             method: str = "planner", campaign: CampaignOptions | None = None) -> PartCampaign:
+    """The §VI campaign of one part (``campaign``: backend and results file, see `run_campaign`)."""
     if part_name not in PARTS:
         raise ValueError(f"part must be one of {PARTS}, got {part_name!r}")
     options = options or _trials.SimOptions()
@@ -229,11 +230,11 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
     _trials.prepare_part_assets(part_name)
     actions = tuple((a.kind, a.X_WG.tolist(), a.label) for a in sequence.actions)
     tasks = [(i, (seed * 100_003 + i, X.tolist())) for i, X in enumerate(starts)]
-    results, pool = _trials.run_trials(_trials.run_sequence_trial, tasks, workers=workers,
-                                       desc=f"pick-place {part_name}", progress=progress,
-                                       init=_trials.init_sequence_worker,
-                                       initargs=(part_name, actions, (prior.mean.tolist(), prior.cov.tolist()),
-                                                 options))
+    campaign = campaign or CampaignOptions()
+    results, pool = run_campaign(f"pick-place {part_name}", _trials.run_sequence_trial, tasks, workers=workers,
+                                 progress=progress, init=_trials.init_sequence_worker,
+                                 initargs=(part_name, actions, (prior.mean.tolist(), prior.cov.tolist()), options),
+                                 options=campaign)
     keys = KEY_POINTS[part_name]
     expected = np.stack([(target @ part.subframes[k])[:3, 3] for k in keys])
     errors = np.full(trials, np.nan)
@@ -279,20 +280,23 @@ def run_part(part_name: str, *, trials: int, seed: int = 0, workers: int = 2, de
         "planning_time_s": sequence.planning_time_s,
         "wall_time_s": time.perf_counter() - t0,
         "real_time_factor": sim_t / wall_t if wall_t > 0 else None,
-        "trials_per_minute": 60.0 * trials / pool.wall_time_s if pool.wall_time_s > 0 else None,
+        "trials_per_minute": 60.0 * pool.trials_run / pool.wall_time_s if pool.trials_run else None,
+        "backend": campaign.backend,
         "workers": pool.workers,
+        "trials_resumed": trials - pool.trials_run,
     }
     return PartCampaign(summary, _trials.step_outcomes(results))
 
 
 def run(parts: tuple[str, ...] = PARTS, *, trials: int = 100, seed: int = 0, workers: int = 2, depth: int = 3,
-        options: _trials.SimOptions | None = None, progress: bool = True, method: str = "planner") -> dict:
+        options: _trials.SimOptions | None = None, progress: bool = True, method: str = "planner",
+        campaign: CampaignOptions | None = None) -> dict:
     """The §VI campaign over ``parts``; JSON-ready result."""
     t0 = time.perf_counter()
     per_part, outcomes = {}, []
     for name in parts:
         c = run_part(name, trials=trials, seed=seed, workers=workers, depth=depth, options=options,
-                     progress=progress, method=method)
+                     progress=progress, method=method, campaign=campaign)
         per_part[name] = c.summary
         outcomes += c.outcomes
     total = sum(p["trials"] for p in per_part.values())
@@ -309,7 +313,9 @@ def run(parts: tuple[str, ...] = PARTS, *, trials: int = 100, seed: int = 0, wor
         "calibration": calibration_table(outcomes),
         "wall_time_s": wall,
         "real_time_factor": float(np.mean(rtf)) if rtf else None,
-        "trials_per_minute": 60.0 * total / wall,
+        "trials_per_minute": 60.0 * sum(p["trials"] - p["trials_resumed"] for p in per_part.values()) / wall,
+        "backend": (campaign or CampaignOptions()).backend,
+        "trials_resumed": sum(p["trials_resumed"] for p in per_part.values()),
     }
 
 

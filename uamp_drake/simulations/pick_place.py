@@ -8,8 +8,9 @@ import sys
 
 from uamp_drake.experiments import pick_place
 from uamp_drake.experiments._trials import SimOptions
+from uamp_drake.experiments.campaign import CampaignError
 from uamp_drake.experiments.pick_place import PARTS
-from uamp_drake.simulations.bearing_plate import add_campaign_arguments
+from uamp_drake.simulations.bearing_plate import add_campaign_arguments, campaign_options
 
 
 def register(subparsers: argparse._SubParsersAction) -> None:
@@ -32,9 +33,15 @@ def run(args: argparse.Namespace) -> int:
         print("error: --trials, --workers and --depth must be >= 1", file=sys.stderr)
         return 2
     parts = tuple(dict.fromkeys(args.part)) if args.part else pick_place.PARTS
-    result = pick_place.run(parts, trials=args.trials, seed=args.seed, workers=args.workers, depth=args.depth,
-                            method=args.sequence, options=SimOptions(time_step=args.time_step),
-                            progress=not args.no_progress)
+    try:
+        result = pick_place.run(parts, trials=args.trials, seed=args.seed, workers=args.workers, depth=args.depth,
+                                method=args.sequence, options=SimOptions(time_step=args.time_step),
+                                progress=not args.no_progress, campaign=campaign_options(args))
+    except CampaignError as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:  # the finished trials are in the results file (run_campaign said where)
+        return 130
     print(pick_place.format_report(result))
     if args.json:
         with open(args.json, "w") as f:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import signal
@@ -11,6 +12,7 @@ import pytest
 from uamp_drake.actions import _parallel
 from uamp_drake.experiments import bearing_plate
 from uamp_drake.experiments.campaign import CampaignError, CampaignOptions, ResultsFile, run_campaign
+from uamp_drake.simulations.bearing_plate import add_campaign_arguments, campaign_options
 
 TWO_CORES = len(os.sched_getaffinity(0)) >= 2
 
@@ -27,6 +29,15 @@ def _die_on_two(x: int) -> dict:
     if x == 4:
         os.kill(os.getpid(), signal.SIGSEGV)
     return _square(x)
+
+
+def _simulated(value):
+    """A trial's log without its wall-clock times (everything else is simulated: equal on both backends)."""
+    if isinstance(value, dict):
+        return {k: _simulated(v) for k, v in value.items() if k != "wall_time_s"}
+    if isinstance(value, list):
+        return [_simulated(v) for v in value]
+    return value
 
 
 def _records(results) -> list[tuple]:
@@ -134,9 +145,27 @@ def test_ray_campaign_of_four_bearing_plate_trials_equals_the_local_one(ray_inst
     local = bearing_plate.run(**kw, campaign=CampaignOptions(results=str(tmp_path / "local.jsonl")))
     remote = bearing_plate.run(**kw, campaign=CampaignOptions(backend="ray", results=str(tmp_path / "ray.jsonl")))
     assert remote["backend"] == "ray" and local["backend"] == "local"
-    per_trial = [{t: (r["ok"], r["value"], r["reason"]) for t, r in ResultsFile(tmp_path / f).records["bearing-plate"]
-                  .items()} for f in ("local.jsonl", "ray.jsonl")]
+    per_trial = [{t: (r["ok"], _simulated(r["value"]), r["reason"])
+                  for t, r in ResultsFile(tmp_path / f).records["bearing-plate"].items()}
+                 for f in ("local.jsonl", "ray.jsonl")]
+    assert sorted(per_trial[0]) == [0, 1, 2, 3]
     assert per_trial[0] == per_trial[1]
-    assert all(ok for ok, _, _ in per_trial[0].values())
+    assert all(ok and value["completed"] for ok, value, _ in per_trial[0].values())
     for key in ("success_rate", "control_success_rate", "hole_offsets_mm", "failures", "calibration"):
         assert local[key] == remote[key], key
+
+
+def test_cli_campaign_options(tmp_path) -> None:
+    parser = argparse.ArgumentParser()
+    add_campaign_arguments(parser, trials=4)
+    opts = campaign_options(parser.parse_args(["--json", str(tmp_path / "r.json")]))
+    assert opts == CampaignOptions("local", None, str(tmp_path / "r.trials.jsonl"), resume=False)
+    (tmp_path / "r.trials.jsonl").write_text("")
+    opts = campaign_options(parser.parse_args(["--backend", "ray", "--ray-address", "auto",
+                                               "--resume", str(tmp_path / "r.trials.jsonl")]))
+    assert (opts.backend, opts.ray_address, opts.resume) == ("ray", "auto", True)
+    with pytest.raises(CampaignError, match="--backend ray"):
+        campaign_options(parser.parse_args(["--ray-address", "auto"]))
+    with pytest.raises(CampaignError, match="same file"):
+        campaign_options(parser.parse_args(["--results", "a.jsonl", "--resume", str(tmp_path / "r.trials.jsonl")]))
+    assert campaign_options(parser.parse_args([])).results is None

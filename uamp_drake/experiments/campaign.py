@@ -186,20 +186,19 @@ def _ray_trials(fn: Callable, tasks: Sequence[tuple[int, Any]], *, workers: int,
     actor_cls = ray.remote(num_cpus=1, max_restarts=0, max_task_retries=0,
                            runtime_env={"env_vars": _trials.SINGLE_THREAD_ENV})(_TrialActor)
 
-    def start():
-        actor = actor_cls.remote(fn, init, initargs)
-        try:
-            ray.get(actor.ready.remote())
-        except RayActorError as err:
-            raise CampaignError(f"Ray worker initialisation failed: {str(err).splitlines()[0]}") from err
-        return actor
-
-    actors = [actor_cls.remote(fn, init, initargs) for _ in range(workers)]
-    try:
+    def started(n: int) -> list:
+        """``n`` new actors, once each has run ``init`` (`CampaignError` if one fails)."""
+        actors = [actor_cls.remote(fn, init, initargs) for _ in range(n)]
         try:
             ray.get([a.ready.remote() for a in actors])
         except RayActorError as err:
+            for a in actors:
+                ray.kill(a)
             raise CampaignError(f"Ray worker initialisation failed: {str(err).splitlines()[0]}") from err
+        return actors
+
+    actors = started(workers)
+    try:
         todo = list(reversed(tasks))
         inflight: dict = {}  # ObjectRef -> (actor slot, trial)
         idle = list(range(workers))
@@ -215,7 +214,7 @@ def _ray_trials(fn: Callable, tasks: Sequence[tuple[int, Any]], *, workers: int,
             except RayActorError as err:
                 result = TrialResult(trial, False, None, f"Ray worker died: {str(err).splitlines()[0][:300]}")
                 ray.kill(actors[slot])
-                actors[slot] = start()
+                actors[slot] = started(1)[0]
             idle.append(slot)
             yield result
     finally:

@@ -80,6 +80,9 @@ def test_results_file_keeps_every_trial_and_resume_skips_them(tmp_path, monkeypa
     assert info.trials_run == 4
     assert _records(resumed) == _records(full)
     assert len(ResultsFile(part).records["sq"]) == 6
+    again, info = run_campaign("sq", _square, TASKS, options=CampaignOptions(results=str(part), resume=True),
+                               progress=False)  # nothing left to run
+    assert (info.trials_run, info.workers) == (0, 0) and _records(again) == _records(full)
 
 
 def test_resume_refuses_another_campaign(tmp_path) -> None:

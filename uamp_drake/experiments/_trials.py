@@ -158,8 +158,10 @@ def iter_trials(fn: Callable[[Any], Any], tasks: Sequence[tuple[int, Any]], *, w
     tasks = list(tasks)
     if workers < 1:
         raise ValueError(f"workers must be >= 1, got {workers}")
+    if not tasks:
+        return
     cores = available_cores()
-    workers = min(workers, len(cores), max(len(tasks), 1))
+    workers = min(workers, len(cores), len(tasks))
     if workers == 1:
         if init is not None:
             init(*initargs)

@@ -245,13 +245,14 @@ def run_campaign(name: str, fn: Callable[[Any], Any], tasks: Sequence[tuple[int,
             raise CampaignError(f"cannot resume {name!r}: trial {trial} of {options.results} had another task")
     results = [_record_result(line) for trial, line in done.items() if trial in by_trial]
     todo = [(trial, task) for trial, task in tasks if trial not in done]
-    cpus = len(_trials.available_cores()) if options.backend == "local" else _ray_cpus(options.ray_address)
-    n_workers = min(workers, cpus, len(todo))
-    if not todo:
-        running = iter(())
+    if not todo:  # everything resumed: no workers
+        n_workers = 0
+        running = _trials.iter_trials(fn, [])
     elif options.backend == "local":
+        n_workers = min(workers, len(_trials.available_cores()), len(todo))
         running = _trials.iter_trials(fn, todo, workers=n_workers, init=init, initargs=initargs)
     else:
+        n_workers = min(workers, _ray_cpus(options.ray_address), len(todo))
         running = _ray_trials(fn, todo, workers=n_workers, init=init, initargs=initargs)
     t0 = time.perf_counter()
     ran = 0

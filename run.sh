@@ -29,7 +29,7 @@ stamp="$venv/.uamp-installed"
 if [ ! -f "$stamp" ] || [ pyproject.toml -nt "$stamp" ]; then
   echo "[run.sh] installing uamp-drake and its dependencies into $venv" >&2
   "$venv/bin/python" -m pip install -q --upgrade pip
-  "$venv/bin/python" -m pip install -q -e ".[test]"
+  "$venv/bin/python" -m pip install -q -e ".[test,distributed]"
   # The numba kernels compile once into numba's cache (in parallel); otherwise the first plan would compile
   # them on first use, in one process, with nothing on the screen but the planning step.
   echo "[run.sh] compiling the numba kernels once (about 1-2 min on 2 idle cores)" >&2

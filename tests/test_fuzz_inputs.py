@@ -167,7 +167,8 @@ def test_mesh_input(case):
 
 MESH_FILES = {
     "text in an .stl": ("garbage.stl", "this is not a mesh\n", "contains no triangles; is it a mesh"),
-    "binary junk in an .stl": ("junk.stl", bytes(range(256)) * 10, "cannot be read as STL"),
+    # trimesh reads junk as ASCII STL when charset_normalizer is installed (an empty mesh), else it raises
+    "binary junk in an .stl": ("junk.stl", bytes(range(256)) * 10, "cannot be read as STL|contains no triangles"),
     "empty .ply": ("empty.ply", "", "cannot be read as PLY|contains no triangles"),
     "text in an .obj": ("hello.obj", "hello world\n", "contains no triangles"),
     "not a mesh format": ("notes.txt", "1 2 3\n", r"unsupported format '\.txt'"),
@@ -566,7 +567,7 @@ CAD_CASES = {
                                      "must be a list of 6 entries"),
     "metadata without the start grasp": (dict(meta="grasp_points: []\n"), ["plan", "--part", "idler_pin"],
                                          "has no grasp 'grasp_1' to start from"),
-    "mesh not a mesh": (dict(mesh=bytes(range(256)) * 4), ["parts"], "cannot be read as STL"),
+    "mesh not a mesh": (dict(mesh=bytes(range(256)) * 4), ["parts"], "cannot be read as STL|contains no triangles"),
     "mesh in metres in a millimetre folder": (dict(mesh_scale=1.0), ["plan", "--part", "idler_pin"],
                                               "mm across with units='mm'; is the mesh in metres"),
 }
